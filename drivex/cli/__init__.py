@@ -1,0 +1,1 @@
+"""The ``drivex`` command line. Each command lives in its own module of this package."""

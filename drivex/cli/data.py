@@ -1,0 +1,94 @@
+"""``drivex data``: check that a dataset is read right."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+import click
+import numpy as np
+
+from drivex.data.clip import Clip
+from drivex.data.datasets import available_splits, detect_kind, open_dataset
+from drivex.errors import DataError
+
+
+@click.group()
+def data() -> None:
+    """Inspect datasets (DADA-2000, its synthetic twin from `drivex synth`, DAD)."""
+
+
+def clip_record(clip: Clip) -> dict:
+    """The JSON record of one clip printed by `drivex data info --json`."""
+    fixations = clip.fixations if clip.fixations is not None else np.zeros((clip.num_steps, 2))
+    return {
+        "id": clip.clip_id,
+        "split": clip.split,
+        "label": clip.label,
+        "start": clip.start,
+        "end": clip.end,
+        "toa_frame": clip.toa_frame,
+        "toa_step": clip.toa_step,
+        "num_steps": clip.num_steps,
+        "step_fps": clip.step_fps,
+        "video_size": list(clip.video_size),
+        "fixations": [[_num(x), _num(y)] for x, y in fixations],
+    }
+
+
+def _num(v: float) -> int | float:
+    return int(v) if float(v).is_integer() else float(v)
+
+
+def _summary(split: str, clips: list[Clip]) -> list[str]:
+    labels = Counter(c.label for c in clips)
+    steps = [c.num_steps for c in clips]
+    sizes = Counter(f"{w}x{h}" for w, h in (c.video_size for c in clips))
+    rates = sorted({round(c.step_fps, 3) for c in clips})
+    toas = [c.toa_step for c in clips if c.label == 1]
+    lines = [
+        f"{split}: {len(clips)} clips ({labels[1]} accident, {labels[0]} without)",
+        f"  steps per clip {min(steps)}..{max(steps)} (mean {np.mean(steps):.1f}) at {', '.join(map(str, rates))} "
+        f"steps/s; video {', '.join(f'{k} ({n})' for k, n in sizes.items())}",
+    ]
+    if toas:
+        lines.append(f"  accident step {min(toas)}..{max(toas)} (mean {np.mean(toas):.1f})")
+    with_fix = [c for c in clips if c.fixations is not None]
+    if with_fix:
+        share = np.mean(np.concatenate([c.has_fixation for c in with_fix]))
+        lines.append(f"  fixations on {100 * share:.1f}% of steps; attention maps for "
+                     f"{sum(c.salmap_path is not None for c in clips)}/{len(clips)} clips")
+    else:
+        lines.append("  no fixations (fixation rewards and metrics are off)")
+    return lines
+
+
+@data.command("info")
+@click.argument("root", type=click.Path(path_type=Path))
+@click.option("--split", "splits", multiple=True, help="Split to read (repeatable); default: every split present.")
+@click.option("--interval", type=click.IntRange(min=1), default=None,
+              help="Step every K frames (default: 5 for DADA, 1 for DAD).")
+@click.option("--all-lines", is_flag=True,
+              help="Keep every line of the phase file (default: DRIVE's rule, first line per video and label).")
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON list with one record per clip.")
+def info(root: Path, splits: tuple[str, ...], interval: int | None, all_lines: bool, as_json: bool) -> None:
+    """Read the dataset at ROOT and summarise it (or list every clip with --json).
+
+    The JSON record of a clip has: id ("acc/vid"), split, label, start, end, toa_frame (-1 if none),
+    toa_step, num_steps, step_fps, video_size [w, h] and fixations (per step, [x, y] in source-video
+    pixels, [0, 0] = none).
+    """
+    kind = detect_kind(root)
+    splits = splits or tuple(available_splits(root))
+    if not splits:
+        raise DataError("no split folders found", root)
+    records, text = [], [f"{root} ({kind} layout)"]
+    for split in splits:
+        clips = list(open_dataset(root, split, interval=interval, kind=kind, deduplicate_lines=not all_lines))
+        if not clips:
+            text.append(f"{split}: no clips")
+            continue
+        records.extend(clip_record(c) for c in clips)
+        text.extend(_summary(split, clips))
+    click.echo(json.dumps(records) if as_json else "\n".join(text))

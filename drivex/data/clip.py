@@ -1,0 +1,134 @@
+"""A clip: one annotated stretch of a dashcam video, sampled every ``interval`` frames.
+
+Readers (:mod:`drivex.data.dada`, :mod:`drivex.data.dad`) produce :class:`Clip` objects that hold
+paths and annotations only; frames and attention maps are decoded on demand, and only the sampled
+frames are decoded.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from drivex.data.preprocess import Letterbox, has_fixation
+from drivex.errors import DataError
+from drivex.io.video import Frame, VideoInfo, read_frames
+
+
+@dataclass(frozen=True)
+class Clip:
+    """One clip. Frame indices are 0-based and inclusive; steps are sampled frames.
+
+    ``fixations`` are (T, 2) source-video pixels per step ((0, 0) = none), or None when the dataset
+    has no fixations (DAD).
+    """
+
+    dataset: str
+    """Reader that produced it: "dada" or "dad"."""
+    split: str
+    clip_id: str
+    """"acc/vid" for DADA, "positive/000123" for DAD."""
+    label: int
+    """1 accident, 0 none."""
+    start: int
+    end: int
+    toa_frame: int
+    """Frame where the accident begins, -1 if none."""
+    interval: int
+    video: VideoInfo
+    fixations: np.ndarray | None = None
+    salmap_path: Path | None = None
+    annotation_path: Path | None = None
+    source_line: int | None = None
+    """Line of the phase file this clip came from (1-based), for error messages."""
+
+    # -- sampling --------------------------------------------------------------------------------
+    @property
+    def frame_indices(self) -> range:
+        """Video frame of each step: start, start + interval, ..., <= end."""
+        return range(self.start, self.end + 1, self.interval)
+
+    @property
+    def num_steps(self) -> int:
+        return len(self.frame_indices)
+
+    @property
+    def fps(self) -> float:
+        """Frame rate of the video."""
+        return self.video.fps
+
+    @property
+    def step_fps(self) -> float:
+        """Steps per second: video fps / interval."""
+        return self.video.fps / self.interval
+
+    @property
+    def toa_step(self) -> int:
+        """Step at which the accident begins, ``(toa - start) // interval``; -1 if none."""
+        return (self.toa_frame - self.start) // self.interval if self.label == 1 and self.toa_frame >= 0 else -1
+
+    @property
+    def toa_s(self) -> float:
+        """Accident time in seconds of step time (``toa_step / step_fps``); DRIVE's -1/fps convention
+        (one step before the start) for non-accident clips."""
+        return self.toa_step / self.step_fps if self.toa_step >= 0 else -1.0 / self.step_fps
+
+    @property
+    def video_size(self) -> tuple[int, int]:
+        """(width, height) of the source video."""
+        return self.video.size
+
+    # -- content ---------------------------------------------------------------------------------
+    def frames(self) -> Iterator[Frame]:
+        """Decode the sampled frames (RGB uint8), one at a time."""
+        return read_frames(self.video.path, self.frame_indices)
+
+    def fixations_input(self, letterbox: Letterbox) -> np.ndarray | None:
+        """(T, 2) fixations in model-input pixels, (0, 0) = none."""
+        return None if self.fixations is None else letterbox.to_input(self.fixations)
+
+    @property
+    def has_fixation(self) -> np.ndarray:
+        """(T,) bool: steps with a ground-truth fixation."""
+        if self.fixations is None:
+            return np.zeros(self.num_steps, dtype=bool)
+        return has_fixation(self.fixations)
+
+    def attention_maps(self, size_hw: tuple[int, int] | None = None) -> np.ndarray:
+        """(T, h, w) float32 in [0, 1]: the driver-attention video at the sampled frames.
+
+        ``size_hw`` resizes each map (area interpolation); by default the video's own size.
+        """
+        if self.salmap_path is None:
+            raise DataError("this clip has no attention maps (salmap_videos)", self.video.path)
+        maps = []
+        for frame in read_frames(self.salmap_path, self.frame_indices):
+            gray = frame.rgb.max(axis=2) if frame.rgb.ndim == 3 else frame.rgb
+            if size_hw is not None:
+                gray = cv2.resize(gray, (size_hw[1], size_hw[0]), interpolation=cv2.INTER_AREA)
+            maps.append(gray.astype(np.float32) / 255.0)
+        return np.stack(maps)
+
+    @cached_property
+    def annotation(self) -> dict | None:
+        """The synthetic benchmark's per-clip annotation (scenario, hazard boxes), if present."""
+        if self.annotation_path is None or not self.annotation_path.exists():
+            return None
+        try:
+            return json.loads(self.annotation_path.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise DataError(f"cannot read annotation: {e}", self.annotation_path) from None
+
+    def hazard_boxes(self) -> list[tuple[float, float, float, float] | None] | None:
+        """Hazard box per *step* in video pixels (None where not visible), or None without annotation."""
+        ann = self.annotation
+        if ann is None or "hazard_boxes" not in ann:
+            return None
+        boxes = ann["hazard_boxes"]
+        return [None if boxes[i] is None else tuple(boxes[i]) for i in self.frame_indices if i < len(boxes)]

@@ -1,0 +1,54 @@
+"""Reader for DAD (Chan et al., ACCV 2016; SPEC §1.2).
+
+``ROOT/{training,testing}/{positive,negative}/*.mp4``: clips of 100 frames at 20 fps; in positive
+clips the accident happens at frame 90. DAD has no fixations, so fixation rewards and metrics are off.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from drivex.data.clip import Clip
+from drivex.errors import DataError
+from drivex.io.video import probe
+
+DAD_TOA_FRAME = 90
+DAD_SPLITS = ("training", "testing")
+_FOLDERS = {"positive": 1, "negative": 0}
+
+
+class DadDataset:
+    """The clips of one DAD split, positives first, each folder in file-name order."""
+
+    name = "dad"
+
+    def __init__(self, root: str | Path, split: str = "training", interval: int = 1):
+        self.root, self.split, self.interval = Path(root), split, interval
+        if interval < 1:
+            raise DataError(f"frame interval must be >= 1, got {interval}")
+        split_dir = self.root / split
+        if not split_dir.is_dir():
+            raise DataError(f"DAD split folder '{split}' not found (expected {' or '.join(DAD_SPLITS)})",
+                            split_dir)
+        self.clips: list[Clip] = []
+        for folder, label in _FOLDERS.items():
+            for video in sorted((split_dir / folder).glob("*.mp4")):
+                info = probe(video)
+                toa = DAD_TOA_FRAME if label == 1 else -1
+                if label == 1 and toa >= info.frame_count:
+                    raise DataError(f"positive clip has {info.frame_count} frames, DAD's accident frame is "
+                                    f"{DAD_TOA_FRAME}", video)
+                self.clips.append(Clip(dataset=self.name, split=split, clip_id=f"{folder}/{video.stem}",
+                                       label=label, start=0, end=info.frame_count - 1, toa_frame=toa,
+                                       interval=interval, video=info))
+        if not self.clips:
+            raise DataError("no videos in positive/ or negative/", split_dir)
+
+    def __len__(self) -> int:
+        return len(self.clips)
+
+    def __getitem__(self, i: int) -> Clip:
+        return self.clips[i]
+
+    def __iter__(self):
+        return iter(self.clips)

@@ -1,0 +1,138 @@
+"""Frame and fixation pre-processing (SPEC §2).
+
+A frame of any size is resized keeping its aspect ratio and centred with zero padding in the model's
+input (DRIVE: 480x640, so a 792x330 DADA frame becomes 640x266 with 107 rows of padding above and
+below). :class:`Letterbox` holds that geometry once and maps images and points both ways; the
+agent's fixation action (two numbers in [-1, 1], y up) lives in the *unpadded* part of the input.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+#: DRIVE's image statistics (RGB, images scaled to [0, 1]).
+DRIVE_MEAN = (0.218, 0.220, 0.209)
+DRIVE_STD = (0.277, 0.280, 0.277)
+
+
+@dataclass(frozen=True)
+class Letterbox:
+    """Aspect-preserving resize of a ``(src_h, src_w)`` image into an ``(in_h, in_w)`` input.
+
+    The image fills the input's width when it is relatively wider (rows padded above and below),
+    else its height (columns padded left and right). Sizes follow DRIVE's integer arithmetic.
+    """
+
+    src_h: int
+    src_w: int
+    in_h: int
+    in_w: int
+
+    def __post_init__(self) -> None:
+        if min(self.src_h, self.src_w, self.in_h, self.in_w) <= 0:
+            raise ValueError(f"sizes must be positive: source {self.src_h}x{self.src_w}, "
+                             f"input {self.in_h}x{self.in_w}")
+
+    @property
+    def fills_width(self) -> bool:
+        """True when padding goes above and below (the usual dashcam case)."""
+        return self.src_w * self.in_h >= self.src_h * self.in_w
+
+    @property
+    def new_h(self) -> int:
+        """Rows of image inside the input."""
+        return self.src_h * self.in_w // self.src_w if self.fills_width else self.in_h
+
+    @property
+    def new_w(self) -> int:
+        """Columns of image inside the input."""
+        return self.in_w if self.fills_width else self.src_w * self.in_h // self.src_h
+
+    @property
+    def offset_y(self) -> int:
+        return (self.in_h - self.new_h) // 2
+
+    @property
+    def offset_x(self) -> int:
+        return (self.in_w - self.new_w) // 2
+
+    @property
+    def scale_x(self) -> float:
+        return self.new_w / self.src_w
+
+    @property
+    def scale_y(self) -> float:
+        return self.new_h / self.src_h
+
+    # -- images ----------------------------------------------------------------------------------
+    def pad_image(self, image: np.ndarray) -> np.ndarray:
+        """(src_h, src_w, C) or (src_h, src_w) -> same dtype at (in_h, in_w[, C]), bilinear, zero-padded."""
+        if image.shape[:2] != (self.src_h, self.src_w):
+            raise ValueError(f"image is {image.shape[1]}x{image.shape[0]}, letterbox expects "
+                             f"{self.src_w}x{self.src_h}")
+        resized = cv2.resize(image, (self.new_w, self.new_h), interpolation=cv2.INTER_LINEAR)
+        out = np.zeros((self.in_h, self.in_w) + image.shape[2:], dtype=image.dtype)
+        out[self.offset_y:self.offset_y + self.new_h, self.offset_x:self.offset_x + self.new_w] = resized
+        return out
+
+    # -- points ----------------------------------------------------------------------------------
+    def to_input(self, points_xy: np.ndarray) -> np.ndarray:
+        """Source pixels (..., 2) -> input pixels, rounded to int and clipped; (0, 0) stays (0, 0)."""
+        p = np.asarray(points_xy, dtype=np.float64)
+        x = np.clip(np.rint(p[..., 0] * self.scale_x + self.offset_x), 0, self.in_w - 1)
+        y = np.clip(np.rint(p[..., 1] * self.scale_y + self.offset_y), 0, self.in_h - 1)
+        out = np.stack([x, y], axis=-1)
+        out[~has_fixation(p)] = 0
+        return out
+
+    def to_source(self, points_xy: np.ndarray) -> np.ndarray:
+        """Input pixels (..., 2) -> source-video pixels (float), clipped to the source frame."""
+        p = np.asarray(points_xy, dtype=np.float64)
+        x = np.clip((p[..., 0] - self.offset_x) / self.scale_x, 0, self.src_w - 1)
+        y = np.clip((p[..., 1] - self.offset_y) / self.scale_y, 0, self.src_h - 1)
+        return np.stack([x, y], axis=-1)
+
+    def action_to_point(self, scales: np.ndarray) -> np.ndarray:
+        """Fixation action (..., 2) in [-1, 1]^2 (x right, y up) -> input pixels (float).
+
+        SPEC §2: ``x = clip(new_w/2 (1 + sx), max new_w - 1) + off_x`` and
+        ``y = clip(new_h/2 (1 - sy), max new_h - 1) + off_y``.
+        """
+        s = np.asarray(scales, dtype=np.float64)
+        x = np.clip(self.new_w / 2 * (1 + s[..., 0]), 0, self.new_w - 1) + self.offset_x
+        y = np.clip(self.new_h / 2 * (1 - s[..., 1]), 0, self.new_h - 1) + self.offset_y
+        return np.stack([x, y], axis=-1)
+
+    def point_to_action(self, points_xy: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`action_to_point` (input pixels -> action in [-1, 1]^2)."""
+        p = np.asarray(points_xy, dtype=np.float64)
+        sx = (p[..., 0] - self.offset_x) / (self.new_w / 2) - 1
+        sy = 1 - (p[..., 1] - self.offset_y) / (self.new_h / 2)
+        return np.clip(np.stack([sx, sy], axis=-1), -1.0, 1.0)
+
+
+def has_fixation(points_xy: np.ndarray) -> np.ndarray:
+    """(..., 2) -> (...) bool: a fixation exists where x > 0 and y > 0 ((0, 0) means none)."""
+    p = np.asarray(points_xy)
+    return (p[..., 0] > 0) & (p[..., 1] > 0)
+
+
+def normalise(image_uint8: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> (3, H, W) float32 scaled to [0, 1] and standardised with DRIVE's statistics."""
+    x = image_uint8.astype(np.float32) / 255.0
+    x = (x - np.asarray(DRIVE_MEAN, np.float32)) / np.asarray(DRIVE_STD, np.float32)
+    return np.ascontiguousarray(x.transpose(2, 0, 1))
+
+
+def denormalise(chw: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`normalise`: (3, H, W) float -> (H, W, 3) uint8."""
+    x = chw.transpose(1, 2, 0) * np.asarray(DRIVE_STD, np.float32) + np.asarray(DRIVE_MEAN, np.float32)
+    return np.clip(np.rint(x * 255.0), 0, 255).astype(np.uint8)
+
+
+def prepare_frame(frame_rgb: np.ndarray, letterbox: Letterbox) -> np.ndarray:
+    """One video frame -> the model's (3, in_h, in_w) float32 input."""
+    return normalise(letterbox.pad_image(frame_rgb))

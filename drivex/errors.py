@@ -1,0 +1,34 @@
+"""User-facing errors.
+
+A :class:`DrivexError` is something the *user* can fix (a missing file, a malformed line, a wrong
+weight file). The CLI prints its message on one line and exits with status 2; anything else is a bug
+and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class DrivexError(Exception):
+    """An error caused by the user's input, reported as one line without a traceback."""
+
+
+class DataError(DrivexError):
+    """A dataset file is missing or malformed. The message names the file (and line, if any)."""
+
+    def __init__(self, message: str, path: str | Path | None = None, line: int | None = None):
+        where = ""
+        if path is not None:
+            where = f"{path}" + (f":{line}" if line is not None else "") + ": "
+        super().__init__(where + message)
+        self.path = None if path is None else Path(path)
+        self.line = line
+
+
+class VideoError(DrivexError):
+    """A video file is missing, unreadable, empty or truncated."""
+
+
+class WeightsError(DrivexError):
+    """A weight or checkpoint file does not fit the model it is loaded into."""

@@ -1,0 +1,57 @@
+"""The per-step explanation record that the headless core produces and ``viewers/`` consumes.
+
+The core never imports a viewer; a viewer only needs this module and NumPy. Maps are min-max
+normalised to [0, 1] at the saliency model's output resolution (1/8 of the model input, e.g. 60x80);
+``viewers`` stretch them over the frame. Points are (x, y) pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """What is known about the clip, when it comes with annotations."""
+
+    toa_s: float | None = None
+    """Time of accident in seconds from the start of the explained stream (None: no accident / unknown)."""
+    label: int | None = None
+    """1 accident clip, 0 none, None unknown."""
+
+
+@dataclass(frozen=True)
+class ExplanationRecord:
+    """One agent step on one video frame.
+
+    Shapes: ``frame`` (H, W, 3) uint8 RGB at the video's own size; ``bottom_up``, ``top_down``,
+    ``fused`` (h, w) float32 in [0, 1] (model output resolution).
+    """
+
+    step: int
+    """Agent step index (0-based)."""
+    frame_index: int
+    """Index of the frame in the source video."""
+    time_s: float
+    """Time of the frame in the video, seconds."""
+    frame: np.ndarray
+    bottom_up: np.ndarray
+    top_down: np.ndarray
+    """S_td. At step 0 there is no fixation yet; it equals ``bottom_up`` there."""
+    fused: np.ndarray
+    fusion_weight: float
+    """Weight of the top-down map in the fusion (DAF: min(m, previous score); 0 at step 0)."""
+    fixation_input_xy: tuple[float, float]
+    """Fixation the agent chose at this step (it shapes the *next* top-down map), model-input pixels."""
+    fixation_video_xy: tuple[float, float]
+    """The same point in source-video pixels."""
+    score: float
+    """Accident score in [0, 1]."""
+    gt_fixation_video_xy: tuple[float, float] | None = None
+    """Human fixation at this frame in video pixels, None when absent (not (0, 0))."""
+    hazard_box: tuple[float, float, float, float] | None = None
+    """(x1, y1, x2, y2) video pixels of the object that causes the accident, synthetic data only."""
+    extra: dict[str, float] = field(default_factory=dict)
+    """Further per-step numbers worth showing (e.g. critic value)."""

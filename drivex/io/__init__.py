@@ -1,0 +1,1 @@
+"""File input and output: streaming video reading and atomic writes."""

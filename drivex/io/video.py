@@ -1,0 +1,174 @@
+"""Streaming video input on OpenCV.
+
+:class:`VideoReader` yields RGB frames one at a time with their index and time, never holding the
+video in memory. It can start at a frame and step by an interval; skipped frames are only *grabbed*
+(no colour conversion, no copy), and intra-only codecs (MJPG, as in DADA-2000's AVIs) are seeked.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from drivex.errors import VideoError
+
+#: Codecs whose every frame is a key frame, so seeking is exact and cheap.
+_INTRA_ONLY_FOURCCS = {"MJPG", "mjpg", "MJPEG", "jpeg", "PNG ", "png ", "FFV1"}
+
+
+class Frame(NamedTuple):
+    """One decoded frame."""
+
+    index: int
+    """0-based frame index in the video."""
+    time_s: float
+    """Presentation time, ``index / fps`` seconds."""
+    rgb: np.ndarray
+    """(H, W, 3) uint8, RGB order."""
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    """What the container says about a video."""
+
+    path: Path
+    width: int
+    height: int
+    fps: float
+    frame_count: int
+    fourcc: str
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) in pixels."""
+        return self.width, self.height
+
+    @property
+    def duration_s(self) -> float:
+        return self.frame_count / self.fps if self.fps > 0 else 0.0
+
+
+def _open(path: Path) -> cv2.VideoCapture:
+    if not path.exists():
+        raise VideoError(f"{path}: no such video file")
+    if path.is_dir():
+        raise VideoError(f"{path}: is a folder, not a video file")
+    if not os.access(path, os.R_OK):
+        raise VideoError(f"{path}: video file is not readable (permissions)")
+    if path.stat().st_size == 0:
+        raise VideoError(f"{path}: video file is empty")
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise VideoError(f"{path}: cannot decode video (unknown format or corrupt file)")
+    return cap
+
+
+def _fourcc(cap: cv2.VideoCapture) -> str:
+    code = int(cap.get(cv2.CAP_PROP_FOURCC))
+    return "".join(chr((code >> (8 * i)) & 0xFF) for i in range(4))
+
+
+def probe(path: str | Path) -> VideoInfo:
+    """Read a video's size, frame rate and frame count without decoding it."""
+    path = Path(path)
+    cap = _open(path)
+    try:
+        info = VideoInfo(
+            path=path,
+            width=int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)),
+            height=int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+            fps=float(cap.get(cv2.CAP_PROP_FPS)),
+            frame_count=int(cap.get(cv2.CAP_PROP_FRAME_COUNT)),
+            fourcc=_fourcc(cap),
+        )
+    finally:
+        cap.release()
+    if info.width <= 0 or info.height <= 0:
+        raise VideoError(f"{path}: cannot decode video (no frame size in the container)")
+    if info.frame_count <= 0:
+        raise VideoError(f"{path}: video has no frames")
+    if not np.isfinite(info.fps) or info.fps <= 0:
+        raise VideoError(f"{path}: video has no valid frame rate")
+    return info
+
+
+class VideoReader:
+    """Iterate over ``start, start + interval, ...`` frames (``<= stop`` when given) of a video.
+
+    >>> for f in VideoReader("clip.avi", start=10, interval=5):  # doctest: +SKIP
+    ...     f.index, f.time_s, f.rgb.shape
+    (10, 0.333, (330, 792, 3))
+
+    A file that ends before its container's frame count (truncated) raises :class:`VideoError`
+    when iteration reaches the missing frame, naming the file and the frame.
+    """
+
+    def __init__(self, path: str | Path, start: int = 0, interval: int = 1, stop: int | None = None):
+        self.info = probe(path)
+        self.path = self.info.path
+        if interval < 1:
+            raise VideoError(f"{self.path}: frame interval must be >= 1, got {interval}")
+        last = self.info.frame_count - 1
+        if not 0 <= start <= last:
+            raise VideoError(f"{self.path}: start frame {start} is outside the video's frames 0..{last}")
+        if stop is not None and not start <= stop <= last:
+            raise VideoError(f"{self.path}: last frame {stop} is outside the video's frames {start}..{last}")
+        self.start, self.interval = start, interval
+        self.stop = last if stop is None else stop
+
+    @property
+    def indices(self) -> range:
+        """Indices of the frames this reader yields."""
+        return range(self.start, self.stop + 1, self.interval)
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __iter__(self) -> Iterator[Frame]:
+        return _decode(self.info, self.indices)
+
+
+def _decode(info: VideoInfo, indices: range | list[int]) -> Iterator[Frame]:
+    """Decode the frames at increasing ``indices``; skipped frames are seeked or only grabbed."""
+    cap = _open(info.path)
+    seekable = info.fourcc in _INTRA_ONLY_FOURCCS
+    pos = 0
+    try:
+        for index in indices:
+            if seekable and index - pos > 1:
+                cap.set(cv2.CAP_PROP_POS_FRAMES, index)
+                pos = index
+            while pos < index:  # grab without converting: a cheap skip for inter-coded video
+                if not cap.grab():
+                    raise _truncated(info, pos)
+                pos += 1
+            ok, bgr = cap.read()
+            if not ok or bgr is None:
+                raise _truncated(info, index)
+            pos = index + 1
+            yield Frame(index, index / info.fps, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    finally:
+        cap.release()
+
+
+def _truncated(info: VideoInfo, index: int) -> VideoError:
+    return VideoError(
+        f"{info.path}: video is truncated or corrupt: cannot decode frame {index} of {info.frame_count}"
+    )
+
+
+def read_frames(path: str | Path, indices: list[int] | range) -> Iterator[Frame]:
+    """Yield the frames at the given increasing ``indices``."""
+    indices = list(indices)
+    if not indices:
+        return
+    if any(b <= a for a, b in zip(indices, indices[1:], strict=False)):
+        raise ValueError("frame indices must be strictly increasing")
+    reader = VideoReader(path, start=indices[0], stop=indices[-1])  # validates the range
+    yield from _decode(reader.info, indices)

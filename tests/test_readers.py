@@ -1,0 +1,128 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from dada_fixture import make_dada, write_video
+
+from drivex.data.dad import DadDataset
+from drivex.data.dada import DadaDataset
+from drivex.data.datasets import detect_kind, open_dataset
+from drivex.data.preprocess import Letterbox
+from drivex.errors import DataError
+
+
+def drivex(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "drivex.cli.main", *map(str, args)], capture_output=True,
+                          text=True, cwd=cwd)
+
+
+def test_frame_fixation_pairing_is_line_k_plus_1_for_frame_k(tiny_dada):
+    ds = DadaDataset(tiny_dada, "training", interval=5)
+    clip = ds[0]
+    assert clip.clip_id == "1/001" and list(clip.frame_indices) == [0, 5, 10, 15, 20, 25]
+    for step, frame in enumerate(clip.frames()):
+        k = frame.index
+        assert abs(int(frame.rgb.mean()) - 8 * k % 256) <= 2           # the decoded frame is frame k
+        expected = [0, 0] if k % 7 == 0 else [10 + k, 20 + k]         # ... paired with line k + 1
+        assert clip.fixations[step].tolist() == expected
+
+
+def test_clip_derived_fields(tiny_dada):
+    clip = DadaDataset(tiny_dada, "testing", interval=5)[0]
+    assert (clip.label, clip.start, clip.end, clip.toa_frame) == (1, 2, 27, 15)
+    assert clip.toa_step == (15 - 2) // 5 == 2
+    assert clip.num_steps == 6 and clip.step_fps == pytest.approx(6.0)
+    assert clip.video_size == (64, 32)
+    assert clip.toa_s == pytest.approx(2 / 6)
+
+
+def test_deduplication_keeps_first_line_per_video_and_label(tiny_dada):
+    assert [c.clip_id for c in DadaDataset(tiny_dada, "training")] == ["1/001", "2/003"]
+    assert DadaDataset(tiny_dada, "training")[0].start == 0
+    all_lines = DadaDataset(tiny_dada, "training", deduplicate_lines=False)
+    assert [c.start for c in all_lines] == [0, 5, 0]
+
+
+def test_non_accident_clip(tiny_dada):
+    clip = DadaDataset(tiny_dada, "training")[1]
+    assert clip.label == 0 and clip.toa_step == -1 and clip.toa_s == pytest.approx(-1 / 6)
+
+
+def test_attention_maps_and_input_fixations(tiny_dada):
+    clip = DadaDataset(tiny_dada, "training", interval=5)[0]
+    maps = clip.attention_maps(size_hw=(8, 16))
+    assert maps.shape == (6, 8, 16) and maps.dtype == np.float32
+    np.testing.assert_allclose(maps[:, 0, 0], [(k % 2) * 1.0 for k in clip.frame_indices], atol=0.05)
+    fix = clip.fixations_input(Letterbox(32, 64, 48, 64))
+    assert fix[0].tolist() == [0, 0] and fix[1].tolist() == [15, 8 + 25]
+
+
+def test_full_size_video_size_read_from_the_video(tmp_path):
+    root = make_dada(tmp_path / "big", {"testing": ["5/010 1 0 9 4"]}, n_frames=10, size_wh=(158, 66))
+    assert DadaDataset(root, "testing")[0].video_size == (158, 66)
+
+
+def test_dad_reader(tmp_path):
+    for folder, n in [("positive", 100), ("negative", 100)]:
+        write_video(tmp_path / "dad" / "testing" / folder / f"{folder[:3]}1.mp4", n, fps=20)
+    assert detect_kind(tmp_path / "dad") == "dad"
+    ds = DadDataset(tmp_path / "dad", "testing")
+    pos, neg = ds.clips
+    assert (pos.label, pos.toa_frame, pos.toa_step, pos.num_steps) == (1, 90, 90, 100)
+    assert (neg.label, neg.toa_step) == (0, -1) and pos.fixations is None
+    assert open_dataset(tmp_path / "dad", "testing", interval=5)[0].toa_step == 18
+
+
+def test_data_info_json(tiny_dada):
+    out = drivex("data", "info", tiny_dada, "--json")
+    assert out.returncode == 0, out.stderr
+    records = json.loads(out.stdout)
+    assert [r["id"] for r in records] == ["1/001", "2/003", "1/002"]
+    r = records[0]
+    assert set(r) == {"id", "split", "label", "start", "end", "toa_frame", "toa_step", "num_steps", "step_fps",
+                      "video_size", "fixations"}
+    assert r["split"] == "training" and r["video_size"] == [64, 32] and r["toa_step"] == 4
+    assert r["fixations"][:2] == [[0, 0], [15, 25]] and len(r["fixations"]) == r["num_steps"]
+
+
+def test_data_info_text_and_options(tiny_dada):
+    out = drivex("data", "info", tiny_dada, "--split", "testing", "--interval", "3")
+    assert out.returncode == 0, out.stderr
+    assert "testing: 1 clips (1 accident, 0 without)" in out.stdout
+    assert "training" not in out.stdout.split("\n", 1)[1]
+
+
+def _edit(path, old, new):
+    path.write_text(path.read_text().replace(old, new))
+
+
+@pytest.mark.parametrize("breakage, expected", [
+    (lambda r: None, "dataset root not found"),
+    (lambda r: (r / "training" / "training.txt").unlink(), "training.txt: phase file not found"),
+    (lambda r: _edit(r / "training" / "training.txt", "2/003 0 0 24 -1", "2/003 0 zero 24"),
+     "training.txt:3: malformed line"),
+    (lambda r: _edit(r / "training" / "training.txt", "2/003 0 0 24 -1", "2/003 0 0 99 -1"),
+     "training.txt:3: clip end frame 99 is beyond"),
+    (lambda r: _edit(r / "training" / "training.txt", "1/001 1 0 29 20", "1/001 1 0 29 40"),
+     "training.txt:1: accident frame"),
+    (lambda r: (r / "training" / "rgb_videos" / "2" / "003.avi").unlink(), "training.txt:3: video not found"),
+    (lambda r: (r / "training" / "rgb_videos" / "2" / "003.avi").write_bytes(b"\0garbage" * 50),
+     "training.txt:3: .*003.avi: cannot decode"),
+    (lambda r: _edit(r / "training" / "coordinate" / "1" / "001_coordinate.txt", "13,23", "13;x"),
+     "001_coordinate.txt:4: malformed fixation"),
+])
+def test_bad_input_is_one_line_exit_2(tmp_path, breakage, expected):
+    root = make_dada(tmp_path / "d") if "root not found" not in expected else tmp_path / "missing"
+    breakage(root)
+    out = drivex("data", "info", root)
+    assert out.returncode == 2, (out.stdout, out.stderr)
+    assert out.stderr.count("\n") == 1 and "Traceback" not in out.stderr, out.stderr
+    import re
+    assert re.search(expected, out.stderr), out.stderr
+
+
+def test_not_a_dataset(tmp_path):
+    with pytest.raises(DataError, match="not a dataset"):
+        detect_kind(tmp_path)
