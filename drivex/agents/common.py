@@ -1,0 +1,144 @@
+"""Pieces every learner shares: Polyak averaging, optimiser steps, noise, the auxiliary and RAE losses."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from drivex.agents.config import AutoencoderConfig, AuxLossConfig
+from drivex.agents.networks import StateDecoder, StateEncoder, accident_score
+from drivex.rewards import has_fixation
+
+
+@torch.no_grad()
+def polyak_update(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """theta' <- tau * theta + (1 - tau) * theta' for every parameter; buffers (BN statistics) are copied."""
+    for target_param, param in zip(target.parameters(), online.parameters(), strict=True):
+        target_param.lerp_(param, tau)
+    for target_buffer, buffer in zip(target.buffers(), online.buffers(), strict=True):
+        target_buffer.copy_(buffer)
+
+
+def adam(params: Iterable[nn.Parameter], lr: float, weight_decay: float = 0.0) -> torch.optim.Adam:
+    """Adam over the given parameters (deduplicated, in order)."""
+    unique = list({id(p): p for p in params}.values())
+    return torch.optim.Adam(unique, lr=lr, weight_decay=weight_decay)
+
+
+def optimiser_step(optimiser: torch.optim.Optimizer, loss: Tensor) -> None:
+    """zero_grad → backward → step for one optimiser and the loss it owns."""
+    optimiser.zero_grad(set_to_none=True)
+    loss.backward()
+    optimiser.step()
+
+
+def clipped_noise(shape: torch.Size | tuple[int, ...], std: float, clip: float, generator: torch.Generator,
+                  device: torch.device | str = "cpu") -> Tensor:
+    """epsilon ~ clip(N(0, std), -clip, clip)."""
+    noise = torch.randn(shape, generator=generator, device=device) * std
+    return noise.clamp(-clip, clip)
+
+
+def annealed(start: float, end: float, progress: float) -> float:
+    """Linear schedule from ``start`` (progress 0) to ``end`` (progress 1)."""
+    progress = min(max(progress, 0.0), 1.0)
+    return start + (end - start) * progress
+
+
+def scales_to_normalised_point(scales: Tensor, image_hw: tuple[int, int], input_hw: tuple[int, int]) -> Tensor:
+    """Fixation action (B, 2) in [-1, 1] (x right, y up) → point (B, 2) normalised by the input w, h (SPEC §2).
+
+    The point lies in the unpadded part of the input; the clamps keep it differentiable inside the image.
+    """
+    image_h, image_w = image_hw
+    input_h, input_w = input_hw
+    sx, sy = scales[:, 0], scales[:, 1]
+    if image_h / input_h > image_w / input_w:  # padding left/right
+        new_cols = image_w * input_h // image_h
+        x = torch.clamp_max(new_cols / 2.0 * (1 + sx), new_cols - 1) + (input_w - new_cols) // 2
+        y = torch.clamp_max(input_h / 2.0 * (1 - sy), input_h - 1)
+    else:  # padding above/below
+        new_rows = image_h * input_w // image_w
+        x = torch.clamp_max(input_w / 2.0 * (1 + sx), input_w - 1)
+        y = torch.clamp_max(new_rows / 2.0 * (1 - sy), new_rows - 1) + (input_h - new_rows) // 2
+    return torch.stack([x / input_w, y / input_h], dim=-1)
+
+
+def accident_exp_loss(accident_action: Tensor, time_s: Tensor, toa_s: Tensor, is_accident: Tensor) -> Tensor:
+    """DRIVE's exp_loss: time-weighted binary cross-entropy of the score (a + 1) / 2, averaged over (B,).
+
+        positives: -exp(-max(0, toa - t - 1)) * log(score + 1e-6)
+        negatives: -log(1 - score + 1e-6)
+    """
+    score = accident_score(accident_action.reshape(-1))
+    y = is_accident.to(score.dtype)
+    weight = torch.exp(-torch.clamp(toa_s - time_s - 1.0, min=0.0))
+    weight = torch.where(toa_s > 0, weight, torch.ones_like(weight))
+    positive = -weight * torch.log(score + 1e-6)
+    negative = -torch.log(1.0 - score + 1e-6)
+    return (y * positive + (1.0 - y) * negative).mean()
+
+
+def fixation_loss(fixation_action: Tensor, next_fixation_xy: Tensor, aux: AuxLossConfig) -> Tensor:
+    """Mean squared distance of the normalised predicted and true fixation over the steps that have one.
+
+    0 (still a graph-connected scalar) when no step of the batch has a fixation.
+    """
+    mask = has_fixation(next_fixation_xy)
+    predicted = scales_to_normalised_point(fixation_action, aux.image_hw, aux.input_hw)
+    squared = (predicted - next_fixation_xy).pow(2).sum(dim=-1)
+    return (squared * mask).sum() / mask.sum().clamp(min=1)
+
+
+def autoencoder_loss(encoder: StateEncoder, decoder: StateDecoder, state: Tensor, latent_lambda: float) -> Tensor:
+    """RAE loss MSE(s, dec(z)) + lambda * mean(0.5 * ||z||^2) with z = E(s) (trains encoder and decoder)."""
+    latent = encoder(state)
+    reconstruction = F.mse_loss(decoder(latent), state)
+    return reconstruction + latent_lambda * (0.5 * latent.pow(2).sum(dim=-1)).mean()
+
+
+class Autoencoder:
+    """The RAE's reconstruction step: the critic's encoder and a decoder, each with its own Adam (as DRIVE)."""
+
+    def __init__(self, encoder: StateEncoder, dim_latent: int, dim_state: int, config: AutoencoderConfig,
+                 device: torch.device | str = "cpu"):
+        self.config = config
+        self.encoder = encoder
+        self.decoder = StateDecoder(dim_latent, dim_state).to(device)
+        self.encoder_optimiser = adam(encoder.parameters(), config.lr)
+        self.decoder_optimiser = adam(self.decoder.parameters(), config.lr, config.decoder_weight_decay)
+
+    def update(self, state: Tensor) -> float:
+        """One step on MSE(s, dec(E(s))) + lambda * 0.5 ||E(s)||^2; returns the loss."""
+        loss = autoencoder_loss(self.encoder, self.decoder, state, self.config.latent_lambda)
+        self.encoder_optimiser.zero_grad(set_to_none=True)
+        self.decoder_optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        self.encoder_optimiser.step()
+        self.decoder_optimiser.step()
+        return loss.item()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"decoder": self.decoder.state_dict(), "encoder_optimiser": self.encoder_optimiser.state_dict(),
+                "decoder_optimiser": self.decoder_optimiser.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.decoder.load_state_dict(state["decoder"])
+        self.encoder_optimiser.load_state_dict(state["encoder_optimiser"])
+        self.decoder_optimiser.load_state_dict(state["decoder_optimiser"])
+
+
+def seeded_generator(seed: int, device: torch.device | str = "cpu") -> torch.Generator:
+    """A torch.Generator on ``device`` seeded with ``seed`` (the learner's own noise source)."""
+    generator = torch.Generator(device=device)
+    generator.manual_seed(seed)
+    return generator
+
+
+def policy_parameters(policy: nn.Module, tied: bool) -> list[nn.Parameter]:
+    """What a policy's optimiser trains: its head only when the encoder is tied, else everything."""
+    return policy.head_parameters() if tied else list(policy.parameters())

@@ -1,0 +1,163 @@
+"""TD3 with DRIVE's two policy heads, RAE and auxiliary losses (thesis §4.6; drivex's default learner).
+
+One :meth:`TD3.update` per sampled batch:
+  1. critic:   a' = clip(pi'(s') + clip(N(0, sigma_target), -c, c), -1, 1)
+               y  = r + gamma (1 - d) min(Q1'(s', a'), Q2'(s', a'))
+               L_Q = MSE(Q1(s, a), y) + MSE(Q2(s, a), y)
+  2. every K-th update, each head with its own optimiser ("gradient masking"):
+               L_A = -Q1(s, [pi_A(s), sg(pi_F(s))]) + beta_A * exp_loss
+               L_F = -Q1(s, [sg(pi_A(s)), pi_F(s)]) + beta_F * fixation_loss
+               then Polyak: theta' <- tau theta + (1 - tau) theta' (critic and both policies)
+  3. RAE reconstruction on s.
+sg = stop-gradient. The policies see a detached latent, so the shared encoder layers learn from L_Q
+and the reconstruction only.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from drivex.agents.buffer import Transition
+from drivex.agents.common import (
+    Autoencoder,
+    accident_exp_loss,
+    adam,
+    annealed,
+    clipped_noise,
+    fixation_loss,
+    optimiser_step,
+    policy_parameters,
+    polyak_update,
+    seeded_generator,
+)
+from drivex.agents.config import TD3Config
+from drivex.agents.networks import ActorCritic, LSTMState
+
+
+class TD3:
+    """Twin-delayed deterministic policy gradient over the joint action [accident, fx, fy]."""
+
+    def __init__(self, config: TD3Config | None = None, device: torch.device | str = "cpu"):
+        config = TD3Config() if config is None else config
+        self.config = config
+        self.device = torch.device(device)
+        net = config.network
+        self.networks = ActorCritic(net, gaussian=False).to(self.device)
+        self.target = copy.deepcopy(self.networks).requires_grad_(False).eval()  # BN: running stats
+        self.detach_latent = net.tie_encoder
+        self.critic_optimiser = adam(self.networks.critic.parameters(), config.critic_lr)
+        self.accident_optimiser = adam(policy_parameters(self.networks.accident, net.tie_encoder),
+                                       config.actor_lr, config.policy_weight_decay)
+        self.fixation_optimiser = adam(policy_parameters(self.networks.fixation, net.tie_encoder),
+                                       config.actor_lr, config.policy_weight_decay)
+        self.autoencoder = Autoencoder(self.networks.critic.state_encoder, net.dim_latent, net.dim_state,
+                                       config.autoencoder, self.device)
+        self.generator = seeded_generator(config.seed, self.device)
+        self.num_updates = 0
+        self.progress = 0.0
+
+    # ----------------------------------------------------------------------------------------- acting
+    @property
+    def explore_noise_std(self) -> float:
+        """sigma_explore, annealed linearly over training by :meth:`set_progress`."""
+        return annealed(self.config.explore_noise_std, self.config.explore_noise_std_final, self.progress)
+
+    def set_progress(self, fraction: float) -> None:
+        """Tell the learner how far training is (0 → 1), for the exploration-noise annealing."""
+        self.progress = float(fraction)
+
+    @torch.no_grad()
+    def act(self, state: Tensor, lstm_state: LSTMState, explore: bool) -> tuple[Tensor, LSTMState]:
+        """(B, S) states → actions (B, 3) in [-1, 1] and the new LSTM state; explore adds clipped noise."""
+        self.networks.eval()
+        action, new_lstm = self.networks.deterministic(state, lstm_state)
+        self.networks.train()
+        if explore:
+            noise = clipped_noise(action.shape, self.explore_noise_std, self.config.explore_noise_clip,
+                                  self.generator, self.device)
+            action = (action + noise).clamp(-1.0, 1.0)
+        return action, new_lstm
+
+    # --------------------------------------------------------------------------------------- learning
+    @torch.no_grad()
+    def smoothed_target_action(self, next_state: Tensor, next_lstm: LSTMState) -> Tensor:
+        """a' = clip(pi'(s') + clip(N(0, sigma_target), -c, c), -1, 1), (B, 3)."""
+        action, _ = self.target.deterministic(next_state, next_lstm)
+        noise = clipped_noise(action.shape, self.config.target_noise_std, self.config.target_noise_clip,
+                              self.generator, self.device)
+        return (action + noise).clamp(-1.0, 1.0)
+
+    @torch.no_grad()
+    def critic_target(self, batch: Transition) -> Tensor:
+        """y = r + gamma (1 - d) min(Q1'(s', a'), Q2'(s', a')), (B,)."""
+        next_action = self.smoothed_target_action(batch.next_state, LSTMState(batch.next_lstm_h, batch.next_lstm_c))
+        q1_next, q2_next = self.target.critic(batch.next_state, next_action)
+        return batch.reward + self.config.gamma * (1.0 - batch.done) * torch.min(q1_next, q2_next)
+
+    def _update_critic(self, batch: Transition) -> dict[str, float]:
+        y = self.critic_target(batch)
+        q1, q2 = self.networks.critic(batch.state, batch.action)
+        critic_loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
+        optimiser_step(self.critic_optimiser, critic_loss)
+        return {"losses/critic": critic_loss.item(), "losses/q1_values": q1.mean().item(),
+                "losses/q2_values": q2.mean().item()}
+
+    def _update_actors(self, batch: Transition) -> dict[str, float]:
+        cfg = self.config
+        lstm = LSTMState(batch.lstm_h, batch.lstm_c)
+        action, _ = self.networks.deterministic(batch.state, lstm, detach_encoder=self.detach_latent)
+        a_acc, a_fix = action[:, :1], action[:, 1:]
+        critic = self.networks.critic
+        # each head maximises Q1 with the other head's action held fixed (stop-gradient)
+        q1_acc, _ = critic(batch.state, torch.cat([a_acc, a_fix.detach()], dim=-1), detach_encoder=True)
+        q1_fix, _ = critic(batch.state, torch.cat([a_acc.detach(), a_fix], dim=-1), detach_encoder=True)
+        aux_acc = accident_exp_loss(a_acc, batch.time_s, batch.toa_s, batch.is_accident)
+        aux_fix = fixation_loss(a_fix, batch.next_fixation_xy, cfg.aux)
+        loss_acc = -q1_acc.mean() + cfg.aux.beta_accident * aux_acc
+        loss_fix = -q1_fix.mean() + cfg.aux.beta_fixation * aux_fix
+        # the two losses reach disjoint parameters, so one backward gives each head only its own gradient
+        self.accident_optimiser.zero_grad(set_to_none=True)
+        self.fixation_optimiser.zero_grad(set_to_none=True)
+        (loss_acc + loss_fix).backward()
+        self.accident_optimiser.step()
+        self.fixation_optimiser.step()
+        return {"losses/actor": -q1_acc.mean().item(), "losses/policy_accident": loss_acc.item(),
+                "losses/policy_fixation": loss_fix.item(), "losses/accident_aux": aux_acc.item(),
+                "losses/fixation_aux": aux_fix.item()}
+
+    def update(self, batch: Transition) -> dict[str, float]:
+        """One TD3 update on a sampled batch; returns the logged scalars."""
+        self.num_updates += 1
+        logs = self._update_critic(batch)
+        if self.num_updates % self.config.policy_delay == 0:
+            logs.update(self._update_actors(batch))
+            polyak_update(self.target, self.networks, self.config.tau)
+        logs["losses/autoencoder"] = self.autoencoder.update(batch.state)
+        logs["charts/explore_noise_std"] = self.explore_noise_std
+        return logs
+
+    # ------------------------------------------------------------------------------------- persistence
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed for an exact resume: networks, targets, optimisers, counters and RNG."""
+        return {"networks": self.networks.state_dict(), "target": self.target.state_dict(),
+                "critic_optimiser": self.critic_optimiser.state_dict(),
+                "accident_optimiser": self.accident_optimiser.state_dict(),
+                "fixation_optimiser": self.fixation_optimiser.state_dict(),
+                "autoencoder": self.autoencoder.state_dict(), "num_updates": self.num_updates,
+                "progress": self.progress, "generator": self.generator.get_state()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.networks.load_state_dict(state["networks"])
+        self.target.load_state_dict(state["target"])
+        self.critic_optimiser.load_state_dict(state["critic_optimiser"])
+        self.accident_optimiser.load_state_dict(state["accident_optimiser"])
+        self.fixation_optimiser.load_state_dict(state["fixation_optimiser"])
+        self.autoencoder.load_state_dict(state["autoencoder"])
+        self.num_updates = int(state["num_updates"])
+        self.progress = float(state["progress"])
+        self.generator.set_state(state["generator"])

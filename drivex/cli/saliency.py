@@ -1,0 +1,102 @@
+"""``drivex train-saliency`` and ``drivex saliency-eval``: the saliency model G on its own."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from drivex.errors import DrivexError
+
+
+def _clips(data: Path, split: str, interval: int, max_clips: int | None):
+    from drivex.data.datasets import open_dataset
+
+    clips = list(open_dataset(data, split, interval=interval))
+    if not clips:
+        raise DrivexError(f"{data}/{split}: no clips")
+    with_maps = [c for c in clips if c.salmap_path is not None]
+    if not with_maps:
+        raise DrivexError(f"{data}/{split}: no clip has an attention-map video (salmap_videos/)")
+    return with_maps[:max_clips] if max_clips else with_maps
+
+
+def _table(rows: dict[str, dict]) -> str:
+    keys = ("sim", "cc", "kld", "nss")
+    lines = [f"{'':14}" + "".join(f"{k.upper():>9}" for k in keys)]
+    for name, m in rows.items():
+        lines.append(f"{name:14}" + "".join(f"{m[k]:9.4f}" if m.get(k) is not None else f"{'-':>9}" for k in keys))
+    return "\n".join(lines)
+
+
+@click.command("train-saliency")
+@click.argument("data", type=click.Path(path_type=Path))
+@click.option("--model", type=click.Choice(["lite", "mlnet"]), default="lite", show_default=True,
+              help="Saliency model to train.")
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Run folder to write.")
+@click.option("--input-shape", nargs=2, type=int, default=None, metavar="H W",
+              help="Model input size (default: lite 240 320, mlnet 480 640).")
+@click.option("--loss", type=click.Choice(["mlnet", "kld", "cc", "kld+cc"]), default="mlnet", show_default=True,
+              help="DRIVE's MLNet loss (weighted squared error + prior regulariser), or KLD / CC.")
+@click.option("--epochs", type=click.IntRange(min=1), default=8, show_default=True)
+@click.option("--batch-size", type=click.IntRange(min=1), default=8, show_default=True)
+@click.option("--lr", type=float, default=1e-3, show_default=True)
+@click.option("--interval", type=click.IntRange(min=1), default=5, show_default=True,
+              help="Train on every K-th frame of each clip.")
+@click.option("--max-clips", type=click.IntRange(min=1), default=None, help="Use at most N clips per split.")
+@click.option("--init", "init_weights", type=click.Path(path_type=Path), default=None,
+              help="Start from a weight file (drivex checkpoint, DRIVE's mlnet_25.pth, or a VGG-16 state dict).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its last epoch.")
+@click.option("--force", is_flag=True, help="Start afresh even if --out already holds a run.")
+def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, epochs: int, batch_size: int, lr: float,
+                   interval: int, max_clips: int | None, init_weights: Path | None, seed: int, resume: bool,
+                   force: bool) -> None:
+    """Train the saliency model G on the attention maps (salmap_videos) of the dataset at DATA.
+
+    Trains on the `training` split and validates on `validation` (SIM, CC, KLD, NSS every epoch) with
+    the centre-bias baseline beside it. Writes OUT/best.pt and OUT/last.pt (weights for --weights of
+    other commands), OUT/metrics.jsonl, OUT/config.json and OUT/state.pt for --resume.
+    """
+    from drivex.training.saliency import SaliencyTrainConfig
+    from drivex.training.saliency import train_saliency as run
+
+    if (out / "state.pt").exists() and not (resume or force):
+        raise DrivexError(f"{out}: already holds a saliency run; pass --resume to continue or --force to restart")
+    config = SaliencyTrainConfig(model=model, input_shape=tuple(input_shape) if input_shape else None, loss=loss,
+                                 epochs=epochs, batch_size=batch_size, lr=lr, interval=interval, seed=seed,
+                                 max_clips=max_clips, init_weights=str(init_weights) if init_weights else None)
+    result = run(_clips(data, "training", interval, max_clips), _clips(data, "validation", interval, max_clips),
+                 out, config, resume=resume)
+    click.echo(_table({"model (best)": result["model"], "centre bias": result["center_bias"]}))
+    click.echo(f"weights: {out / 'best.pt'}")
+
+
+@click.command("saliency-eval")
+@click.argument("data", type=click.Path(path_type=Path))
+@click.option("--weights", type=click.Path(path_type=Path), required=True,
+              help="A drivex saliency checkpoint (best.pt) or DRIVE's mlnet_25.pth.")
+@click.option("--model", type=click.Choice(["lite", "mlnet"]), default=None,
+              help="Model of the weights (default: read from the checkpoint; mlnet for DRIVE's file).")
+@click.option("--input-shape", nargs=2, type=int, default=None, metavar="H W",
+              help="Model input size (default: the checkpoint's, else the model's default).")
+@click.option("--split", default="testing", show_default=True)
+@click.option("--interval", type=click.IntRange(min=1), default=5, show_default=True)
+@click.option("--max-clips", type=click.IntRange(min=1), default=None)
+@click.option("--json", "as_json", is_flag=True, help='Print {"model": {...}, "center_bias": {...}}.')
+def saliency_eval(data: Path, weights: Path, model: str | None, input_shape, split: str, interval: int,
+                  max_clips: int | None, as_json: bool) -> None:
+    """SIM, CC, KLD and NSS of a saliency model against the attention maps and fixations at DATA.
+
+    The centre-bias baseline (a Gaussian at the frame centre) is scored on the same maps beside it.
+    """
+    from drivex.training.saliency import SaliencySamples, center_bias_scores, evaluate_maps, load_model, predict_maps
+
+    net = load_model(weights, model, tuple(input_shape) if input_shape else None)
+    samples = SaliencySamples(_clips(data, split, interval, max_clips), tuple(net.input_shape),
+                              tuple(net.output_shape))
+    result = {"model": evaluate_maps(predict_maps(net, samples.frames), samples),
+              "center_bias": center_bias_scores(samples)}
+    click.echo(json.dumps(result) if as_json else _table({"model": result["model"],
+                                                          "centre bias": result["center_bias"]}))

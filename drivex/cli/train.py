@@ -1,0 +1,62 @@
+"""``drivex train``: train an accident-anticipation agent from a recipe."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from drivex.errors import DrivexError
+
+
+def _curve_logger(path: Path):
+    """The Rerun training-curve logger of ``viewers`` (the core itself never imports rerun)."""
+    try:
+        from viewers.train_log import TrainingCurveLogger
+    except ImportError:
+        click.echo("note: viewers/rerun not available, RUN/train.rrd is not written", err=True)
+        return None
+    return TrainingCurveLogger(path)
+
+
+@click.command()
+@click.option("--config", "config", type=click.Path(path_type=Path), default=None,
+              help="Recipe YAML (see train/*.yaml). Default: TD3 on the lite saliency model.")
+@click.option("--data", type=click.Path(path_type=Path), required=True,
+              help="Dataset root (DADA layout, e.g. from `drivex synth`, or DAD).")
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="Run folder to write.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a recipe field, e.g. --set train.epochs=5 --set td3.actor_lr=1e-4 (repeatable).")
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its last finished epoch.")
+@click.option("--force", is_flag=True, help="Start afresh even if --out already holds a run.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def train(config: Path | None, data: Path, out: Path, overrides: tuple[str, ...], resume: bool, force: bool,
+          quiet: bool) -> None:
+    """Train an agent (TD3 by default; SAC and supervised-only SL by recipe) on DATA into OUT.
+
+    If the recipe gives no saliency weights, G is first trained on the dataset's attention maps. Each
+    epoch ends with validation by the `drive` protocol; OUT holds agent_best.pt (best validation AP),
+    agent_last.pt, state_last.pt (for --resume), metrics.jsonl, recipe.yaml, saliency.pt and train.rrd.
+    """
+    from drivex.training.agent import STATE, train_agent
+    from drivex.training.recipe import load_recipe
+
+    recipe = load_recipe(config, list(overrides))
+    if out.exists() and (out / STATE).exists() and not (resume or force):
+        raise DrivexError(f"{out}: already holds a run; pass --resume to continue it or --force to start afresh")
+    if force and not resume:
+        for name in (STATE, "agent_best.pt", "agent_last.pt", "saliency.pt"):
+            (out / name).unlink(missing_ok=True)
+    sinks = []
+    if recipe.train.log_rerun:
+        logger = _curve_logger(out / "train.rrd")
+        if logger is not None:
+            sinks.append(logger)
+    try:
+        best = train_agent(recipe, data, out, resume=resume, progress=not quiet, sinks=sinks)
+    finally:
+        for sink in sinks:
+            sink.close()
+    shown = {k: v for k, v in best.items() if k.startswith("val/") and v is not None}
+    click.echo(f"best epoch {best.get('epoch', '-')}: " + ", ".join(f"{k[4:]}={v:.4g}" for k, v in shown.items()))
+    click.echo(f"run: {out}  (evaluate: drivex eval {out} --data {data})")

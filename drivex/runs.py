@@ -1,0 +1,107 @@
+"""A run folder: what `drivex train` (or `drivex import-drive`) writes and what eval/explain load.
+
+    RUN/recipe.yaml        the resolved recipe (every field, overrides applied)
+    RUN/saliency.pt        the saliency model G the agent looks through
+    RUN/agent_best.pt      the learner at its best validation AP ("best"), RUN/agent_last.pt the latest
+    RUN/state_last.pt      everything needed to resume exactly (learner, replay, RNGs, epoch)
+    RUN/metrics.jsonl      one JSON line per epoch
+    RUN/train.rrd          training curves (Rerun)
+
+A checkpoint file ``agent_*.pt`` may be given instead of a folder: its run is the folder it is in.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+import yaml
+
+from drivex.agents import Learner, make_learner
+from drivex.attention.fusion import FusionConfig
+from drivex.attention.saliency import build_saliency_model, load_saliency_weights
+from drivex.config_io import from_dict, to_dict
+from drivex.env.observer import AttentionObserver
+from drivex.errors import DrivexError, WeightsError
+from drivex.io.atomic import atomic_path
+from drivex.training.recipe import Recipe
+
+RECIPE, SALIENCY, BEST, LAST = "recipe.yaml", "saliency.pt", "agent_best.pt", "agent_last.pt"
+
+
+def save_recipe(path: Path, recipe: Recipe) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_text(yaml.safe_dump(to_dict(recipe), sort_keys=False))
+
+
+def learner_config_for(recipe: Recipe, image_hw: tuple[int, int], input_hw: tuple[int, int]):
+    """The chosen learner's config with the data geometry and the recipe's seed filled in."""
+    cfg = recipe.learner_config
+    aux = dataclasses.replace(cfg.aux, image_hw=tuple(image_hw), input_hw=tuple(input_hw))
+    return dataclasses.replace(cfg, aux=aux, seed=recipe.seed)
+
+
+def fusion_config(recipe: Recipe) -> FusionConfig:
+    return FusionConfig(mode=recipe.env.fusion, rho=recipe.env.rho, margin=recipe.env.margin)
+
+
+@dataclass
+class LoadedRun:
+    """A trained agent ready to act: the recipe, G inside an observer, and the learner."""
+
+    path: Path
+    recipe: Recipe
+    observer: AttentionObserver
+    learner: Learner
+    checkpoint: Path
+
+    @property
+    def input_shape(self) -> tuple[int, int]:
+        return self.observer.input_shape
+
+
+def resolve_checkpoint(run: str | Path, which: str = "best") -> tuple[Path, Path]:
+    """(run folder, agent checkpoint) for a run folder or an agent checkpoint file."""
+    run = Path(run)
+    if run.is_file():
+        return run.parent, run
+    if not run.is_dir():
+        raise DrivexError(f"{run}: no such run folder or checkpoint")
+    names = {"best": BEST, "last": LAST}
+    for name in (names[which], LAST, BEST):
+        if (run / name).exists():
+            return run, run / name
+    raise DrivexError(f"{run}: not a drivex run (no {BEST} or {LAST})")
+
+
+def load_run(run: str | Path, which: str = "best", device: str = "cpu") -> LoadedRun:
+    """Load a run (folder or ``agent_*.pt``) for evaluation or explanation."""
+    folder, ckpt = resolve_checkpoint(run, which)
+    recipe_path = folder / RECIPE
+    if not recipe_path.exists():
+        raise DrivexError(f"{folder}: not a drivex run (no {RECIPE})")
+    recipe = from_dict(Recipe, yaml.safe_load(recipe_path.read_text()) or {})
+    model = build_saliency_model(recipe.saliency.model, recipe.saliency.input_shape)
+    load_saliency_weights(model, folder / SALIENCY)
+    observer = AttentionObserver(model, model.input_shape, fusion_config(recipe)).to(device)
+    try:
+        state = torch.load(ckpt, map_location=device, weights_only=True)
+    except Exception as e:
+        raise WeightsError(f"{ckpt.name}: not a drivex agent checkpoint ({type(e).__name__})") from None
+    if not isinstance(state, dict) or "learner" not in state or "meta" not in state:
+        raise WeightsError(f"{ckpt.name}: not a drivex agent checkpoint (expected 'learner' and 'meta')")
+    meta = state["meta"]
+    learner = make_learner(recipe.learner, learner_config_for(recipe, meta["image_hw"], model.input_shape), device)
+    try:
+        learner.load_state_dict(state["learner"])
+    except (KeyError, RuntimeError) as e:
+        raise WeightsError(f"{ckpt.name}: does not fit a {recipe.learner} learner ({str(e).splitlines()[0]})") from None
+    return LoadedRun(folder, recipe, observer, learner, ckpt)
+
+
+def save_agent(path: Path, learner: Learner, meta: dict) -> None:
+    """The learner's full state with ``meta`` (epoch, image size, validation metrics), atomically."""
+    with atomic_path(path) as tmp:
+        torch.save({"learner": learner.state_dict(), "meta": meta}, tmp)

@@ -1,0 +1,1 @@
+"""Training loops: the saliency model G (supervised) and the accident-anticipation agent (RL)."""

@@ -1,0 +1,202 @@
+"""`drivex train`: DRIVE's training loop for the TD3 / SAC / SL learners.
+
+Per epoch the training clips are shuffled into batches of B episodes; at each environment step the
+learner acts (with exploration), the transition of every active clip is stored, and once the replay
+holds a batch the learner runs ``updates_per_step`` updates. After each epoch the agent is validated
+with the ``drive`` protocol; ``agent_last.pt`` and ``state_last.pt`` are written atomically, and
+``agent_best.pt`` when validation AP improves. ``--resume`` restarts from the last finished epoch and
+reproduces an uninterrupted run exactly on CPU.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from drivex.agents import ReplayBuffer, make_learner
+from drivex.attention.saliency import build_saliency_model, load_saliency_weights, save_saliency_weights
+from drivex.data.clip import Clip
+from drivex.data.datasets import detect_kind, open_dataset
+from drivex.env.cache import BottomUpCache, FrameCache
+from drivex.env.dashcam import DashcamEnv, EnvConfig
+from drivex.env.observer import AttentionObserver
+from drivex.errors import DrivexError
+from drivex.io.atomic import atomic_path
+from drivex.metrics.evaluation import score
+from drivex.runs import BEST, LAST, SALIENCY, fusion_config, learner_config_for, save_agent, save_recipe
+from drivex.training.progress import Progress
+from drivex.training.recipe import Recipe
+from drivex.training.rollout import Predictions, predict, train_episode
+
+STATE = "state_last.pt"
+METRICS = "metrics.jsonl"
+
+
+class MetricsSink(Protocol):
+    """Where per-epoch numbers go besides metrics.jsonl (e.g. the Rerun curve logger of ``viewers``)."""
+
+    def log_scalars(self, step: int, values: dict[str, float]) -> None: ...
+    def close(self) -> None: ...
+
+
+def load_split(root: Path, split: str, interval: int | None, limit: int | None) -> list[Clip]:
+    clips = list(open_dataset(root, split, interval=interval))
+    if not clips:
+        raise DrivexError(f"{root}/{split}: no clips")
+    return clips[:limit] if limit else clips
+
+
+def _saliency_model(recipe: Recipe, train: list[Clip], val: list[Clip], out: Path, progress: bool):
+    """G from the recipe's weights, or trained on the dataset's attention maps (stored as RUN/saliency.pt)."""
+    s = recipe.saliency
+    model = build_saliency_model(s.model, s.input_shape)
+    if s.weights:
+        load_saliency_weights(model, s.weights)
+    elif (out / SALIENCY).exists():  # resumed run: G was trained before
+        load_saliency_weights(model, out / SALIENCY)
+        return model
+    elif s.pretrain_epochs > 0:
+        from drivex.training.saliency import SaliencyTrainConfig, train_saliency
+
+        config = SaliencyTrainConfig(model=s.model, input_shape=s.input_shape, epochs=s.pretrain_epochs,
+                                     batch_size=s.pretrain_batch_size, lr=s.pretrain_lr, seed=recipe.seed,
+                                     interval=train[0].interval)
+        with_maps = [c for c in train if c.salmap_path is not None]
+        if not with_maps:
+            raise DrivexError("saliency.weights is not set and the data has no attention maps to train G on")
+        train_saliency(with_maps, [c for c in val if c.salmap_path is not None] or with_maps[:2],
+                       out / "saliency", config, progress=progress)
+        load_saliency_weights(model, out / "saliency" / "best.pt")
+    else:
+        raise DrivexError("saliency.weights is not set and saliency.pretrain_epochs is 0: G would be untrained")
+    save_saliency_weights(model, out / SALIENCY, meta={"source": s.weights or "pretrained on the training split"})
+    return model
+
+
+def make_env(recipe: Recipe, clips: Sequence[Clip], observer: AttentionObserver, out: Path | None,
+             has_fixations: bool) -> DashcamEnv:
+    budget = int(recipe.env.cache_gb * (1 << 30))
+    cache = None
+    if recipe.env.cache != "none":
+        disk = out / "cache" if recipe.env.cache == "disk" and out is not None else None
+        cache = BottomUpCache(max_bytes=budget, disk_dir=disk)
+    reward = replace(recipe.reward, use_fixation_reward=recipe.reward.use_fixation_reward and has_fixations)
+    return DashcamEnv(list(clips), observer, EnvConfig(batch_size=recipe.env.batch_size), reward_config=reward,
+                      bottom_up_cache=cache, frame_cache=FrameCache(budget) if cache is not None else None,
+                      device=recipe.train.device)
+
+
+def validation_row(pred: Predictions) -> dict[str, float | None]:
+    """The numbers logged for a validation pass: the drive protocol (+ classic AP, hazard attention)."""
+    metrics = score(pred.results, pred.step_fps, ("drive", "classic"))
+    row = {f"val/{k}": v for k, v in metrics["drive"].to_dict().items()}
+    row["val/classic_ap"] = metrics["classic"].to_dict()["ap"]
+    row["val/hazard_attention"] = pred.hazard_ratio
+    return row
+
+
+def _rng_state(rng: np.random.Generator) -> str:
+    return json.dumps(rng.bit_generator.state)
+
+
+def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, progress: bool = True,
+                sinks: Sequence[MetricsSink] = ()) -> dict:
+    """Train per ``recipe`` on ``data``'s training split into ``out``; returns the best validation row."""
+    if recipe.train.threads:
+        torch.set_num_threads(recipe.train.threads)
+    torch.manual_seed(recipe.seed)
+    kind = detect_kind(data)
+    interval = recipe.env.interval
+    train = load_split(data, "training", interval, recipe.train.max_train_clips)
+    val = load_split(data, recipe.train.val_split, interval, recipe.train.max_val_clips)
+    out.mkdir(parents=True, exist_ok=True)
+    save_recipe(out / "recipe.yaml", recipe)
+
+    model = _saliency_model(recipe, train, val, out, progress)
+    observer = AttentionObserver(model, model.input_shape, fusion_config(recipe)).to(recipe.train.device)
+    has_fix = kind == "dada" and any(c.fixations is not None for c in train)
+    env = make_env(recipe, train, observer, out, has_fix)
+    val_env = make_env(recipe, val, observer, out, has_fix)
+    val_env.bottom_up_cache, val_env.frame_cache = env.bottom_up_cache, env.frame_cache
+    image_hw = (train[0].video_size[1], train[0].video_size[0])
+    learner = make_learner(recipe.learner, learner_config_for(recipe, image_hw, model.input_shape),
+                           recipe.train.device)
+    r = recipe.replay
+    buffer = ReplayBuffer(r.capacity, device=recipe.train.device, states_fp16=r.states_fp16, seed=recipe.seed)
+    rng = np.random.default_rng(recipe.seed)
+    start_epoch, best_ap, best_row = 0, -math.inf, {}
+
+    if resume:
+        if not (out / STATE).exists():
+            raise DrivexError(f"{out}: nothing to resume (no {STATE})")
+        state = torch.load(out / STATE, map_location=recipe.train.device, weights_only=False)
+        learner.load_state_dict(state["learner"])
+        buffer.load_state_dict(state["buffer"])
+        rng.bit_generator.state = json.loads(state["rng"])
+        torch.set_rng_state(state["torch_rng"])
+        start_epoch, best_ap, best_row = state["epoch"], state["best_ap"], state["best_row"]
+        _truncate_log(out / METRICS, start_epoch)
+    else:
+        (out / METRICS).unlink(missing_ok=True)
+
+    epochs = recipe.train.epochs
+    n_batches = math.ceil(len(train) / recipe.env.batch_size)
+    for epoch in range(start_epoch, epochs):
+        t0 = time.monotonic()
+        order = rng.permutation(len(train))
+        batches = [[train[i] for i in order[k:k + recipe.env.batch_size]]
+                   for k in range(0, len(order), recipe.env.batch_size)]
+        bar = Progress(batches, f"epoch {epoch + 1}/{epochs}", enabled=progress)
+        losses: dict[str, list[float]] = {}
+        rewards = []
+        for k, batch in enumerate(bar):
+            learner.set_progress((epoch * n_batches + k) / (epochs * n_batches))
+            log = train_episode(env, learner, batch, buffer, recipe.replay)
+            rewards.append(log.reward)
+            for name, v in log.means().items():
+                losses.setdefault(name, []).append(v)
+            bar.set(reward=float(np.mean(rewards[-10:])),
+                    **{n.split("/")[-1]: float(np.mean(v[-10:])) for n, v in losses.items() if n.startswith("losses/")
+                       and n.split("/")[-1] in ("critic", "actor", "policy_accident", "policy_fixation")})
+        row: dict[str, float | None] = {"epoch": epoch + 1, "train/reward": float(np.mean(rewards)),
+                                        **{n: float(np.mean(v)) for n, v in losses.items()},
+                                        "time/epoch_s": time.monotonic() - t0}
+        if (epoch + 1) % recipe.train.val_every == 0 or epoch + 1 == epochs:
+            row.update(validation_row(predict(val_env, learner, val, recipe.env.batch_size)))
+        meta = {"epoch": epoch + 1, "image_hw": list(image_hw), "learner": recipe.learner,
+                "val": {k: v for k, v in row.items() if k.startswith("val/")}}
+        save_agent(out / LAST, learner, meta)
+        ap = row.get("val/ap")
+        if ap is not None and ap > best_ap:
+            best_ap, best_row = ap, row
+            shutil.copyfile(out / LAST, out / f".{BEST}.tmp")
+            (out / f".{BEST}.tmp").replace(out / BEST)
+        with open(out / METRICS, "a") as f:
+            f.write(json.dumps(row) + "\n")
+        for sink in sinks:
+            sink.log_scalars(epoch + 1, {k: v for k, v in row.items() if isinstance(v, int | float) and k != "epoch"})
+        with atomic_path(out / STATE) as tmp:
+            torch.save({"learner": learner.state_dict(), "buffer": buffer.state_dict(), "rng": _rng_state(rng),
+                        "torch_rng": torch.get_rng_state(), "epoch": epoch + 1, "best_ap": best_ap,
+                        "best_row": best_row}, tmp)
+    if not (out / BEST).exists():
+        shutil.copyfile(out / LAST, out / BEST)
+    return best_row
+
+
+def _truncate_log(path: Path, epochs_done: int) -> None:
+    """Drop log lines of epochs after the checkpoint (a run killed mid-epoch may have logged them)."""
+    if not path.exists():
+        return
+    keep = [ln for ln in path.read_text().splitlines() if ln.strip() and json.loads(ln)["epoch"] <= epochs_done]
+    with atomic_path(path) as tmp:
+        tmp.write_text("".join(ln + "\n" for ln in keep))

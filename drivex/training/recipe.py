@@ -1,0 +1,127 @@
+"""The training recipe: one frozen dataclass per section, loaded strictly from ``train/*.yaml``.
+
+    learner: td3            # td3 | sac | sl
+    seed: 0
+    saliency: {model: lite, weights: null, pretrain_epochs: 6}
+    env: {batch_size: 5, interval: 5, fusion: dynamic}
+    reward: {lambda_fn: 1.0}
+    replay: {batch_size: 64, updates_per_step: 4}
+    train: {epochs: 20}
+    td3: {actor_lr: 3.0e-5}  # the chosen learner's hyperparameters (sac: / sl: likewise)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from drivex.agents.config import ReplayConfig, SACConfig, SLConfig, TD3Config
+from drivex.config_io import ConfigError, apply_overrides, from_dict, load_yaml
+from drivex.rewards import RewardConfig
+
+LEARNER_SECTIONS = ("td3", "sac", "sl")
+
+
+@dataclass(frozen=True)
+class SaliencySection:
+    """The saliency model G that the agent looks through (frozen during RL)."""
+
+    model: str = "lite"
+    """``lite`` (CPU) or ``mlnet`` (DRIVE's MLNet on VGG-16)."""
+    input_shape: tuple[int, int] | None = None
+    """Model input (H, W); the model's default (lite 240x320, mlnet 480x640) when null."""
+    weights: str | None = None
+    """Weights of G (a drivex saliency checkpoint or DRIVE's mlnet_25.pth). When null, G is first
+    trained on the dataset's attention maps for ``pretrain_epochs`` epochs."""
+    pretrain_epochs: int = 6
+    """Epochs of supervised saliency training when no weights are given."""
+    pretrain_batch_size: int = 8
+    """Batch size of that training."""
+    pretrain_lr: float = 1e-3
+    """Learning rate of that training."""
+
+
+@dataclass(frozen=True)
+class EnvSection:
+    """How clips are sampled and observed."""
+
+    batch_size: int = 5
+    """Clips per batch of episodes (DRIVE: 5)."""
+    interval: int | None = None
+    """Frame interval between steps; the dataset's default (DADA 5, DAD 1) when null."""
+    fusion: str = "dynamic"
+    """``dynamic`` (DAF: weight min(margin, previous score)) or ``static`` (weight rho)."""
+    rho: float = 0.97
+    """Top-down weight of static fusion."""
+    margin: float = 0.5
+    """Cap of the dynamic fusion weight."""
+    cache: str = "memory"
+    """Bottom-up cache: ``none``, ``memory`` or ``disk`` (memory-mapped fp16 files in RUN/cache)."""
+    cache_gb: float = 4.0
+    """Memory budget of the bottom-up cache (and the same again for cached frames), GiB."""
+
+    def __post_init__(self) -> None:
+        if self.cache not in ("none", "memory", "disk"):
+            raise ValueError(f"env.cache must be none, memory or disk, got {self.cache!r}")
+        if self.batch_size < 1:
+            raise ValueError("env.batch_size must be >= 1")
+
+
+@dataclass(frozen=True)
+class TrainSection:
+    """The outer loop."""
+
+    epochs: int = 20
+    """Passes over the training clips."""
+    val_split: str = "validation"
+    """Split used to pick the best checkpoint (by the drive protocol's AP)."""
+    val_every: int = 1
+    """Validate every this many epochs (and always after the last)."""
+    max_train_clips: int | None = None
+    """Use at most this many training clips (quick runs)."""
+    max_val_clips: int | None = None
+    """Use at most this many validation clips."""
+    threads: int | None = None
+    """torch CPU threads; null keeps torch's default."""
+    device: str = "cpu"
+    """Training device (``cpu`` or ``cuda``)."""
+    log_rerun: bool = True
+    """Write training curves to RUN/train.rrd (needs the viewers package)."""
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """Everything `drivex train` needs besides the data and the output folder."""
+
+    learner: str = "td3"
+    """``td3`` (default), ``sac`` (DRIVE) or ``sl`` (supervised-only baseline)."""
+    seed: int = 0
+    """Seed of the environment, replay and learner: the same seed gives the same run on CPU."""
+    saliency: SaliencySection = field(default_factory=SaliencySection)
+    env: EnvSection = field(default_factory=EnvSection)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    train: TrainSection = field(default_factory=TrainSection)
+    td3: TD3Config = field(default_factory=TD3Config)
+    sac: SACConfig = field(default_factory=SACConfig)
+    sl: SLConfig = field(default_factory=SLConfig)
+
+    def __post_init__(self) -> None:
+        if self.learner not in LEARNER_SECTIONS:
+            raise ValueError(f"learner must be one of {', '.join(LEARNER_SECTIONS)}, got {self.learner!r}")
+
+    @property
+    def learner_config(self) -> TD3Config | SACConfig | SLConfig:
+        """The hyperparameters of the chosen learner."""
+        return getattr(self, self.learner)
+
+
+def load_recipe(path: str | Path | None, overrides: list[str] | None = None) -> Recipe:
+    """A recipe from YAML (or the defaults when ``path`` is None) with ``key=value`` overrides."""
+    data: dict[str, Any] = load_yaml(path) if path is not None else {}
+    data = apply_overrides(data, list(overrides or []))
+    try:
+        return from_dict(Recipe, data)
+    except ConfigError as e:
+        raise ConfigError(f"{path or 'recipe'}: {e}") from None

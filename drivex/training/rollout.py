@@ -1,0 +1,136 @@
+"""Running a learner through batches of episodes: collecting transitions, and predicting for evaluation."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from drivex.agents import Learner, ReplayBuffer, Transition, zero_lstm_state
+from drivex.agents.config import ReplayConfig
+from drivex.data.clip import Clip
+from drivex.env.dashcam import DashcamEnv
+from drivex.metrics.hazard import hazard_attention
+from drivex.metrics.results import EvalResults
+from drivex.training.progress import Progress
+
+
+@dataclass
+class EpisodeLog:
+    """Sums over one batch of episodes (means are taken by the caller)."""
+
+    reward: float = 0.0
+    steps: int = 0
+    losses: dict[str, list[float]] = field(default_factory=dict)
+
+    def add_losses(self, logs: dict[str, float]) -> None:
+        for k, v in logs.items():
+            self.losses.setdefault(k, []).append(float(v))
+
+    def means(self) -> dict[str, float]:
+        out = {k: float(np.mean(v)) for k, v in self.losses.items()}
+        out["charts/episode_reward"] = self.reward / max(1, self.steps) * self.steps
+        return out
+
+
+def _hidden(learner: Learner) -> int:
+    return learner.config.network.hidden
+
+
+def train_episode(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], buffer: ReplayBuffer,
+                  replay: ReplayConfig) -> EpisodeLog:
+    """One batch of episodes with exploration; every active transition is stored, and once the buffer
+    holds a batch, ``updates_per_step`` learner updates follow each environment step (DRIVE's loop)."""
+    log = EpisodeLog()
+    state, info = env.reset(options={"clips": list(clips)})
+    lstm = zero_lstm_state(state.shape[0], _hidden(learner), state.device)
+    done = ~info["active"]
+    while not bool(done.all()):
+        action, next_lstm = learner.act(state, lstm, explore=True)
+        next_state, reward, terminated, _, info = env.step(action)
+        rows = info["active"]
+        buffer.add(Transition(
+            state=state[rows], action=action[rows], reward=reward[rows], next_state=next_state[rows],
+            done=terminated[rows].float(), lstm_h=lstm.h[rows], lstm_c=lstm.c[rows],
+            next_lstm_h=next_lstm.h[rows], next_lstm_c=next_lstm.c[rows],
+            time_s=info["time_s"][rows], toa_s=info["toa_s"][rows], is_accident=info["is_accident"][rows].float(),
+            next_fixation_xy=info["next_fixation_norm"][rows]))
+        log.reward += float(reward[rows].sum()) / max(1, int(rows.sum()))
+        log.steps += 1
+        if len(buffer) >= replay.batch_size:
+            for _ in range(replay.updates_per_step):
+                log.add_losses(learner.update(buffer.sample(replay.batch_size)))
+        state, lstm, done = next_state, next_lstm, done | terminated
+    return log
+
+
+@dataclass
+class Predictions:
+    """What an agent did on a set of clips: DRIVE's results layout plus attention on the hazard."""
+
+    results: EvalResults
+    step_fps: float
+    hazard_ratio: float | None = None
+    """Mean share of fused attention inside the hazard box over its share of the frame (1 = chance)."""
+
+
+def _hazard_maps(env: DashcamEnv, clip: Clip, fused: np.ndarray) -> np.ndarray:
+    """Crop (T, h, w) fused maps in input space to the unpadded image, so boxes in video pixels fit them."""
+    lb = env.letterbox(clip)
+    h_in, w_in = env.input_shape
+    sy, sx = fused.shape[1] / h_in, fused.shape[2] / w_in
+    y0, y1 = int(round(lb.offset_y * sy)), int(round((lb.offset_y + lb.new_h) * sy))
+    x0, x1 = int(round(lb.offset_x * sx)), int(round((lb.offset_x + lb.new_w) * sx))
+    return fused[:, y0:y1, x0:x1]
+
+
+@torch.no_grad()
+def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size: int, progress: bool = False,
+            on_step: Callable[[int, dict], None] | None = None) -> Predictions:
+    """Deterministic actions on every clip; scores (N, T) and fixations padded to the longest clip.
+
+    Shorter clips repeat their last score (and have no ground-truth fixation) in the padding, so
+    DRIVE's fixed-length layout holds. The predicted fixation of step t is compared with the human
+    fixation of step t+1, the frame it is meant for.
+    """
+    clips = list(clips)
+    t_max = max(c.num_steps for c in clips)
+    n = len(clips)
+    scores = np.zeros((n, t_max), np.float32)
+    pred_fix = np.zeros((n, t_max, 2), np.float32)
+    gt_fix = np.zeros((n, t_max, 2), np.float32)
+    ratios: list[float] = []
+    batches = [list(range(i, min(n, i + batch_size))) for i in range(0, n, batch_size)]
+    for rows in Progress(batches, "evaluating", enabled=progress):
+        batch = [clips[i] for i in rows]
+        state, info = env.reset(options={"clips": batch})
+        lstm = zero_lstm_state(len(batch), _hidden(learner), state.device)
+        fused = [info["fused"][:, 0].cpu().numpy()]
+        for t in range(max(c.num_steps for c in batch)):
+            action, lstm = learner.act(state, lstm, explore=False)
+            state, _, _, _, info = env.step(action)
+            scores[rows, t] = info["score"].cpu().numpy()
+            pred_fix[rows, t] = info["fixation_xy"].cpu().numpy()
+            gt_fix[rows, t] = (info["next_fixation_norm"] * env._wh).cpu().numpy()
+            fused.append(info["fused"][:, 0].cpu().numpy())
+            if on_step is not None:
+                on_step(t, info)
+        fused_steps = np.stack(fused[:-1], axis=1)  # (b, T, h, w): the map the agent saw at step t
+        for k, (i, clip) in enumerate(zip(rows, batch, strict=True)):
+            T = clip.num_steps
+            scores[i, T:] = scores[i, T - 1]
+            pred_fix[i, T:] = pred_fix[i, T - 1]
+            gt_fix[i, T - 1:] = 0.0
+            boxes = clip.hazard_boxes()
+            if boxes is not None and any(b is not None for b in boxes):
+                ha = hazard_attention(_hazard_maps(env, clip, fused_steps[k, :T]), boxes[:T], clip.video_size)
+                if ha.n_steps:
+                    ratios.append(ha.mean)
+    toas = np.array([c.toa_s for c in clips], np.float64)
+    results = EvalResults(scores=scores, labels=np.array([c.label for c in clips], np.int64), toa_s=toas,
+                          pred_fixations=pred_fix, gt_fixations=gt_fix,
+                          vids=np.array([c.clip_id for c in clips]))
+    step_fps = float(np.median([c.step_fps for c in clips]))
+    return Predictions(results, step_fps, float(np.mean(ratios)) if ratios else None)

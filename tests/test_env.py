@@ -1,0 +1,112 @@
+import numpy as np
+import pytest
+import torch
+from dada_fixture import make_dada
+
+from drivex.attention.saliency import build_saliency_model
+from drivex.attention.state import attention_state
+from drivex.data.dada import DadaDataset
+from drivex.env.cache import BottomUpCache, FrameCache
+from drivex.env.dashcam import DashcamEnv, EnvConfig
+from drivex.env.observer import AttentionObserver
+
+INPUT = (96, 160)
+
+
+@pytest.fixture(scope="module")
+def clips(tmp_path_factory):
+    lines = {"training": ["1/001 1 0 29 20", "2/003 0 0 19 -1", "1/004 1 3 28 10"]}
+    root = make_dada(tmp_path_factory.mktemp("env") / "d", lines, n_frames=30, size_wh=(132, 55))
+    return list(DadaDataset(root, "training", interval=5))
+
+
+@pytest.fixture(scope="module")
+def observer():
+    torch.manual_seed(0)
+    return AttentionObserver(build_saliency_model("lite", INPUT), INPUT)
+
+
+def run_episode(env, clips, seed=0):
+    torch.manual_seed(seed)
+    state, info = env.reset(options={"clips": clips})
+    states, rewards, infos, dones = [state], [], [info], []
+    done = torch.zeros(len(clips), dtype=torch.bool)
+    while not done.all():
+        state, reward, terminated, truncated, info = env.step(torch.rand(len(clips), 3) * 2 - 1)
+        done |= terminated
+        states.append(state), rewards.append(reward), infos.append(info), dones.append(terminated)
+    return states, rewards, infos, dones
+
+
+def test_reset_and_step_shapes(clips, observer):
+    env = DashcamEnv(clips, observer, EnvConfig(batch_size=2))
+    state, info = env.reset(seed=1)
+    assert state.shape == (2, 128) and info["fused"].shape == (2, 1, 12, 20)
+    assert torch.equal(info["top_down"], info["bottom_up"]) and info["fusion_weight"].eq(0).all()
+    out = env.step(torch.zeros(2, 3))
+    assert len(out) == 5
+    s, r, term, trunc, info = out
+    assert s.shape == (2, 128) and r.shape == (2,) and term.dtype == torch.bool and not trunc.any()
+    for key in ("score", "fixation_xy", "time_s", "toa_s", "is_accident", "next_fixation_norm", "fusion_weight"):
+        assert key in info
+    assert info["score"].tolist() == [0.5, 0.5]
+    # action (0, 0) looks at the centre of the unpadded image
+    assert info["fixation_xy"][0].tolist() == pytest.approx([80.0, 48.0], abs=1.0)
+    # dynamic fusion: weight min(0.5, score 0.5)
+    assert info["fusion_weight"].tolist() == pytest.approx([0.5, 0.5])
+
+
+def test_first_state_is_the_bottom_up_state(clips, observer):
+    env = DashcamEnv(clips, observer)
+    state, info = env.reset(options={"clips": clips[:1]})
+    frames = env.normalise(env.episode.frames[:, 0])
+    bu = observer.bottom_up(frames)
+    torch.testing.assert_close(state, attention_state(bu.saliency, bu.volume))
+
+
+def test_episode_lengths_last_step_and_variable_length_batches(clips, observer):
+    env = DashcamEnv(clips, observer)
+    states, rewards, infos, dones = run_episode(env, clips)
+    lengths = [c.num_steps for c in clips]             # 6, 4, 6 steps
+    assert lengths == [6, 4, 6] and len(rewards) == max(lengths)
+    done_at = [int(torch.stack(dones)[:, b].float().argmax()) for b in range(3)]
+    assert done_at == [n - 1 for n in lengths]
+    for b, n in enumerate(lengths):
+        assert rewards[n - 1][b] == 0                  # last step: zero reward ...
+        assert torch.equal(states[n][b], states[n - 1][b])   # ... and the same state again
+        for t in range(n, len(rewards)):
+            assert rewards[t][b] == 0 and not infos[t + 1]["active"][b]
+
+
+def test_rewards_follow_labels(clips, observer):
+    env = DashcamEnv(clips, observer)
+    env.reset(options={"clips": clips})
+    # Score 1 everywhere: the accident clips earn the earliness weight at step 0 (= 1), the other 0.
+    _, reward, *_ , info = env.step(torch.tensor([[1.0, 0, 0]] * 3))
+    assert info["reward_anticipation"].tolist() == pytest.approx([1.0, 0.0, 1.0])
+
+
+def test_cache_hits_give_identical_observations_and_never_stale(clips, observer, tmp_path):
+    cache = BottomUpCache(disk_dir=tmp_path / "cache")
+    env = DashcamEnv(clips, observer, bottom_up_cache=cache, frame_cache=FrameCache())
+    first = run_episode(env, clips, seed=3)[0]
+    misses = cache.memory.misses
+    second = run_episode(env, clips, seed=3)[0]
+    assert cache.memory.misses == misses and cache.memory.hits > 0
+    for a, b in zip(first, second, strict=True):
+        assert torch.equal(a, b)
+    assert len(list((tmp_path / "cache").rglob("*.npy"))) == sum(c.num_steps for c in clips)
+    # A fresh cache reading the disk copy serves the same values.
+    env_disk = DashcamEnv(clips, observer, bottom_up_cache=BottomUpCache(disk_dir=tmp_path / "cache"))
+    for a, b in zip(first, run_episode(env_disk, clips, seed=3)[0], strict=True):
+        assert torch.equal(a, b)
+    # Change the model: the cache must recompute, not serve the old maps.
+    changed = AttentionObserver(build_saliency_model("lite", INPUT), INPUT)
+    with torch.no_grad():
+        for p in changed.model.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    env2 = DashcamEnv(clips, changed, bottom_up_cache=cache)
+    fresh = DashcamEnv(clips, changed)
+    a, b = run_episode(env2, clips, seed=3)[0], run_episode(fresh, clips, seed=3)[0]
+    assert not torch.equal(a[0], first[0])
+    np.testing.assert_allclose(a[0].numpy(), b[0].numpy(), atol=2e-2)   # fp16 storage vs fp32
