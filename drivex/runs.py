@@ -56,6 +56,12 @@ class LoadedRun:
     observer: AttentionObserver
     learner: Learner
     checkpoint: Path
+    meta: dict
+
+    @property
+    def step_fps(self) -> float:
+        """Steps per second the agent was trained at (DRIVE: 30 fps / 5 = 6)."""
+        return float(self.meta.get("step_fps", 6.0))
 
     @property
     def input_shape(self) -> tuple[int, int]:
@@ -84,6 +90,9 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu") -> Loade
         raise DrivexError(f"{folder}: not a drivex run (no {RECIPE})")
     recipe = from_dict(Recipe, yaml.safe_load(recipe_path.read_text()) or {})
     model = build_saliency_model(recipe.saliency.model, recipe.saliency.input_shape)
+    if not (folder / SALIENCY).exists():
+        raise DrivexError(f"{folder}: the run has no saliency model ({SALIENCY}); for an imported DRIVE run, "
+                          "import it again with --mlnet mlnet_25.pth")
     load_saliency_weights(model, folder / SALIENCY)
     observer = AttentionObserver(model, model.input_shape, fusion_config(recipe)).to(device)
     try:
@@ -98,7 +107,7 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu") -> Loade
         learner.load_state_dict(state["learner"])
     except (KeyError, RuntimeError) as e:
         raise WeightsError(f"{ckpt.name}: does not fit a {recipe.learner} learner ({str(e).splitlines()[0]})") from None
-    return LoadedRun(folder, recipe, observer, learner, ckpt)
+    return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta))
 
 
 def save_agent(path: Path, learner: Learner, meta: dict) -> None:

@@ -78,6 +78,14 @@ class Letterbox:
         out[self.offset_y:self.offset_y + self.new_h, self.offset_x:self.offset_x + self.new_w] = resized
         return out
 
+    def image_region(self, map_hw: tuple[int, int]) -> tuple[int, int, int, int]:
+        """(y0, y1, x0, x1) of the unpadded image inside a map of ``map_hw`` that covers the whole input
+        (e.g. a 1/8-resolution saliency map), so maps can be cropped to the video's own frame."""
+        sy, sx = map_hw[0] / self.in_h, map_hw[1] / self.in_w
+        y0, x0 = int(round(self.offset_y * sy)), int(round(self.offset_x * sx))
+        y1, x1 = int(round((self.offset_y + self.new_h) * sy)), int(round((self.offset_x + self.new_w) * sx))
+        return y0, max(y1, y0 + 1), x0, max(x1, x0 + 1)
+
     # -- points ----------------------------------------------------------------------------------
     def to_input(self, points_xy: np.ndarray) -> np.ndarray:
         """Source pixels (..., 2) -> input pixels, rounded to int and clipped; (0, 0) stays (0, 0)."""

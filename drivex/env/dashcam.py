@@ -21,9 +21,9 @@ import numpy as np
 import torch
 
 from drivex.data.clip import Clip
-from drivex.data.preprocess import DRIVE_MEAN, DRIVE_STD, Letterbox
+from drivex.data.preprocess import Letterbox
 from drivex.env.cache import BottomUpCache, FrameCache, video_key
-from drivex.env.observer import AttentionObserver, BottomUp, Observation
+from drivex.env.observer import AttentionObserver, BottomUp, Observation, model_input
 from drivex.io.video import read_frames
 from drivex.rewards import Reward, RewardConfig, step_reward
 
@@ -78,8 +78,6 @@ class DashcamEnv:
 
     def __post_init__(self) -> None:
         self.input_shape = self.observer.input_shape
-        self._mean = torch.tensor(DRIVE_MEAN, device=self.device).view(1, 3, 1, 1)
-        self._std = torch.tensor(DRIVE_STD, device=self.device).view(1, 3, 1, 1)
         self._wh = torch.tensor([self.input_shape[1], self.input_shape[0]], dtype=torch.float32, device=self.device)
         self._rng = np.random.default_rng()
         self._letterboxes: dict[tuple[int, int], Letterbox] = {}
@@ -107,8 +105,7 @@ class DashcamEnv:
 
     def normalise(self, frames_uint8: torch.Tensor) -> torch.Tensor:
         """(N, H, W, 3) uint8 -> (N, 3, H, W) float32 standardised with DRIVE's statistics."""
-        x = frames_uint8.to(self.device).permute(0, 3, 1, 2).float().div_(255.0)
-        return (x - self._mean) / self._std
+        return model_input(frames_uint8, self.device)
 
     def _bottom_up(self, clip: Clip, frames: torch.Tensor) -> BottomUp:
         """S_bu and V for every step of a clip (T, ...), from the cache where possible."""

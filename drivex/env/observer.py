@@ -9,12 +9,23 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
 import torch
 from torch import nn
 
 from drivex.attention.fovea import Fovea, FoveaConfig
 from drivex.attention.fusion import FusionConfig, fuse, fusion_weight, minmax_normalise
 from drivex.attention.state import attention_state
+from drivex.data.preprocess import DRIVE_MEAN, DRIVE_STD
+
+
+def model_input(frames_uint8: torch.Tensor | np.ndarray, device: str | torch.device = "cpu") -> torch.Tensor:
+    """Letterboxed frames (N, H, W, 3) uint8 -> the model's (N, 3, H, W) float32, standardised as DRIVE."""
+    x = torch.as_tensor(np.ascontiguousarray(frames_uint8) if isinstance(frames_uint8, np.ndarray) else frames_uint8)
+    x = x.to(device).permute(0, 3, 1, 2).float().div_(255.0)
+    mean = torch.tensor(DRIVE_MEAN, device=x.device).view(1, 3, 1, 1)
+    std = torch.tensor(DRIVE_STD, device=x.device).view(1, 3, 1, 1)
+    return (x - mean) / std
 
 
 class BottomUp(NamedTuple):

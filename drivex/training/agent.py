@@ -173,6 +173,7 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         if (epoch + 1) % recipe.train.val_every == 0 or epoch + 1 == epochs:
             row.update(validation_row(predict(val_env, learner, val, recipe.env.batch_size)))
         meta = {"epoch": epoch + 1, "image_hw": list(image_hw), "learner": recipe.learner,
+                "step_fps": train[0].step_fps, "data": str(Path(data).resolve()),
                 "val": {k: v for k, v in row.items() if k.startswith("val/")}}
         save_agent(out / LAST, learner, meta)
         ap = row.get("val/ap")

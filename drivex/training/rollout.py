@@ -78,11 +78,7 @@ class Predictions:
 
 def _hazard_maps(env: DashcamEnv, clip: Clip, fused: np.ndarray) -> np.ndarray:
     """Crop (T, h, w) fused maps in input space to the unpadded image, so boxes in video pixels fit them."""
-    lb = env.letterbox(clip)
-    h_in, w_in = env.input_shape
-    sy, sx = fused.shape[1] / h_in, fused.shape[2] / w_in
-    y0, y1 = int(round(lb.offset_y * sy)), int(round((lb.offset_y + lb.new_h) * sy))
-    x0, x1 = int(round(lb.offset_x * sx)), int(round((lb.offset_x + lb.new_w) * sx))
+    y0, y1, x0, x1 = env.letterbox(clip).image_region(fused.shape[1:])
     return fused[:, y0:y1, x0:x1]
 
 

@@ -20,7 +20,8 @@ from torch import nn
 from drivex.attention.fusion import minmax_normalise
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights, save_saliency_weights
 from drivex.data.clip import Clip
-from drivex.data.preprocess import DRIVE_MEAN, DRIVE_STD, Letterbox
+from drivex.data.preprocess import Letterbox
+from drivex.env.observer import model_input
 from drivex.errors import DataError, DrivexError
 from drivex.io.atomic import atomic_path
 from drivex.metrics.saliency import center_bias_map, saliency_scores
@@ -53,14 +54,6 @@ class SaliencySamples:
 
     def __len__(self) -> int:
         return len(self.frames)
-
-
-def to_input(frames_uint8: np.ndarray, device: str | torch.device = "cpu") -> torch.Tensor:
-    """(N, H, W, 3) uint8 -> (N, 3, H, W) standardised float32."""
-    x = torch.from_numpy(np.ascontiguousarray(frames_uint8)).to(device).permute(0, 3, 1, 2).float() / 255.0
-    mean = torch.tensor(DRIVE_MEAN, device=device).view(1, 3, 1, 1)
-    std = torch.tensor(DRIVE_STD, device=device).view(1, 3, 1, 1)
-    return (x - mean) / std
 
 
 # -- losses (differentiable; the metrics module has the NumPy reference definitions) ---------------------
@@ -137,7 +130,7 @@ def predict_maps(model: nn.Module, frames: np.ndarray, batch_size: int = 16) -> 
     model.eval()
     out = []
     for lo in range(0, len(frames), batch_size):
-        sal, _ = model(to_input(frames[lo:lo + batch_size]))
+        sal, _ = model(model_input(frames[lo:lo + batch_size]))
         out.append(minmax_normalise(sal)[:, 0].numpy())
     return np.concatenate(out)
 
@@ -202,7 +195,7 @@ def train_saliency(train_clips: list[Clip], val_clips: list[Clip], out: Path, co
         bar = Progress(batches, f"epoch {epoch + 1}/{config.epochs}", enabled=progress)
         losses = []
         for idx in bar:
-            x, y = to_input(train.frames[idx]), torch.from_numpy(train.maps[idx])[:, None]
+            x, y = model_input(train.frames[idx]), torch.from_numpy(train.maps[idx])[:, None]
             if config.flip and rng.random() < 0.5:
                 x, y = x.flip(-1), y.flip(-1)
             pred, _ = model(x)

@@ -1,0 +1,173 @@
+"""``drivex eval``, ``drivex eval-saliency`` and ``drivex compare``: metrics from saved outputs.
+
+``eval`` scores a DRIVE-layout ``results.npz`` (made by DRIVE's code or by drivex) with the ``drive``
+and ``classic`` protocols of SPEC §7, DRIVE's baselines beside. Evaluating a trained RUN directly
+will be added as an optional RUN argument; until then ``--results`` is required.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import click
+import numpy as np
+
+from drivex.errors import DataError, DrivexError
+
+if TYPE_CHECKING:
+    from drivex.metrics.evaluation import Evaluation
+
+PROTOCOL_CHOICES = ("drive", "classic", "all")
+
+
+@click.command("eval")
+@click.option("--results", "results_path", type=click.Path(path_type=Path), default=None,
+              help="Saved predictions in DRIVE's results.npz layout (pred_scores, gt_labels, toas, ...).")
+@click.option("--fps", type=float, required=True,
+              help="Agent steps per second of the saved scores (DRIVE on DADA: 30 / 5 = 6).")
+@click.option("--protocol", type=click.Choice(PROTOCOL_CHOICES), default="all", show_default=True,
+              help="Which evaluation protocol(s) of SPEC §7 to compute.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object {protocol: {metric: value}}.")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
+              help="Also write metrics.json, baselines.json, report.md and PNG figures into this folder.")
+@click.option("--seed", type=int, default=123, show_default=True, help="Seed of the random baseline.")
+def eval_cmd(results_path: Path | None, fps: float, protocol: str, as_json: bool, out_dir: Path | None,
+             seed: int) -> None:
+    """Evaluate saved predictions (AP, mTTA, AUC, fixation distance) with both protocols."""
+    from drivex.metrics.evaluation import evaluate, resolve_protocols
+    from drivex.metrics.results import load_results
+
+    if results_path is None:
+        raise DrivexError("--results FILE.npz is required (evaluating a trained RUN is not available yet)")
+    if not fps > 0:
+        raise DrivexError(f"--fps must be positive, got {fps:g}")
+    results = load_results(results_path)
+    evaluation = evaluate(results, fps, resolve_protocols(protocol), seed=seed)
+    if out_dir is not None:
+        from drivex.report.report import write_report
+
+        files = write_report(out_dir, results, evaluation, source=str(results_path))
+    if as_json:
+        click.echo(json.dumps(evaluation.metrics_dict()))
+    else:
+        click.echo(_text_report(evaluation, results.n_clips, int(results.is_accident.sum())))
+        if out_dir is not None:
+            click.echo(f"\nwrote {files.report} (+ metrics.json, {len(files.figures)} figures)")
+
+
+def _text_report(evaluation: Evaluation, n_clips: int, n_accident: int) -> str:
+    from drivex.report.tables import BASELINE_TITLES, PROTOCOL_TITLES, protocol_rows, text_table
+
+    parts = [f"{n_clips} clips ({n_accident} with an accident) at {evaluation.fps:g} steps/s"]
+    header = ["metric", "model", *(BASELINE_TITLES.get(b, b) for b in evaluation.baselines)]
+    for protocol, metrics in evaluation.model.items():
+        columns = {"model": metrics.to_dict(),
+                   **{b: per[protocol].to_dict() for b, per in evaluation.baselines.items()}}
+        parts += ["", PROTOCOL_TITLES[protocol], text_table(header, protocol_rows(protocol, columns))]
+    return "\n".join(parts)
+
+
+# ------------------------------------------------------------------------------------ eval-saliency ---
+
+
+@click.command("eval-saliency")
+@click.option("--pred", "pred_path", type=click.Path(path_type=Path), required=True,
+              help="Predicted maps: an .npz holding one (N, H, W) array (any key).")
+@click.option("--gt", "gt_path", type=click.Path(path_type=Path), required=True,
+              help="Ground-truth attention maps: an .npz holding one (N, H, W) array.")
+@click.option("--fixations", "fix_path", type=click.Path(path_type=Path), default=None,
+              help="An .npz with 'fixations' (N, K, 2) (x, y) gt-map pixels; rows with a negative value are "
+                   "padding. Needed for NSS.")
+@click.option("--json", "as_json", is_flag=True, help='Print {"sim", "cc", "kld", "nss", "n"} as JSON.')
+def eval_saliency(pred_path: Path, gt_path: Path, fix_path: Path | None, as_json: bool) -> None:
+    """SIM, CC, KLD (and NSS) of predicted maps against ground truth, averaged over maps.
+
+    A prediction of another size than its ground truth is resized (bilinear) to the ground-truth size.
+    """
+    from drivex.metrics.saliency import saliency_scores
+
+    preds = _load_maps(pred_path)
+    gts = _load_maps(gt_path)
+    if len(preds) != len(gts):
+        raise DataError(f"{len(preds)} predicted maps but {len(gts)} ground-truth maps in {gt_path}", pred_path)
+    fixations = _load_fixations(fix_path, len(gts)) if fix_path is not None else None
+    try:
+        scores = saliency_scores(preds, gts, fixations)
+    except ValueError as e:  # a fixation outside the map, raised with a user-facing message
+        raise DataError(str(e), fix_path) from None
+    if as_json:
+        click.echo(json.dumps(scores.to_dict()))
+        return
+    nss = "n/a (no --fixations)" if scores.nss is None else f"{scores.nss:.4f}"
+    click.echo(f"{scores.n} maps: SIM {scores.sim:.4f}  CC {scores.cc:.4f}  KLD {scores.kld:.4f}  NSS {nss}")
+
+
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    import zipfile
+
+    if not path.is_file():
+        raise DataError("file not found", path)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            if not hasattr(npz, "files"):
+                raise DataError("expected an .npz archive, got a single .npy array", path)
+            return {k: npz[k] for k in npz.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+        raise DataError(f"not a readable .npz file ({type(e).__name__}: {e})", path) from None
+
+
+def _load_maps(path: Path) -> np.ndarray:
+    arrays = _read_npz(path)
+    if len(arrays) != 1:
+        raise DataError(f"expected exactly one array (N, H, W), found {len(arrays)}: {sorted(arrays)}", path)
+    maps = next(iter(arrays.values()))
+    if maps.ndim == 2:
+        maps = maps[None]
+    if maps.ndim != 3 or 0 in maps.shape or not np.issubdtype(maps.dtype, np.number):
+        raise DataError(f"expected a non-empty numeric (N, H, W) array, got {maps.dtype} {maps.shape}", path)
+    if not np.isfinite(maps).all():
+        raise DataError("maps hold NaN or infinite values", path)
+    return maps
+
+
+def _load_fixations(path: Path, n_maps: int) -> np.ndarray:
+    arrays = _read_npz(path)
+    if "fixations" not in arrays:
+        raise DataError(f"missing array 'fixations'; found {sorted(arrays) or 'none'}", path)
+    fix = arrays["fixations"]
+    if fix.ndim != 3 or fix.shape[0] != n_maps or fix.shape[2] != 2:
+        raise DataError(f"fixations must have shape ({n_maps}, K, 2), got {fix.shape}", path)
+    return fix
+
+
+# ------------------------------------------------------------------------------------------ compare ---
+
+
+@click.command("compare")
+@click.argument("paths", nargs=-1, type=click.Path(path_type=Path))
+@click.option("--metrics", "metrics_paths", multiple=True, type=click.Path(path_type=Path),
+              help="metrics.json files to compare (written by `drivex eval --out`); further files may "
+                   "follow as arguments: --metrics a/metrics.json b/metrics.json.")
+@click.option("--names", "names", multiple=True,
+              help="Column names, comma-separated or repeated (default: each file's folder name).")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
+              help="Write compare.md and compare.json into this folder.")
+@click.option("--json", "as_json", is_flag=True, help="Print the JSON table instead of Markdown.")
+def compare(paths: tuple[Path, ...], metrics_paths: tuple[Path, ...], names: tuple[str, ...],
+            out_dir: Path | None, as_json: bool) -> None:
+    """Compare runs in one table: metrics as rows, runs as columns."""
+    from drivex.report.compare import comparison_table, load_metrics, run_names, write_comparison
+
+    if not metrics_paths:
+        raise DrivexError("give --metrics FILE... (comparing trained RUNs directly is not available yet)")
+    files = [*metrics_paths, *paths]
+    split_names = [n.strip() for item in names for n in item.split(",") if n.strip()]
+    labels = run_names(files, split_names)
+    table = comparison_table({label: load_metrics(p) for label, p in zip(labels, files, strict=True)})
+    if out_dir is not None:
+        md, js = write_comparison(out_dir, table)
+    click.echo(json.dumps(table.to_json()) if as_json else table.to_markdown().rstrip())
+    if out_dir is not None and not as_json:
+        click.echo(f"\nwrote {md} and {js}")

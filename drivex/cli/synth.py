@@ -1,0 +1,66 @@
+"""``drivex synth OUT``: generate the synthetic dashcam accident benchmark."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from drivex.errors import DrivexError
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise DrivexError(f"--size must look like 792x330, got {text!r}") from None
+    return w, h
+
+
+def _shares(text: str) -> tuple[float, float, float]:
+    try:
+        shares = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise DrivexError(f"--splits must be three numbers like 0.7,0.1,0.2, got {text!r}") from None
+    if len(shares) != 3:
+        raise DrivexError(f"--splits must be three numbers (train,val,test), got {text!r}")
+    return shares  # type: ignore[return-value]
+
+
+@click.command("synth")
+@click.argument("out", type=click.Path(path_type=Path))
+@click.option("--clips", default=60, show_default=True, help="Number of clips over all splits.")
+@click.option("--seconds", default=5.0, show_default=True, help="Clip length in seconds (>= 3).")
+@click.option("--fps", default=30, show_default=True, help="Frame rate.")
+@click.option("--size", "size", default="792x330", show_default=True, help="Frame size WxH (DADA-2000-small: 792x330).")
+@click.option("--splits", default="0.7,0.1,0.2", show_default=True,
+              help="Training,validation,testing shares; every split of >= 2 clips gets both labels.")
+@click.option("--seed", default=0, show_default=True, help="Master seed; same arguments give byte-identical output.")
+@click.option("--weather", type=click.Choice(["clear", "rain", "fog", "snow", "mix"]), default="mix",
+              show_default=True, help="Weather of every clip, or a random mix.")
+@click.option("--light", type=click.Choice(["day", "dusk", "night", "mix"]), default="mix", show_default=True,
+              help="Daylight, dusk or night (headlights), or a random mix.")
+@click.option("--density", default=1.0, show_default=True, help="Background traffic multiplier (0 = none).")
+@click.option("--shake", default=1.0, show_default=True, help="Camera shake multiplier (0 = steady camera).")
+@click.option("--accident-ratio", default=0.5, show_default=True, help="Share of accident clips per split.")
+@click.option("--full-fixations", is_flag=True,
+              help="Write a fixation for every frame (default: DADA's sparse window around the hazard).")
+@click.option("--force", is_flag=True, help="Replace a non-empty OUT.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: str, seed: int, weather: str,
+          light: str, density: float, shake: float, accident_ratio: float, full_fixations: bool, force: bool,
+          quiet: bool) -> None:
+    """Generate a synthetic dashcam accident benchmark in the DADA-2000-small layout under OUT.
+
+    Scenario folders: 1 rear-end, 2 cut-in, 3 junction crossing, 4 pedestrian/cyclist crossing,
+    5 oncoming drift. Non-accident clips share the distributions; most are near misses.
+    """
+    from drivex.synth import SynthConfig, generate
+
+    width, height = _size(size)
+    cfg = SynthConfig(clips=clips, seconds=seconds, fps=fps, width=width, height=height, splits=_shares(splits),
+                      seed=seed, weather=weather, light=light, density=density, shake=shake,
+                      accident_ratio=accident_ratio, full_fixations=full_fixations)
+    metas = generate(out, cfg, progress=not quiet, force=force)
+    n_acc = sum(m.label for m in metas)
+    click.echo(f"wrote {len(metas)} clips ({n_acc} accidents, {sum(m.near_miss for m in metas)} near misses) to {out}")

@@ -1,0 +1,207 @@
+"""Running a trained agent over any video, streaming, to produce explanation records.
+
+Frames are read in chunks; the bottom-up pass of a chunk runs as one batch ahead of the agent (it does
+not depend on actions), then the agent steps through the chunk: top-down map at its last fixation,
+fusion, state, action. Memory stays bounded by the chunk, whatever the video's length. Maps are
+cropped to the video's own frame (the letterbox padding removed) before they go into a record.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import drivex
+from drivex.agents import LSTMState, zero_lstm_state
+from drivex.data.preprocess import Letterbox
+from drivex.env.observer import BottomUp, model_input
+from drivex.errors import DrivexError
+from drivex.explain.ground_truth import ClipAnnotations, load_clip_annotations
+from drivex.explain.records import ExplanationRecord, GroundTruth
+from drivex.io.video import VideoReader, probe
+from drivex.runs import LoadedRun, load_run
+
+#: The model that ships inside the package (trained on drivex's synthetic benchmark).
+BUNDLED_RUN = Path(drivex.__file__).parent / "assets" / "default_run"
+CHUNK = 16
+
+
+def resolve_run(run: str | Path | None) -> LoadedRun:
+    """The given run, or the bundled default model."""
+    if run is not None:
+        return load_run(run)
+    if not (BUNDLED_RUN / "agent_best.pt").exists():
+        raise DrivexError("this installation has no bundled model; pass --run RUN (from `drivex train`)")
+    return load_run(BUNDLED_RUN)
+
+
+def default_interval(loaded: LoadedRun, video_fps: float) -> int:
+    """Frame interval that keeps the step rate the agent was trained at (6 steps/s for DADA)."""
+    return max(1, int(round(video_fps / loaded.step_fps)))
+
+
+@dataclass
+class StepContext:
+    """What the what-if of the *next* step needs, kept by sessions (not by plain explanation)."""
+
+    frame_input: np.ndarray
+    """(H, W, 3) uint8 letterboxed frame of this step."""
+    lstm_after: LSTMState
+    """The accident LSTM state after this step's action (fed to the next step)."""
+    score: float
+
+
+@dataclass
+class VideoExplainer:
+    """Iterate over :class:`ExplanationRecord`s of ``video`` under ``agent``."""
+
+    agent: LoadedRun
+    video: Path
+    interval: int | None = None
+    annotations: ClipAnnotations | None = None
+    on_step: Callable[[int, StepContext], None] | None = None
+    chunk: int = CHUNK
+    info: object = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.info = probe(self.video)
+        self.interval = self.interval or default_interval(self.agent, self.info.fps)
+        self.letterbox = Letterbox(self.info.height, self.info.width, *self.agent.input_shape)
+
+    def crop(self, maps: torch.Tensor) -> np.ndarray:
+        """(B, 1, h, w) maps over the model input -> (B, h', w') over the video frame, float32."""
+        y0, y1, x0, x1 = self.letterbox.image_region(tuple(maps.shape[-2:]))
+        return maps[:, 0, y0:y1, x0:x1].float().cpu().numpy()
+
+    def _chunks(self) -> Iterator[list]:
+        chunk = []
+        for frame in VideoReader(self.video, interval=self.interval):
+            chunk.append(frame)
+            if len(chunk) == self.chunk:
+                yield chunk
+                chunk = []
+        if chunk:
+            yield chunk
+
+    @torch.no_grad()
+    def __iter__(self) -> Iterator[ExplanationRecord]:
+        observer, learner, lb = self.agent.observer, self.agent.learner, self.letterbox
+        device = next(observer.model.parameters()).device
+        lstm = zero_lstm_state(1, learner.config.network.hidden, device)
+        prev_fix, prev_score, step = None, None, 0
+        for chunk in self._chunks():
+            padded = np.stack([lb.pad_image(f.rgb) for f in chunk])
+            x = model_input(padded, device)
+            bu = observer.bottom_up(x)
+            for j, frame in enumerate(chunk):
+                bu_j = BottomUp(bu.saliency[j:j + 1], bu.volume[j:j + 1])
+                td = None if prev_fix is None else observer.top_down(x[j:j + 1], prev_fix)
+                obs = observer.observe(bu_j, td, prev_score)
+                action, lstm = learner.act(obs.state, lstm, explore=False)
+                score = float(((action[0, 0] + 1) / 2).clamp(0, 1))
+                fix_in = lb.action_to_point(action[0, 1:].cpu().numpy())
+                fix_video = lb.to_source(fix_in)
+                maps = self.crop(torch.cat([obs.bottom_up, obs.top_down, obs.fused]))
+                ann = self.annotations
+                yield ExplanationRecord(
+                    step=step, frame_index=frame.index, time_s=frame.time_s, frame=frame.rgb,
+                    bottom_up=maps[0], top_down=maps[1], fused=maps[2], fusion_weight=float(obs.fusion_weight[0]),
+                    fixation_input_xy=(float(fix_in[0]), float(fix_in[1])),
+                    fixation_video_xy=(float(fix_video[0]), float(fix_video[1])), score=score,
+                    gt_fixation_video_xy=None if ann is None else ann.fixation_at(frame.index),
+                    hazard_box=None if ann is None else ann.box_at(frame.index))
+                if self.on_step is not None:
+                    self.on_step(step, StepContext(padded[j], lstm, score))
+                prev_fix = torch.as_tensor(fix_in, dtype=torch.float32, device=device)[None]
+                prev_score = torch.tensor([score], device=device)
+                step += 1
+
+
+def explain_video(video: str | Path, run: str | Path | None = None, interval: int | None = None,
+                  annotations: str | Path | None = None) -> Iterator[ExplanationRecord]:
+    """Records of every ``interval``-th frame of ``video`` under ``run`` (default: the bundled model)."""
+    ann = load_clip_annotations(annotations) if annotations is not None else None
+    return iter(VideoExplainer(resolve_run(run), Path(video), interval, ann))
+
+
+def load_ground_truth(video: str | Path, annotations: str | Path) -> GroundTruth:
+    """Time of accident and label of the clip named by ``annotations`` (times in ``video``'s seconds)."""
+    return load_clip_annotations(annotations).ground_truth(probe(video).fps)
+
+
+@dataclass
+class WhatIf:
+    """The next step's top-down and fused maps and accident score had the agent looked at another point."""
+
+    top_down: np.ndarray
+    fused: np.ndarray
+    score: float
+    fusion_weight: float
+
+
+class ExplainSession:
+    """An explained video held in memory for the interactive app, with a what-if oracle.
+
+    ``whatif(step, (x, y))`` replays step ``step + 1`` with the fixation chosen at ``step`` replaced by
+    the video pixel (x, y): same frame, same LSTM state, same fusion weight; only where it looked differs.
+    """
+
+    def __init__(self, agent: LoadedRun, video: Path, interval: int | None = None,
+                 annotations: ClipAnnotations | None = None, threshold: float = 0.5):
+        self.agent = agent
+        self.threshold = threshold
+        self.title = video.name
+        self._contexts: list[StepContext] = []
+        explainer = VideoExplainer(agent, video, interval, annotations,
+                                   on_step=lambda step, ctx: self._contexts.append(ctx))
+        self.letterbox = explainer.letterbox
+        self._crop = explainer.crop
+        self.records: list[ExplanationRecord] = list(explainer)
+        gt = annotations.ground_truth(explainer.info.fps) if annotations is not None else None
+        self.toa_s = None if gt is None else gt.toa_s
+
+    @torch.no_grad()
+    def whatif(self, step: int, fixation_video_xy: tuple[float, float]) -> WhatIf | None:
+        """None when ``step`` is the last one (there is no next frame to look at)."""
+        if not 0 <= step < len(self.records) - 1:
+            return None
+        observer, learner = self.agent.observer, self.agent.learner
+        device = next(observer.model.parameters()).device
+        ctx, nxt = self._contexts[step], self._contexts[step + 1]
+        point = self.letterbox.to_input(np.asarray(fixation_video_xy, dtype=np.float64))
+        x = model_input(nxt.frame_input[None], device)
+        bu = observer.bottom_up(x)
+        td = observer.top_down(x, torch.as_tensor(point, dtype=torch.float32, device=device)[None])
+        obs = observer.observe(bu, td, torch.tensor([ctx.score], device=device))
+        action, _ = learner.act(obs.state, ctx.lstm_after, explore=False)
+        maps = self._crop(torch.cat([obs.top_down, obs.fused]))
+        return WhatIf(maps[0], maps[1], float(((action[0, 0] + 1) / 2).clamp(0, 1)), float(obs.fusion_weight[0]))
+
+
+def _example_video(agent: LoadedRun) -> tuple[Path, ClipAnnotations | None]:
+    """An accident clip of the data the run was trained on, for `drivex app RUN`."""
+    from drivex.data.datasets import open_dataset
+
+    data = agent.meta.get("data")
+    if not data or not Path(data).exists():
+        raise DrivexError(f"{agent.path}: the run does not say where its data is; pass a VIDEO to the app")
+    clips = list(open_dataset(data, "testing"))
+    clip = next((c for c in clips if c.label == 1), clips[0])
+    split_dir = Path(data) / "testing"
+    return clip.video.path, load_clip_annotations(split_dir / clip.clip_id)
+
+
+def make_session(video_path: str | Path | None = None, run: str | Path | None = None,
+                 annotations: str | Path | None = None, interval: int | None = None) -> ExplainSession:
+    """A session for the app: a video under a run (default: bundled), or a run's own example clip."""
+    agent = resolve_run(run)
+    ann = load_clip_annotations(annotations) if annotations is not None else None
+    if video_path is None:
+        video, ann = _example_video(agent)
+    else:
+        video = Path(video_path)
+    return ExplainSession(agent, video, interval, ann)

@@ -1,0 +1,83 @@
+"""Score saved predictions with the chosen protocols, with DRIVE's baselines beside them.
+
+The JSON form (:meth:`Evaluation.metrics_dict`) is the schema of ``drivex eval --json`` and of
+``metrics.json``: ``{"drive": {...}, "classic": {...}}`` with only the protocols asked for.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivex.errors import DrivexError
+from drivex.metrics.accident import ClassicMetrics, DriveMetrics, classic_protocol, drive_protocol
+from drivex.metrics.baselines import BASELINES, DEFAULT_SEED, baseline_results
+from drivex.metrics.results import EvalResults
+
+ProtocolMetrics = DriveMetrics | ClassicMetrics
+
+
+def _drive(results: EvalResults, fps: float, clip_scores: np.ndarray | None) -> DriveMetrics:
+    return drive_protocol(results.scores, results.labels, results.toa_s, fps,
+                          results.pred_fixations, results.gt_fixations, clip_scores=clip_scores)
+
+
+def _classic(results: EvalResults, fps: float, clip_scores: np.ndarray | None) -> ClassicMetrics:
+    return classic_protocol(results.scores, results.labels, results.toa_s, fps)
+
+
+PROTOCOLS: dict[str, Callable[[EvalResults, float, np.ndarray | None], ProtocolMetrics]] = {
+    "drive": _drive,
+    "classic": _classic,
+}
+"""Protocol name -> scorer ``(results, fps, clip_scores)``; the order is the order of reports."""
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """A model's metrics per protocol, and each baseline's (baseline name -> protocol -> metrics)."""
+
+    fps: float
+    model: dict[str, ProtocolMetrics]
+    baselines: dict[str, dict[str, ProtocolMetrics]]
+
+    @property
+    def protocols(self) -> tuple[str, ...]:
+        return tuple(self.model)
+
+    def metrics_dict(self) -> dict[str, dict[str, float | None]]:
+        """The model's metrics in the ``--json`` / ``metrics.json`` schema."""
+        return {name: m.to_dict() for name, m in self.model.items()}
+
+    def baselines_dict(self) -> dict[str, dict[str, dict[str, float | None]]]:
+        return {b: {name: m.to_dict() for name, m in per.items()} for b, per in self.baselines.items()}
+
+
+def resolve_protocols(choice: str) -> tuple[str, ...]:
+    """``"all"`` or one protocol name -> the protocol names to run."""
+    if choice == "all":
+        return tuple(PROTOCOLS)
+    if choice not in PROTOCOLS:
+        raise DrivexError(f"unknown protocol {choice!r}; choose from {', '.join([*PROTOCOLS, 'all'])}")
+    return (choice,)
+
+
+def score(results: EvalResults, fps: float, protocols: Sequence[str] = tuple(PROTOCOLS),
+          clip_scores: np.ndarray | None = None) -> dict[str, ProtocolMetrics]:
+    """Run each named protocol on ``results``."""
+    if not fps > 0:
+        raise DrivexError(f"--fps must be positive, got {fps}")
+    return {name: PROTOCOLS[name](results, fps, clip_scores) for name in protocols}
+
+
+def evaluate(results: EvalResults, fps: float, protocols: Sequence[str] = tuple(PROTOCOLS),
+             baselines: Sequence[str] = tuple(BASELINES), seed: int = DEFAULT_SEED) -> Evaluation:
+    """The model's metrics and each baseline's, on the same clips and ground truth."""
+    model = score(results, fps, protocols)
+    per_baseline = {}
+    for name in baselines:
+        replaced, clip_scores = baseline_results(name, results, seed=seed)
+        per_baseline[name] = score(replaced, fps, protocols, clip_scores)
+    return Evaluation(float(fps), model, per_baseline)

@@ -1,0 +1,150 @@
+"""Saved predictions in DRIVE's ``results.npz`` layout, loaded and validated.
+
+DRIVE's test script saves ``np.savez(results, pred_scores=(N, T), gt_labels=(N,), pred_fixations=(N, T, 2),
+gt_fixations=(N, T, 2), toas=(N,), vids=...)``; ``toas`` are seconds, ``-1/fps`` for non-accident clips,
+fixations are model-input pixels with a true (0, 0) meaning "no fixation". drivex writes the same layout,
+so results made by either code are scored by one implementation.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drivex.errors import DataError
+from drivex.io.atomic import atomic_path
+
+REQUIRED_KEYS = ("pred_scores", "gt_labels", "toas")
+FIXATION_KEYS = ("pred_fixations", "gt_fixations")
+
+
+@dataclass(frozen=True)
+class EvalResults:
+    """Per-step predictions of N clips of T steps, with their ground truth.
+
+    Shapes: ``scores`` (N, T) as stored (DRIVE keeps float32); ``labels`` (N,) int in {0, 1};
+    ``toa_s`` (N,) float64 seconds; ``pred_fixations`` / ``gt_fixations`` (N, T, 2) (x, y) or None
+    (DAD has no fixations); ``vids`` (N, ...) clip identifiers or None.
+    """
+
+    scores: np.ndarray
+    labels: np.ndarray
+    toa_s: np.ndarray
+    pred_fixations: np.ndarray | None = None
+    gt_fixations: np.ndarray | None = None
+    vids: np.ndarray | None = None
+
+    @property
+    def n_clips(self) -> int:
+        return int(self.scores.shape[0])
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.scores.shape[1])
+
+    @property
+    def is_accident(self) -> np.ndarray:
+        """(N,) bool; DRIVE tests ``label > 0``."""
+        return self.labels > 0
+
+    @property
+    def has_fixations(self) -> bool:
+        return self.pred_fixations is not None and self.gt_fixations is not None
+
+    def with_predictions(self, scores: np.ndarray, pred_fixations: np.ndarray | None) -> EvalResults:
+        """The same clips and ground truth with other predictions (used by the baselines)."""
+        return EvalResults(scores, self.labels, self.toa_s, pred_fixations, self.gt_fixations, self.vids)
+
+
+def validate(results: EvalResults, source: str | Path | None = None) -> EvalResults:
+    """Check shapes and values; raise :class:`DataError` naming ``source`` on the first problem."""
+    scores, labels, toa = results.scores, results.labels, results.toa_s
+    _check(scores.ndim == 2 and scores.size > 0, f"pred_scores must be a non-empty (N, T) array, got shape "
+           f"{scores.shape}", source)
+    _check(np.issubdtype(scores.dtype, np.number), f"pred_scores must be numeric, got {scores.dtype}", source)
+    n = scores.shape[0]
+    for name, arr in (("gt_labels", labels), ("toas", toa)):
+        _check(arr.shape == (n,), f"{name} must have shape ({n},) to match pred_scores {scores.shape}, "
+               f"got {arr.shape}", source)
+    _check(bool(np.isfinite(scores).all()), f"pred_scores has {int((~np.isfinite(scores)).sum())} NaN or "
+           "infinite values", source)
+    _check(bool(np.isfinite(toa).all()), "toas has NaN or infinite values", source)
+    _check(bool(np.isin(labels, (0, 1)).all()), "gt_labels must be 0 or 1", source)
+    _check(bool(labels.any()), "no accident clip (every gt_labels is 0): AP and recall are undefined", source)
+    for name, arr in (("pred_fixations", results.pred_fixations), ("gt_fixations", results.gt_fixations)):
+        if arr is not None:
+            _check(arr.shape == (*scores.shape, 2), f"{name} must have shape {(*scores.shape, 2)}, "
+                   f"got {arr.shape}", source)
+            _check(bool(np.isfinite(arr).all()), f"{name} has NaN or infinite values", source)
+    _check((results.pred_fixations is None) == (results.gt_fixations is None),
+           "pred_fixations and gt_fixations must be given together", source)
+    if results.vids is not None:
+        _check(len(results.vids) == n, f"vids has {len(results.vids)} entries for {n} clips", source)
+    return results
+
+
+def load_results(path: str | Path) -> EvalResults:
+    """Read and validate a DRIVE-layout ``results.npz``. Raises :class:`DataError` if malformed."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError("results file not found", path)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {key: npz[key] for key in npz.files if key != "vids"}
+            vids = _optional_vids(npz)
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+        raise DataError(f"not a readable .npz file ({type(e).__name__}: {e})", path) from None
+    missing = [k for k in REQUIRED_KEYS if k not in arrays]
+    if missing:
+        raise DataError(f"missing array(s) {', '.join(missing)}; found {sorted(arrays) or 'none'}", path)
+    results = EvalResults(
+        scores=arrays["pred_scores"],
+        labels=_as_labels(arrays["gt_labels"], path),
+        toa_s=_as_float(arrays["toas"], "toas", path),
+        pred_fixations=arrays.get("pred_fixations"),
+        gt_fixations=arrays.get("gt_fixations"),
+        vids=vids,
+    )
+    return validate(results, path)
+
+
+def save_results(path: str | Path, results: EvalResults) -> None:
+    """Write ``results`` atomically in DRIVE's layout (readable by DRIVE's own test script)."""
+    arrays = {"pred_scores": results.scores, "gt_labels": results.labels, "toas": results.toa_s}
+    if results.has_fixations:
+        arrays.update(pred_fixations=results.pred_fixations, gt_fixations=results.gt_fixations)
+    arrays["vids"] = results.vids if results.vids is not None else np.arange(results.n_clips)
+    with atomic_path(path, suffix=".npz") as tmp:
+        np.savez(tmp, **arrays)
+
+
+def _optional_vids(npz: np.lib.npyio.NpzFile) -> np.ndarray | None:
+    # vids are only labels for plots; an object array (pickled) is not worth refusing the file for.
+    if "vids" not in npz.files:
+        return None
+    try:
+        return npz["vids"]
+    except ValueError:
+        return None
+
+
+def _as_labels(arr: np.ndarray, path: Path) -> np.ndarray:
+    arr = _as_float(arr, "gt_labels", path)
+    if not np.isfinite(arr).all() or not np.equal(arr, np.round(arr)).all():
+        raise DataError("gt_labels must be integers 0 or 1", path)
+    return arr.astype(np.int64)
+
+
+def _as_float(arr: np.ndarray, name: str, path: Path) -> np.ndarray:
+    if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        raise DataError(f"{name} must be numeric, got dtype {arr.dtype}", path)
+    # float64 so that foa = int(toa * fps) is the float64 product SPEC §7 asks for.
+    return np.asarray(arr, dtype=np.float64).reshape(arr.shape)
+
+
+def _check(ok: bool, message: str, source: str | Path | None) -> None:
+    if not ok:
+        raise DataError(message, source)

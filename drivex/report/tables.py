@@ -1,0 +1,78 @@
+"""How each metric is shown in tables: its label, scale and number format, and Markdown/text tables.
+
+Shared by ``report.md``, the comparison table and the CLI printout so the three always agree. Values
+follow DRIVE's printout: times in seconds with 3 decimals, rates in percent with 2, AUCs with 4.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class MetricFormat:
+    """Display of one metric: ``label``, multiplier ``scale`` and decimals."""
+
+    label: str
+    scale: float = 1.0
+    decimals: int = 3
+
+    def format(self, value: float | None) -> str:
+        if value is None or not math.isfinite(value):
+            return "n/a"
+        return f"{value * self.scale:.{self.decimals}f}"
+
+
+METRICS: dict[str, dict[str, MetricFormat]] = {
+    "drive": {
+        "mtta_at_05": MetricFormat("mTTA@0.5 (s)"),
+        "ap": MetricFormat("AP (%)", 100, 2),
+        "precision_at_05": MetricFormat("P@0.5 (%)", 100, 2),
+        "recall_at_05": MetricFormat("R@0.5 (%)", 100, 2),
+        "v_auc": MetricFormat("v-AUC", 1, 4),
+        "f_auc": MetricFormat("f-AUC", 1, 4),
+        "fixation_distance": MetricFormat("fixation distance (px)", 1, 2),
+    },
+    "classic": {
+        "ap": MetricFormat("AP (%)", 100, 2),
+        "mtta": MetricFormat("mTTA (s)"),
+        "tta_r80": MetricFormat("TTA@R80 (s)"),
+        "precision_at_05": MetricFormat("P@0.5 (%)", 100, 2),
+        "recall_at_05": MetricFormat("R@0.5 (%)", 100, 2),
+        "tta_at_05": MetricFormat("TTA@0.5 (s)"),
+    },
+}
+"""Protocol -> metric key (the JSON schema) -> display format, in table order."""
+
+PROTOCOL_TITLES = {
+    "drive": "DRIVE protocol (DRIVE's final test; the thesis' Table 5.1)",
+    "classic": "Classic protocol (DSA / UString / DRIVE evaluation_accident: steps before the accident)",
+}
+
+BASELINE_TITLES = {"random": "random", "all_positive": "all positive", "all_negative": "all negative"}
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A GitHub Markdown table; the first column left-aligned, the others right-aligned."""
+    align = [":---"] + ["---:"] * (len(header) - 1)
+    lines = [header, align, *rows]
+    return "\n".join("| " + " | ".join(cells) + " |" for cells in lines)
+
+
+def text_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A plain fixed-width table for the terminal."""
+    widths = [max(len(r[k]) for r in [header, *rows]) for k in range(len(header))]
+
+    def line(cells: Sequence[str]) -> str:
+        padded = (c.ljust(w) if k == 0 else c.rjust(w) for k, (c, w) in enumerate(zip(cells, widths, strict=True)))
+        return "  ".join(padded)
+
+    return "\n".join([line(header), line(["-" * w for w in widths]), *(line(r) for r in rows)])
+
+
+def protocol_rows(protocol: str, columns: Mapping[str, Mapping[str, float | None]]) -> list[list[str]]:
+    """Rows (one per metric) of formatted values, one column per entry of ``columns`` (name -> metrics)."""
+    return [[fmt.label, *(fmt.format(metrics.get(key)) for metrics in columns.values())]
+            for key, fmt in METRICS[protocol].items()]

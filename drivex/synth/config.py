@@ -1,0 +1,90 @@
+"""Configuration of the synthetic dashcam benchmark and the scenario-category table.
+
+The category ids are the ``<acc>`` folder names of the DADA layout (SPEC §1.1). DADA-2000 numbers its
+61 categories by who hits whom; drivex keeps the five it can simulate and numbers them 1..5:
+
+====  ===============  =========================================================
+acc   scenario         the hazard's dangerous manoeuvre
+====  ===============  =========================================================
+1     rear_end         the lead vehicle in the ego lane brakes hard
+2     cut_in           a vehicle in the next lane swerves into the ego lane
+3     junction         a vehicle waiting at a side road crosses in front of ego
+4     pedestrian       a pedestrian or cyclist steps off the kerb and crosses
+5     oncoming         an oncoming vehicle drifts over the centre line
+====  ===============  =========================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from drivex.errors import DrivexError
+
+# <acc> folder id -> scenario name (the table above).
+SCENARIOS: dict[int, str] = {1: "rear_end", 2: "cut_in", 3: "junction", 4: "pedestrian", 5: "oncoming"}
+SCENARIO_IDS: dict[str, int] = {name: acc for acc, name in SCENARIOS.items()}
+
+WEATHERS = ("clear", "rain", "fog", "snow")
+LIGHTS = ("day", "dusk", "night")
+# Probabilities used by "mix": mostly clear daylight, as in real dashcam collections.
+WEATHER_MIX = {"clear": 0.45, "rain": 0.2, "fog": 0.15, "snow": 0.2}
+LIGHT_MIX = {"day": 0.55, "dusk": 0.2, "night": 0.25}
+SPLITS = ("training", "validation", "testing")
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """Everything that decides the generated benchmark; equal configs give byte-identical output."""
+
+    clips: int = 60
+    """Number of clips over all splits."""
+    seconds: float = 5.0
+    """Length of each clip in seconds (at least 3, so that an accident fits 2 s in and 0.5 s before the end)."""
+    fps: int = 30
+    """Video frame rate."""
+    width: int = 792
+    """Frame width in pixels (DADA-2000-small: 792)."""
+    height: int = 330
+    """Frame height in pixels (DADA-2000-small: 330)."""
+    splits: tuple[float, float, float] = (0.7, 0.1, 0.2)
+    """Shares of training, validation and testing clips (normalised to sum 1)."""
+    seed: int = 0
+    """Master seed; clip i draws everything from ``numpy.random.default_rng((seed, i))``."""
+    weather: str = "mix"
+    """One of clear, rain, fog, snow, or mix (drawn per clip)."""
+    light: str = "mix"
+    """One of day, dusk, night, or mix (drawn per clip)."""
+    density: float = 1.0
+    """Multiplier of the background traffic (0 = only the hazard actor)."""
+    shake: float = 1.0
+    """Multiplier of the camera shake (0 = a perfectly steady camera; the crash jolt scales too)."""
+    accident_ratio: float = 0.5
+    """Share of accident (label 1) clips in each split."""
+    near_miss_ratio: float = 0.75
+    """Share of non-accident clips whose hazard starts the manoeuvre and then aborts (a near miss)."""
+    full_fixations: bool = False
+    """Write a fixation on every frame; by default only in DADA's sparse window around the hazard."""
+
+    def __post_init__(self) -> None:
+        checks = {
+            "clips must be >= 1": self.clips >= 1,
+            "seconds must be >= 3 (accidents happen >= 2 s in and >= 0.5 s before the end)": self.seconds >= 3,
+            "fps must be between 5 and 120": 5 <= self.fps <= 120,
+            "size must be at least 64x32": self.width >= 64 and self.height >= 32,
+            "splits must be 3 non-negative shares with a positive sum":
+                len(self.splits) == 3 and min(self.splits) >= 0 and sum(self.splits) > 0,
+            f"weather must be one of {', '.join(WEATHERS)}, mix": self.weather in (*WEATHERS, "mix"),
+            f"light must be one of {', '.join(LIGHTS)}, mix": self.light in (*LIGHTS, "mix"),
+            "density must be >= 0": self.density >= 0,
+            "shake must be >= 0": self.shake >= 0,
+            "accident-ratio must be in [0, 1]": 0 <= self.accident_ratio <= 1,
+            "near-miss-ratio must be in [0, 1]": 0 <= self.near_miss_ratio <= 1,
+        }
+        failed = [msg for msg, ok in checks.items() if not ok]
+        if failed:
+            raise DrivexError("invalid synth configuration: " + "; ".join(failed))
+
+    @property
+    def frames(self) -> int:
+        """Frames per clip."""
+        return int(round(self.seconds * self.fps))

@@ -1,0 +1,216 @@
+"""Generate the whole benchmark: plan clips over splits and labels, simulate, render and write them.
+
+Reproducibility: the plan comes from ``default_rng((seed, 0))`` and clip i from ``default_rng((seed, 1, i))``,
+so equal configs give byte-identical files (the MJPG encoder is deterministic too).
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from drivex.errors import DrivexError
+from drivex.synth.camera import Camera, actor_boxes
+from drivex.synth.config import LIGHT_MIX, SCENARIO_IDS, SCENARIOS, SPLITS, WEATHER_MIX, SynthConfig
+from drivex.synth.gaze import AttentionPainter, simulate_scanpath
+from drivex.synth.render import Renderer, camera_offsets
+from drivex.synth.world import build_world
+from drivex.synth.writer import ClipPaths, boxes_to_json, open_video, write_annotation, write_coordinates
+
+
+@dataclass(frozen=True)
+class ClipPlan:
+    """What clip ``index`` will be, decided before anything is simulated."""
+
+    index: int
+    """Global clip number (seeds the clip's generator)."""
+    split: str
+    """training, validation or testing."""
+    label: int
+    """1 = accident, 0 = none."""
+    near_miss: bool
+    """Label 0 with a hazard that aborts."""
+    scenario: str
+    """Scenario name."""
+    vid: str
+    """Zero-padded video number inside the scenario folder."""
+
+
+@dataclass(frozen=True)
+class ClipMeta:
+    """What was written for one clip."""
+
+    split: str
+    """Split folder."""
+    acc: str
+    """Scenario-category folder (see :data:`drivex.synth.config.SCENARIOS`)."""
+    vid: str
+    """Video number."""
+    scenario: str
+    """Scenario name."""
+    label: int
+    """1 = accident."""
+    near_miss: bool
+    """A hazard that aborted (label 0)."""
+    frames: int
+    """Frames in the video."""
+    onset: int | None
+    """Hazard onset frame."""
+    toa: int
+    """Contact frame, -1 without accident."""
+    weather: str
+    """Weather of the clip."""
+    light: str
+    """Light of the clip."""
+
+    @property
+    def line(self) -> str:
+        """The split-list line "<acc>/<vid> <label> <start> <end> <toa>"."""
+        return f"{self.acc}/{self.vid} {self.label} 0 {self.frames - 1} {self.toa}"
+
+
+def split_sizes(n: int, shares: tuple[float, float, float]) -> list[int]:
+    """Largest-remainder split of n clips by the shares."""
+    w = np.asarray(shares, float) / sum(shares)
+    sizes = np.floor(w * n).astype(int)
+    for i in np.argsort(-(w * n - sizes), kind="stable")[: n - sizes.sum()]:
+        sizes[i] += 1
+    return sizes.tolist()
+
+
+def plan_clips(cfg: SynthConfig) -> list[ClipPlan]:
+    """Assign split, label, near miss and scenario to every clip; each split of >= 2 clips gets both labels
+    when 0 < accident_ratio < 1. Scenarios are balanced per label by cycling a shuffled order."""
+    rng = np.random.default_rng((cfg.seed, 0))
+    names = list(SCENARIOS.values())
+    plans, counters, index = [], {n: 0 for n in names}, 0
+    cycles = {label: list(rng.permutation(names)) for label in (0, 1)}
+    for split, n in zip(SPLITS, split_sizes(cfg.clips, cfg.splits), strict=True):
+        n_acc = int(round(n * cfg.accident_ratio))
+        if n >= 2 and 0 < cfg.accident_ratio < 1:
+            n_acc = min(max(n_acc, 1), n - 1)
+        labels = rng.permutation([1] * n_acc + [0] * (n - n_acc))
+        for label in labels.tolist():
+            cycle = cycles[label]
+            scenario = str(cycle.pop(0))
+            cycle.append(scenario)
+            near = label == 0 and bool(rng.random() < cfg.near_miss_ratio)
+            counters[scenario] += 1
+            plans.append(ClipPlan(index, split, label, near, scenario, f"{counters[scenario]:03d}"))
+            index += 1
+    return plans
+
+
+def _draw_from(choice: str, mix: dict[str, float], rng: np.random.Generator) -> str:
+    if choice != "mix":
+        return choice
+    names = list(mix)
+    return names[rng.choice(len(names), p=np.asarray(list(mix.values())))]
+
+
+def make_clip(cfg: SynthConfig, plan: ClipPlan, root: Path) -> ClipMeta:
+    """Simulate, render and write one clip under ``root``."""
+    rng = np.random.default_rng((cfg.seed, 1, plan.index))
+    weather, light = _draw_from(cfg.weather, WEATHER_MIX, rng), _draw_from(cfg.light, LIGHT_MIX, rng)
+    world = build_world(plan.scenario, plan.label, plan.near_miss, cfg.frames, cfg.fps, weather, light,
+                        cfg.density, cfg.shake, rng)
+    camera = Camera(cfg.width, cfg.height)
+    boxes = actor_boxes(world, camera)
+    offsets = camera_offsets(world, camera)
+    vanishing = np.array([camera.cx, camera.cy]) + offsets
+    gaze = simulate_scanpath(world, boxes, vanishing, (cfg.width, cfg.height), rng)
+    renderer = Renderer(world, camera, rng)
+    acc = str(SCENARIO_IDS[plan.scenario])
+    paths = ClipPaths(root, plan.split, acc, plan.vid)
+    write_videos(renderer, gaze.xy, paths, cfg)
+    recorded = np.ones(cfg.frames, bool) if cfg.full_fixations else gaze.recorded
+    write_coordinates(paths.coordinate, gaze.xy, recorded)
+    write_annotation(paths.annotation, {
+        "scenario": plan.scenario, "label": plan.label, "hazard_onset_frame": world.onset,
+        "toa_frame": world.toa, "hazard_boxes": boxes_to_json(boxes[world.hazard]),
+        "near_miss": plan.near_miss, "reaction_frame": gaze.notice, "closest_frame": world.closest,
+        "hazard_kind": world.actors[world.hazard].kind, "weather": weather, "light": light, "fps": cfg.fps,
+    })
+    return ClipMeta(plan.split, acc, plan.vid, plan.scenario, plan.label, plan.near_miss, cfg.frames,
+                    world.onset, world.toa, weather, light)
+
+
+def write_videos(renderer: Renderer, xy: np.ndarray, paths: ClipPaths, cfg: SynthConfig) -> None:
+    """Render and encode the dashcam video and the attention video frame by frame."""
+    size = (cfg.width, cfg.height)
+    painter = AttentionPainter(size)
+    rgb = open_video(paths.rgb, cfg.fps, size, colour=True)
+    sal = open_video(paths.salmap, cfg.fps, size, colour=False)
+    try:
+        for t in range(cfg.frames):
+            rgb.write(renderer.frame(t))
+            sal.write(painter.paint(xy[t]))
+    finally:
+        rgb.release()
+        sal.release()
+
+
+def write_split_lists(root: Path, metas: list[ClipMeta]) -> None:
+    """{split}/{split}.txt for every split (an empty file for an empty split)."""
+    for split in SPLITS:
+        lines = [m.line for m in metas if m.split == split]
+        (root / split).mkdir(parents=True, exist_ok=True)
+        (root / split / f"{split}.txt").write_text("".join(f"{line}\n" for line in lines), encoding="utf-8")
+
+
+def generate(out: Path, config: SynthConfig, progress: bool = True, force: bool = False) -> list[ClipMeta]:
+    """Write the benchmark to ``out`` and return one :class:`ClipMeta` per clip.
+
+    Everything is written into a temporary folder beside ``out`` and renamed at the end, so an
+    interrupted run leaves nothing half-written. A non-empty ``out`` is refused unless ``force``.
+    """
+    out = Path(out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
+        raise DrivexError(f"{out} exists and is not empty (use --force to replace it)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    plans = plan_clips(config)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    tmp.chmod(0o755)  # mkdtemp makes it private; the benchmark is an ordinary folder
+    try:
+        metas = _make_all(config, plans, tmp, progress)
+        write_split_lists(tmp, metas)
+        _replace(tmp, out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return metas
+
+
+def _make_all(cfg: SynthConfig, plans: list[ClipPlan], root: Path, progress: bool) -> list[ClipMeta]:
+    import click  # the progress bar; only needed here
+
+    cv2.setNumThreads(1)  # clips are small; threads would only fight the other processes
+    with click.progressbar(plans, label="synth", file=sys.stderr if progress else _Null()) as bar:
+        return [make_clip(cfg, plan, root) for plan in bar]
+
+
+def _replace(tmp: Path, out: Path) -> None:
+    """Move the finished tree into place (removing an old ``out``, which --force allowed)."""
+    if out.is_dir():
+        shutil.rmtree(out)
+    elif out.exists():
+        out.unlink()
+    tmp.rename(out)
+
+
+class _Null:
+    """A file that swallows the progress bar."""
+
+    def write(self, s: str) -> int:
+        return len(s)
+
+    def flush(self) -> None:
+        pass
+
+    def isatty(self) -> bool:
+        return False

@@ -1,0 +1,493 @@
+"""Scenario and actor kinematics of one synthetic clip, in the ego camera's frame.
+
+Coordinates: x metres to the right, z metres forward from the camera, y metres up from the road. The
+road is straight, so static things at world distance ``zw`` sit at ``z = zw - ego_s[t]``. Every actor
+stores its whole trajectory as per-frame arrays, so rendering and gaze never integrate anything.
+
+A hazard follows a *progress* curve ``f[t]`` from its start pose (f = 0) to the contact pose (f = 1):
+``f = s**2`` with ``s = (t - onset) / (toa - onset)``, i.e. constant acceleration that ends in contact at
+the toa frame. A near miss follows the same curve, aborts part-way (brakes to a halt short of contact)
+and, for vehicles that can, pulls back.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+EGO_FRONT_Z = 2.0
+"""Distance from the camera to the ego car's front bumper (m): contact happens at this z."""
+LANE_WIDTH = 3.5
+"""Lane width (m)."""
+EGO_HALF_WIDTH = 0.9
+"""Half width of the ego car (m)."""
+CROSSING_SLACK = 1.2
+"""The side road / zebra centre lies this far beyond the ego front at the contact frame (m)."""
+
+# kind -> (width, height, length) ranges in metres, (low, high)
+ACTOR_SIZES: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, float]]] = {
+    "car": ((1.7, 1.9), (1.4, 1.6), (4.0, 4.8)),
+    "truck": ((2.3, 2.5), (2.8, 3.5), (7.0, 10.0)),
+    "bike": ((0.6, 0.8), (1.5, 1.7), (1.7, 2.0)),
+    "pedestrian": ((0.5, 0.6), (1.6, 1.85), (0.35, 0.45)),
+}
+CAR_COLOURS = np.array([[200, 200, 205], [30, 30, 35], [40, 40, 160], [150, 60, 20], [120, 120, 125],
+                        [20, 90, 30], [230, 230, 235], [40, 150, 200], [90, 40, 90]], np.float32)  # BGR
+
+
+@dataclass(frozen=True)
+class Road:
+    """A straight road: ``lanes`` lanes, the ego lane centred at x = 0, the leftmost ``oncoming`` oncoming."""
+
+    lanes: int
+    """Number of lanes (2-4)."""
+    ego_lane: int
+    """Index of the ego lane, counted from the left."""
+    oncoming: int
+    """How many of the leftmost lanes carry oncoming traffic (0 = one-way road)."""
+    crossing_z: float | None
+    """World z of a side road (junction) or zebra crossing, if the scenario has one."""
+    crossing_kind: str | None
+    """"junction" or "zebra" (None without a crossing)."""
+    urban: bool
+    """Buildings along the road (True) or trees and fields (False)."""
+
+    def lane_x(self, lane: int) -> float:
+        """Lateral centre of a lane (m)."""
+        return (lane - self.ego_lane) * LANE_WIDTH
+
+    @property
+    def left_x(self) -> float:
+        """Left road edge (m)."""
+        return self.lane_x(0) - LANE_WIDTH / 2
+
+    @property
+    def right_x(self) -> float:
+        """Right road edge (m)."""
+        return self.lane_x(self.lanes - 1) + LANE_WIDTH / 2
+
+
+@dataclass(frozen=True)
+class Actor:
+    """A moving road user. Arrays have shape (T,) and are in the ego camera frame."""
+
+    kind: str
+    """car, truck, bike or pedestrian."""
+    size: tuple[float, float, float]
+    """(width, height, length) in metres."""
+    colour: tuple[float, float, float]
+    """Body colour, BGR."""
+    x: np.ndarray
+    """(T,) lateral centre."""
+    z: np.ndarray
+    """(T,) longitudinal centre."""
+    yaw: np.ndarray
+    """(T,) heading in radians relative to the ego heading (0 = same way, pi = oncoming, +pi/2 = to the right)."""
+    braking: np.ndarray
+    """(T,) bool, brake lights on."""
+
+
+@dataclass(frozen=True)
+class Prop:
+    """A static roadside object at world distance ``zw``."""
+
+    kind: str
+    """pole, tree, building or sign."""
+    x: float
+    """Lateral centre (m)."""
+    zw: float
+    """World distance along the road (m)."""
+    size: tuple[float, float, float]
+    """(width, height, length) in metres."""
+    colour: tuple[float, float, float]
+    """Main colour, BGR."""
+
+
+@dataclass(frozen=True)
+class ClipWorld:
+    """Everything that happens in one clip, frame by frame."""
+
+    scenario: str
+    """Scenario name (see :data:`drivex.synth.config.SCENARIOS`)."""
+    label: int
+    """1 = accident, 0 = none."""
+    near_miss: bool
+    """The hazard starts its manoeuvre and aborts (label 0 only)."""
+    onset: int | None
+    """Frame where the dangerous manoeuvre starts; None when nothing dangerous happens."""
+    toa: int
+    """Contact frame (-1 without accident)."""
+    closest: int | None
+    """Frame where a near miss comes closest (None otherwise)."""
+    fps: int
+    """Frame rate."""
+    road: Road
+    """Road layout."""
+    ego_s: np.ndarray
+    """(T,) distance the ego car has travelled (m)."""
+    ego_v: np.ndarray
+    """(T,) ego speed (m/s)."""
+    actors: tuple[Actor, ...]
+    """All road users; ``actors[hazard]`` is the hazard."""
+    hazard: int
+    """Index of the hazard actor."""
+    props: tuple[Prop, ...]
+    """Roadside objects."""
+    weather: str
+    """clear, rain, fog or snow."""
+    light: str
+    """day, dusk or night."""
+    shake: np.ndarray
+    """(T, 2) camera shake in pixels at 792 px width (dx, dy)."""
+
+    @property
+    def frames(self) -> int:
+        """Number of frames."""
+        return len(self.ego_s)
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Frame timing of the hazard's manoeuvre."""
+
+    onset: int | None
+    """Start of the manoeuvre (None: the hazard never manoeuvres)."""
+    toa: int
+    """Contact frame for accidents; for near misses the frame contact *would* have happened."""
+    accident: bool
+    """Whether contact happens."""
+
+
+def progress_curve(frames: int, timing: Timing, fps: int, rng: np.random.Generator, retreat: bool,
+                   f_clear: float = 1.0) -> tuple[np.ndarray, int | None]:
+    """(T,) progress f in [0, 1] along the hazard's path, and the closest frame of a near miss.
+
+    Accident: ``f = s^2`` up to contact, then 1. Near miss: the same until an abort point ``s_a``, then
+    the closing speed falls linearly to zero at ``f_max < 1``; with ``retreat`` f then eases back to 0
+    over 1.5 s (the lead car drives off, the swerving car returns to its lane).
+    """
+    f = np.zeros(frames)
+    if timing.onset is None:
+        return f, None
+    t = np.arange(frames, dtype=float)
+    span = timing.toa - timing.onset
+    s = np.clip((t - timing.onset) / span, 0.0, None)
+    if timing.accident:
+        return np.minimum(s**2, 1.0), None
+    f_max = min(rng.uniform(0.55, 0.72), f_clear)
+    s_a = min(rng.uniform(0.45, 0.62), np.sqrt(0.75 * f_max))
+    d = (f_max - s_a**2) / s_a  # braking length in s units: f_a + v_a d / 2 = f_max with v_a = 2 s_a
+    u = s - s_a
+    braking = s_a**2 + 2 * s_a * u - (s_a / d) * u**2
+    f = np.where(s <= s_a, s**2, np.where(u <= d, braking, f_max))
+    stop = timing.onset + (s_a + d) * span
+    if retreat:
+        back = np.clip((t - stop) / (1.5 * fps), 0.0, 1.0)
+        f = np.where(t > stop, f_max * (1 - back * back * (3 - 2 * back)), f)
+    return f, min(int(np.ceil(stop)), frames - 1)
+
+
+def heading(x: np.ndarray, z: np.ndarray, ego_v: np.ndarray, fps: int, base: float) -> np.ndarray:
+    """(T,) yaw from the world-frame velocity; ``base`` where the actor (nearly) stands still."""
+    vx = np.gradient(x) * fps
+    vz = np.gradient(z) * fps + ego_v
+    yaw = np.arctan2(vx, vz)
+    still = np.hypot(vx, vz) < 0.8
+    return np.where(still, base, yaw)
+
+
+def aftermath(x: np.ndarray, z: np.ndarray, toa: int, fps: int,
+              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """After contact the hazard is shoved a little forward and sideways and stays in front of the ego car."""
+    tau = np.clip((np.arange(len(x)) - toa) / fps, 0.0, None)
+    settle = 1 - np.exp(-tau / 0.15)
+    return x + rng.uniform(-0.6, 0.6) * settle, z + rng.uniform(0.3, 1.0) * settle
+
+
+def actor_size(kind: str, rng: np.random.Generator) -> tuple[float, float, float]:
+    """Random (width, height, length) for a kind."""
+    return tuple(float(rng.uniform(lo, hi)) for lo, hi in ACTOR_SIZES[kind])  # type: ignore[return-value]
+
+
+def vehicle_colour(rng: np.random.Generator) -> tuple[float, float, float]:
+    """A plausible car paint colour, BGR."""
+    c = CAR_COLOURS[rng.integers(len(CAR_COLOURS))] * rng.uniform(0.85, 1.1)
+    return tuple(float(v) for v in np.clip(c, 0, 255))  # type: ignore[return-value]
+
+
+def person_colour(rng: np.random.Generator) -> tuple[float, float, float]:
+    """A bright-ish clothing colour, BGR (pedestrians should be salient)."""
+    return tuple(float(v) for v in rng.uniform([20, 20, 60], [200, 220, 255]))  # type: ignore[return-value]
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Hazard builders: (rng, road, timing, ego, fps) -> (kind, size, x, z, base yaw, retreat, path length)
+# Each returns the hazard's start pose at f = 0 and its contact pose at f = 1.
+# ---------------------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class HazardPath:
+    """Start (f = 0) and contact (f = 1) pose of a hazard, plus how it moves around them."""
+
+    kind: str
+    """Actor kind."""
+    size: tuple[float, float, float]
+    """(width, height, length)."""
+    start_x: float
+    """x at f = 0."""
+    contact_x: float
+    """x at f = 1."""
+    start_z: np.ndarray
+    """(T,) z when f = 0 (may move: oncoming traffic, static kerb objects)."""
+    contact_z: np.ndarray
+    """(T,) z when f = 1."""
+    base_yaw: float
+    """Heading while standing still."""
+    retreat: bool
+    """A near miss pulls back after stopping (vehicles in lanes) instead of staying put."""
+    lateral: bool
+    """The hazard passes beside the ego car if it aborts (crossing, oncoming): a near miss must stop
+    laterally clear of the ego car's path; otherwise it must stop short of its rear bumper."""
+
+    def clear_progress(self) -> float:
+        """Largest progress f a near miss may reach and still leave a gap (lateral 0.6 m, longitudinal 1 m)."""
+        if self.lateral:
+            half = (self.size[2] if abs(abs(self.base_yaw) - np.pi / 2) < 0.1 else self.size[0]) / 2
+            stop = np.sign(self.start_x) * (EGO_HALF_WIDTH + 0.6 + half)
+            return float(np.clip((self.start_x - stop) / (self.start_x - self.contact_x), 0.05, 1.0))
+        length = float(np.hypot(self.start_x - self.contact_x, self.start_z[0] - self.contact_z[0]))
+        return float(np.clip(1 - 1.0 / max(length, 1e-3), 0.05, 1.0))
+
+
+def _rear_end(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
+    kind = "truck" if rng.random() < 0.25 else "car"
+    size = actor_size(kind, rng)
+    contact = EGO_FRONT_Z + size[2] / 2
+    lead_s = (timing.toa - timing.onset) / fps if timing.onset is not None else 2.0
+    gap = contact + 0.5 * rng.uniform(4.0, 8.0) * lead_s**2  # constant relative deceleration ends in contact
+    T = len(ego_s)
+    return HazardPath(kind, size, 0.0, 0.0, np.full(T, gap), np.full(T, contact), 0.0, True, False)
+
+
+def _cut_in(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
+    kind = "bike" if rng.random() < 0.2 else "car"
+    size = actor_size(kind, rng)
+    side = _free_side(road, rng)
+    T = len(ego_s)
+    start_z = rng.uniform(6.0, 12.0) + size[2] / 2
+    return HazardPath(kind, size, side * LANE_WIDTH, side * 0.4, np.full(T, start_z),
+                      np.full(T, EGO_FRONT_Z + size[2] / 2), 0.0, True, False)
+
+
+def _junction(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
+    kind = rng.choice(["car", "car", "truck", "bike"])
+    size = actor_size(str(kind), rng)
+    side = 1.0 if road.oncoming == 0 or rng.random() < 0.6 else -1.0
+    edge = road.right_x if side > 0 else road.left_x
+    start_x = edge + side * (size[2] / 2 + 1.0)
+    z = road.crossing_z - CROSSING_SLACK + size[0] / 2 - ego_s  # the side road is fixed in the world
+    return HazardPath(str(kind), size, start_x, 0.0, z, z, -side * np.pi / 2, False, True)
+
+
+def _pedestrian(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
+    kind = "bike" if rng.random() < 0.25 else "pedestrian"
+    size = actor_size(kind, rng)
+    side = 1.0 if rng.random() < 0.7 else -1.0
+    edge = road.right_x if side > 0 else road.left_x
+    z = road.crossing_z - CROSSING_SLACK + size[2] / 2 - ego_s
+    return HazardPath(kind, size, edge + side * 0.8, side * 0.2, z, z, -side * np.pi / 2, False, True)
+
+
+def _oncoming(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
+    kind = "truck" if rng.random() < 0.2 else "car"
+    size = actor_size(kind, rng)
+    T = len(ego_s)
+    speed = rng.uniform(8.0, 14.0)
+    toa = timing.toa
+    t = np.arange(T)
+    contact = EGO_FRONT_Z + size[2] / 2
+    # Closing speed is ego + oncoming speed until contact; the ego speed is constant before toa.
+    z = contact + (speed + ego_v[0]) * (toa - t) / fps
+    return HazardPath(kind, size, road.lane_x(road.ego_lane - 1), -0.5, z, z, np.pi, True, True)
+
+
+def _free_side(road: Road, rng: np.random.Generator) -> float:
+    """-1 or +1: a neighbouring same-direction lane to cut in from."""
+    sides = [s for s in (-1, 1) if road.oncoming <= road.ego_lane + s < road.lanes]
+    return float(rng.choice(sides))
+
+
+HAZARDS: dict[str, Callable[..., HazardPath]] = {
+    "rear_end": _rear_end, "cut_in": _cut_in, "junction": _junction, "pedestrian": _pedestrian,
+    "oncoming": _oncoming,
+}
+
+
+def make_road(scenario: str, rng: np.random.Generator, ego_s_at_toa: float) -> Road:
+    """A road that fits the scenario: cut-in needs a same-direction neighbour, oncoming a two-way road."""
+    lanes = int(rng.integers(2, 5))
+    two_way = scenario == "oncoming" or (scenario != "cut_in" and rng.random() < 0.5)
+    oncoming = lanes // 2 if two_way else 0
+    if scenario == "cut_in":
+        lanes = max(lanes, 2 + oncoming)
+    ego_lane = oncoming if two_way else int(rng.integers(0, lanes))
+    if scenario == "cut_in" and oncoming == 0 and lanes == 1:
+        ego_lane = 0
+    crossing = {"junction": "junction", "pedestrian": "zebra"}.get(scenario)
+    crossing_z = None
+    if crossing is not None:
+        crossing_z = ego_s_at_toa + EGO_FRONT_Z + CROSSING_SLACK
+    return Road(lanes, ego_lane, oncoming, crossing_z, crossing, bool(rng.random() < 0.6))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Whole clip
+# ---------------------------------------------------------------------------------------------------------------
+
+def sample_timing(frames: int, fps: int, rng: np.random.Generator, dangerous: bool, accident: bool) -> Timing:
+    """Contact >= 2 s after the start and >= 0.5 s before the end; onset 1-3 s before contact."""
+    lo = int(np.ceil(2.0 * fps)) + 2
+    hi = frames - 1 - int(np.ceil(0.6 * fps))
+    toa = int(rng.integers(lo, max(hi, lo) + 1))
+    lead = rng.uniform(1.0, min(3.0, toa / fps - 0.6))
+    onset = toa - int(round(lead * fps))
+    return Timing(onset if dangerous else None, toa, accident)
+
+
+def _ego_motion(frames: int, fps: int, toa: int, accident: bool, rng: np.random.Generator):
+    """(T,) distance and speed: constant cruise, and a hard stop within ~0.4 s of a crash."""
+    v0 = rng.uniform(9.0, 15.0)
+    t = np.arange(frames)
+    v = np.full(frames, v0)
+    if accident:
+        v = np.where(t > toa, v0 * np.exp(-(t - toa) / (0.12 * fps)), v0)
+    s = np.concatenate([[0.0], np.cumsum(v[:-1]) / fps])
+    return s, v
+
+
+def _hazard_actor(path: HazardPath, f: np.ndarray, timing: Timing, ego_v: np.ndarray, fps: int,
+                  rng: np.random.Generator, colour) -> Actor:
+    x = path.start_x + (path.contact_x - path.start_x) * f
+    z = path.start_z + (path.contact_z - path.start_z) * f
+    yaw = heading(x, z, ego_v, fps, path.base_yaw)  # from the approach, before the crash freezes it
+    if timing.accident:
+        # Both stop together: freeze the contact pose, then shove and spin the hazard a little.
+        after = np.arange(len(x)) >= timing.toa
+        hit = timing.toa - 1
+        x, z = np.where(after, x[timing.toa], x), np.where(after, z[timing.toa], z)
+        x, z = aftermath(x, z, timing.toa, fps, rng)
+        spin = rng.uniform(-0.25, 0.25) * (1 - np.exp(-np.clip(np.arange(len(x)) - timing.toa, 0, None) / fps / 0.2))
+        yaw = np.where(after, yaw[hit] + spin, yaw)
+    braking = np.gradient(np.gradient(z)) * fps * fps < -1.0
+    return Actor(path.kind, path.size, colour, x, z, yaw, braking)
+
+
+def _lane_traffic(rng, road: Road, ego_v: np.ndarray, fps: int, density: float, hazard: Actor) -> list[Actor]:
+    """Background vehicles: a steady flow per lane (one speed per lane, so they never collide)."""
+    frames = len(ego_v)
+    t = np.arange(frames) / fps
+    actors: list[Actor] = []
+    for lane in range(road.lanes):
+        oncoming = lane < road.oncoming
+        rel_v = -(ego_v[0] + rng.uniform(8, 14)) if oncoming else rng.uniform(-2.0, 2.5)
+        zmin = 40.0 if lane == road.ego_lane else 6.0
+        placed: list[float] = []
+        for _ in range(int(rng.poisson(1.6 * density))):
+            z0 = float(rng.uniform(zmin, 220.0 if oncoming else 110.0))
+            if any(abs(z0 - p) < 14 for p in placed):
+                continue
+            kind = "truck" if rng.random() < 0.15 else ("bike" if rng.random() < 0.08 else "car")
+            size = actor_size(kind, rng)
+            x = np.full(frames, road.lane_x(lane) + rng.uniform(-0.3, 0.3))
+            z = z0 + rel_v * t
+            if np.any((np.abs(x - hazard.x) < 2.6) & (np.abs(z - hazard.z) < 12)):
+                continue  # would drive through the hazard
+            placed.append(z0)
+            yaw = np.full(frames, np.pi if oncoming else 0.0)
+            actors.append(Actor(kind, size, vehicle_colour(rng), x, z, yaw, np.zeros(frames, bool)))
+    return actors
+
+
+def _walkers(rng, road: Road, ego_s: np.ndarray, fps: int, density: float) -> list[Actor]:
+    """Pedestrians strolling along the pavements (salient, but never dangerous)."""
+    frames = len(ego_s)
+    t = np.arange(frames) / fps
+    actors = []
+    for _ in range(int(rng.poisson(2.0 * density))):
+        side = rng.choice([-1.0, 1.0])
+        x0 = (road.right_x if side > 0 else road.left_x) + side * rng.uniform(1.2, 3.0)
+        speed = rng.uniform(-1.5, 1.5)
+        z = rng.uniform(5, ego_s[-1] + 80) + speed * t - ego_s
+        yaw = np.full(frames, 0.0 if speed > 0 else np.pi)
+        actors.append(Actor("pedestrian", actor_size("pedestrian", rng), person_colour(rng), np.full(frames, x0),
+                            z, yaw, np.zeros(frames, bool)))
+    return actors
+
+
+def _props(rng, road: Road, length: float) -> list[Prop]:
+    """Poles, trees, signs and (urban) buildings along both sides, up to ``length`` metres ahead.
+
+    Nothing stands on a side road or within 6 m of a crossing.
+    """
+    props = [p for p in _roadside(rng, road, length)
+             if road.crossing_z is None or abs(p.zw - road.crossing_z) > 6 + p.size[2] / 2]
+    return props
+
+
+def _roadside(rng, road: Road, length: float) -> list[Prop]:
+    props: list[Prop] = []
+    for side, edge in ((-1.0, road.left_x), (1.0, road.right_x)):
+        zw = rng.uniform(-10, 10)
+        while zw < length:  # street lights at a regular pitch
+            props.append(Prop("pole", edge + side * 0.8, zw, (0.18, rng.uniform(6.5, 8.0), 0.18), (90, 90, 95)))
+            zw += rng.uniform(25, 35)
+        zw = rng.uniform(-20, 0)
+        while zw < length:
+            if road.urban:
+                w, h, l = rng.uniform(8, 14), rng.uniform(6, 24), rng.uniform(10, 24)
+                # Muted concrete / brick / render tones: a grey with a slight warm or cool cast.
+                colour = tuple(float(c) for c in np.clip(rng.uniform(85, 185) * (1 + rng.uniform(-0.12, 0.12, 3))
+                                                         * np.array([0.92, 0.97, 1.05]), 0, 255))
+                props.append(Prop("building", edge + side * (4.5 + w / 2), zw + l / 2, (w, h, l), colour))
+                zw += l + rng.uniform(1, 7)
+            else:
+                props.append(Prop("tree", edge + side * rng.uniform(3, 14), zw, (0.35, rng.uniform(5, 10), 0.35),
+                                  (40, float(rng.uniform(90, 130)), 40)))
+                zw += rng.uniform(6, 16)
+        for zs in rng.uniform(0, length, int(rng.integers(0, 3))):
+            props.append(Prop("sign", edge + side * 1.2, float(zs), (0.9, 2.6, 0.1), (170, 110, 30)))
+    return props
+
+
+def _shake(frames: int, fps: int, v: np.ndarray, toa: int, accident: bool, amount: float,
+           rng: np.random.Generator) -> np.ndarray:
+    """(T, 2) camera offsets (px at 792 wide): road vibration growing with speed, plus a crash jolt."""
+    t = np.arange(frames) / fps
+    vib = np.stack([0.6 * np.sin(2 * np.pi * rng.uniform(0.3, 0.7) * t + rng.uniform(0, 6)),
+                    np.sin(2 * np.pi * rng.uniform(1.2, 2.2) * t + rng.uniform(0, 6))
+                    + 0.5 * np.sin(2 * np.pi * rng.uniform(3, 5) * t)], axis=1) * (v[:, None] / 12.0)
+    if accident:
+        tau = np.clip(t - toa / fps, 0, None)
+        jolt = np.exp(-tau / 0.3) * (tau > 0)
+        vib += np.stack([9 * np.sin(2 * np.pi * 6 * tau), 16 * np.cos(2 * np.pi * 8 * tau)], axis=1) * jolt[:, None]
+    return vib * amount
+
+
+def build_world(scenario: str, label: int, near_miss: bool, frames: int, fps: int, weather: str, light: str,
+                density: float, shake: float, rng: np.random.Generator) -> ClipWorld:
+    """Simulate one clip: road, ego motion, hazard (accident, near miss or harmless), traffic and props."""
+    accident = label == 1
+    timing = sample_timing(frames, fps, rng, dangerous=accident or near_miss, accident=accident)
+    ego_s, ego_v = _ego_motion(frames, fps, timing.toa, accident, rng)
+    road = make_road(scenario, rng, float(ego_s[timing.toa]))
+    path = HAZARDS[scenario](rng, road, timing, ego_s, ego_v, fps)
+    f, closest = progress_curve(frames, timing, fps, rng, path.retreat, path.clear_progress())
+    colour = person_colour(rng) if path.kind in ("pedestrian", "bike") else vehicle_colour(rng)
+    hazard = _hazard_actor(path, f, timing, ego_v, fps, rng, colour)
+    traffic = _lane_traffic(rng, road, ego_v, fps, density, hazard) + _walkers(rng, road, ego_s, fps, density)
+    props = _props(rng, road, float(ego_s[-1]) + 145.0)
+    return ClipWorld(scenario, label, near_miss, timing.onset, timing.toa if accident else -1, closest, fps,
+                     road, ego_s, ego_v, (hazard, *traffic), 0, tuple(props), weather, light,
+                     _shake(frames, fps, ego_v, timing.toa, accident, shake, rng))

@@ -1,0 +1,143 @@
+"""The drive and classic protocols of SPEC §7 on hand-computed cases."""
+
+import math
+
+import numpy as np
+import pytest
+
+from drivex.metrics.accident import (
+    AP_THRESHOLDS,
+    average_precision,
+    classic_protocol,
+    count_at,
+    drive_protocol,
+    frames_of_accident,
+    sweep_thresholds,
+)
+
+FPS = 1.0
+
+
+def two_clips(accident_scores, negative_scores, toa=2.0):
+    """One accident clip (toa seconds) and one non-accident clip (toa = -1/fps) at 1 step/s."""
+    scores = np.array([accident_scores, negative_scores], dtype=np.float32)
+    return scores, np.array([1, 0]), np.array([toa, -1.0 / FPS])
+
+
+def test_thresholds_are_drives_arange_with_nudged_ends():
+    assert AP_THRESHOLDS.shape == (11,)
+    assert AP_THRESHOLDS[0] == 1e-6 and AP_THRESHOLDS[-1] == 1.0 - 1e-6
+    assert AP_THRESHOLDS[3] == 0.30000000000000004  # np.arange's value, not 0.3
+
+
+def test_frames_of_accident_truncates_the_float64_product():
+    assert frames_of_accident(np.array([-1 / 6, 0.5, 0.99, -0.5]), 6.0).tolist() == [-1, 3, 5, -3]
+
+
+def test_perfect_predictions():
+    scores, labels, toa = two_clips([0, 1, 1, 1], [0, 0, 0, 0])
+    d = drive_protocol(scores, labels, toa, FPS)
+    assert d.ap == 1.0 and d.precision_at_05 == 1.0 and d.recall_at_05 == 1.0
+    assert d.mtta_at_05 == 1.0  # first step >= 0.5 is 1, toa 2 s
+    assert d.v_auc == 1.0 and d.f_auc == 1.0
+    c = classic_protocol(scores, labels, toa, FPS)
+    # Before the accident only step 1 of [0, 1] is positive: P 1, R 0.5 at every threshold.
+    assert c.ap == 0.5 and c.precision_at_05 == 1.0 and c.recall_at_05 == 0.5
+    assert c.mtta == 1.0 and c.tta_r80 == 1.0 and c.tta_at_05 == 1.0
+
+
+def test_inverted_predictions():
+    scores, labels, toa = two_clips([1, 1, 0, 0], [1, 1, 1, 1])
+    d = drive_protocol(scores, labels, toa, FPS)
+    assert d.ap == 0.0 and d.precision_at_05 == 0.0 and d.recall_at_05 == 0.0
+    assert d.v_auc == 0.0 and d.f_auc == 0.0
+    assert d.mtta_at_05 == 2.0  # earliness looks at all steps of the clip
+    c = classic_protocol(scores, labels, toa, FPS)
+    assert c.ap == pytest.approx(1 / 3) and c.recall_at_05 == 1.0 and c.mtta == 2.0
+
+
+def test_all_tied_scores_drop_the_smallest_recall_group():
+    scores, labels, toa = two_clips([0.5] * 4, [0.5] * 4)
+    d = drive_protocol(scores, labels, toa, FPS)
+    # Thresholds <= 0.5 give (P 1/3, R 1), the others (0, 0); the R=0 group is dropped, so AP = 1/3
+    # (keeping it would give the trapezoid 1/6).
+    assert d.ap == pytest.approx(1 / 3)
+    assert d.curve.recall.tolist() == [1.0]
+    assert d.precision_at_05 == pytest.approx(1 / 3) and d.recall_at_05 == 1.0
+    assert d.v_auc == 0.5 and d.f_auc == 0.5
+    c = classic_protocol(scores, labels, toa, FPS)
+    assert c.ap == pytest.approx(1 / 3) and c.mtta == 2.0 and c.tta_r80 == 2.0
+
+
+def test_last_group_takes_its_first_value_in_stable_order():
+    # Recall is 1 at every threshold while precision grows from 1/3 to 1: one group, whose P' is the
+    # value at its first (stable-sorted, i.e. lowest) threshold, not the max.
+    scores, labels, toa = two_clips([0, 0, 1, 1], [0.05, 0.15, 0.95, 0.95])
+    d = drive_protocol(scores, labels, toa, FPS)
+    assert [c.precision for c in d.curve.sweep] == pytest.approx([1 / 3, 0.4] + [0.5] * 8 + [1.0])
+    assert d.ap == pytest.approx(1 / 3)
+
+
+def test_no_positive_prediction_keeps_precision_and_recall_zero():
+    scores, labels, toa = two_clips([0, 0, 0, 0], [0, 0, 0, 0])
+    d = drive_protocol(scores, labels, toa, FPS)
+    assert (d.ap, d.precision_at_05, d.recall_at_05, d.mtta_at_05) == (0.0, 0.0, 0.0, 0.0)
+    assert d.v_auc == 0.5
+    c = classic_protocol(scores, labels, toa, FPS)
+    assert (c.ap, c.mtta, c.tta_r80, c.tta_at_05) == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_single_clip_has_no_auc():
+    scores = np.array([[0, 0, 1, 1]], dtype=np.float32)
+    d = drive_protocol(scores, np.array([1]), np.array([2.0]), FPS)
+    assert d.ap == 1.0
+    assert math.isnan(d.v_auc) and math.isnan(d.f_auc)
+    assert d.to_dict()["v_auc"] is None
+
+
+def test_negative_clip_video_score_is_its_last_step():
+    # foa = int(-1/fps * fps) = -1, so pred[-1:] is the negative's last step (0), not its max (1).
+    scores, labels, toa = two_clips([0, 0, 0.5, 0.5], [1, 1, 1, 0])
+    assert drive_protocol(scores, labels, toa, FPS).v_auc == 1.0
+
+
+def test_float32_scores_meet_float64_thresholds():
+    # float32(0.7) = 0.69999998... < 0.7000000000000001 (the 8th threshold); float32(0.3) > 0.30000000000000004.
+    acc = np.array([True])
+    assert count_at([np.array([0.7], dtype=np.float32)], acc, AP_THRESHOLDS[7]).tp == 0
+    assert count_at([np.array([0.3], dtype=np.float32)], acc, AP_THRESHOLDS[3]).tp == 1
+    # The protocols see the same: a clip scoring float32(0.7) is negative at the 0.7 threshold.
+    scores, labels, toa = two_clips([0.7] * 3, [0] * 3, toa=0.0)
+    sweep = drive_protocol(scores, labels, toa, FPS).curve.sweep
+    assert [c.tp for c in sweep] == [3] * 7 + [0] * 4
+
+
+def test_classic_lead_time_is_per_threshold():
+    # Accident at step 4; the score crosses 0.2 at step 1 and 0.6 at step 3.
+    scores, labels, toa = two_clips([0, 0.25, 0.25, 0.65, 1, 1], [0] * 6, toa=4.0)
+    sweep = sweep_thresholds([scores[0, :4].astype(np.float64), scores[1].astype(np.float64)],
+                             np.array([True, False]), foa=np.array([4, -1]))
+    assert [c.lead_steps for c in sweep] == [3, 3, 3, 1, 1, 1, 1, 0, 0, 0, 0]
+    c = classic_protocol(scores, labels, toa, FPS)
+    assert c.tta_at_05 == 1.0
+
+
+def test_average_precision_trapezoids():
+    from drivex.metrics.accident import ThresholdCounts
+
+    # (P, R) = (0.5, 1) and (1, 0.5): two groups, the smaller recall's is dropped -> AP = 0.5 * 1.
+    counts = [ThresholdCounts(0.1, 2, 2, 0, 0, 0.0), ThresholdCounts(0.9, 1, 0, 0, 1, 0.0)]
+    curve = average_precision(counts)
+    assert curve.recall.tolist() == [1.0] and curve.ap == 0.5
+    # Three groups R 0.25, 0.5, 1 -> keep 0.5 (P 1) and 1 (P 0.5): 1*0.5 + (1 + 0.5) * 0.5 / 2.
+    counts.append(ThresholdCounts(0.95, 1, 0, 0, 3, 0.0))
+    curve = average_precision(counts)
+    assert curve.recall.tolist() == [0.5, 1.0] and curve.ap == pytest.approx(0.5 + 0.375)
+
+
+def test_fixation_distance_averages_clips_with_a_fixation():
+    pred = np.zeros((3, 2, 2), dtype=np.float32)
+    gt = np.array([[[3, 4], [0, 0]], [[6, 8], [6, 8]], [[0, 0], [0, 0]]], dtype=np.float32)
+    scores = np.zeros((3, 2), dtype=np.float32)
+    d = drive_protocol(scores, np.array([1, 0, 0]), np.array([0.0, -1.0, -1.0]), FPS, pred, gt)
+    assert d.fixation_distance == pytest.approx((5 + 10) / 2)

@@ -1,0 +1,67 @@
+"""`drivex explain` / `drivex app` with a stand-in for the explanation runner."""
+
+from __future__ import annotations
+
+import importlib.machinery
+import importlib.util
+import json
+import os
+import sys
+import types
+
+import pytest
+from click.testing import CliRunner
+
+os.environ["RERUN_ANALYTICS"] = "0"
+
+from test_viewers_synth import VIDEO, FakeSession, make_records  # noqa: E402
+
+from drivex.errors import DrivexError  # noqa: E402
+from drivex.explain.records import GroundTruth  # noqa: E402
+from viewers import cli  # noqa: E402
+
+
+@pytest.fixture
+def fake_runner(monkeypatch):
+    mod = types.ModuleType(cli.RUNNER)
+    mod.__spec__ = importlib.machinery.ModuleSpec(cli.RUNNER, loader=None)
+    mod.calls = []
+
+    def explain_video(video_path, run=None, interval=None, annotations=None):
+        mod.calls.append((video_path, run, interval, annotations))
+        yield from make_records(12, hazard=True)
+
+    mod.explain_video = explain_video
+    mod.load_ground_truth = lambda video, annotations: GroundTruth(toa_s=0.3, label=1)
+    mod.make_session = lambda **kw: FakeSession(make_records(5, video=False))
+    monkeypatch.setitem(sys.modules, cli.RUNNER, mod)
+    return mod
+
+
+def test_explain_writes_recording_and_json(fake_runner, tmp_path):
+    out = tmp_path / "o.rrd"
+    res = CliRunner().invoke(cli.explain, [str(VIDEO), "--rrd", str(out), "--interval", "5", "--annotations",
+                                           str(VIDEO), "--json"])
+    assert res.exit_code == 0, res.output
+    s = json.loads(res.output)
+    assert out.exists() and s["steps"] == 12 and s["rrd"] == str(out) and s["toa_s"] == 0.3
+    assert s["first_alarm_s"] is not None and s["tta_s"] is not None
+    assert fake_runner.calls[0][2] == 5
+
+
+def test_explain_text_summary(fake_runner, tmp_path):
+    res = CliRunner().invoke(cli.explain, [str(VIDEO), "--rrd", str(tmp_path / "o.rrd")])
+    assert res.exit_code == 0, res.output
+    assert "first alarm" in res.output and "max score" in res.output and "time to accident: n/a" in res.output
+
+
+def test_explain_needs_a_sink(fake_runner):
+    res = CliRunner().invoke(cli.explain, [str(VIDEO)])
+    assert res.exit_code == 2 and "--rrd" in res.output
+
+
+def test_app_rejects_rrd_for_now(tmp_path):
+    f = tmp_path / "x.rrd"
+    f.write_bytes(b"")
+    with pytest.raises(DrivexError, match="not supported"):
+        CliRunner().invoke(cli.app, [str(f)], catch_exceptions=False)

@@ -1,0 +1,133 @@
+"""``drivex explain`` and ``drivex app``: the viewer commands (registered lazily in drivex.cli.main).
+
+The agent is run over the video by :mod:`drivex.explain.runner` (``explain_video`` yields
+:class:`~drivex.explain.records.ExplanationRecord`s, ``make_session`` builds an app session); this module
+only turns those into a recording or a served app.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+from pathlib import Path
+from types import ModuleType
+
+import click
+
+from drivex.errors import DrivexError
+
+RUNNER = "drivex.explain.runner"
+
+
+def _runner() -> ModuleType:
+    """The module that runs the agent over a video (imported on use: it brings torch)."""
+    return importlib.import_module(RUNNER)
+
+
+def _fmt_s(x: float | None) -> str:
+    return "none" if x is None else f"{x:.2f} s"
+
+
+def format_summary(s: dict) -> str:
+    """Three human-readable lines: first alarm, max score, TTA."""
+    alarm = "none" if s["first_alarm_s"] is None else f"{s['first_alarm_s']:.2f} s (step {s['first_alarm_step']})"
+    best = "n/a" if s["max_score"] is None else f"{s['max_score']:.3f} at {s['max_score_s']:.2f} s"
+    if s["toa_s"] is None:
+        tta = "n/a (time of accident unknown)"
+    elif s["tta_s"] is None:
+        tta = "n/a (no alarm)"
+    else:
+        tta = f"{s['tta_s']:.2f} s (accident at {s['toa_s']:.2f} s)"
+    return (f"first alarm (score >= {s['threshold']:g}): {alarm}\n"
+            f"max score: {best}\n"
+            f"time to accident: {tta}")
+
+
+@click.command("explain")
+@click.argument("video", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--rrd", "rrd", type=click.Path(dir_okay=False, path_type=Path), metavar="OUT.rrd",
+              help="Write the recording here (atomically). Needed unless --spawn or --connect.")
+@click.option("--run", "run", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="Trained run folder (default: the bundled model).")
+@click.option("--interval", type=click.IntRange(min=1), default=None,
+              help="Explain every K-th frame (default: the run's frame interval).")
+@click.option("--annotations", type=click.Path(path_type=Path), default=None,
+              help="Ground truth of this video from a DADA-layout clip: ROOT/<split>/<acc>/<vid>, or one of the "
+                   "clip's files (its video, coordinate file or annotation JSON). Adds the human fixation, the "
+                   "accident time and (synthetic data) the hazard box.")
+@click.option("--spawn", is_flag=True, help="Also stream to a newly started native Rerun viewer.")
+@click.option("--connect", "connect", metavar="ADDR", default=None,
+              help="Also stream to a running Rerun viewer at HOST:PORT or rerun+http://HOST:PORT/proxy.")
+@click.option("--threshold", type=click.FloatRange(0.0, 1.0), default=0.5, show_default=True,
+              help="Alarm threshold drawn on the score timeline and used for the first alarm.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
+def explain(video: Path, rrd: Path | None, run: Path | None, interval: int | None, annotations: Path | None,
+            spawn: bool, connect: str | None, threshold: float, as_json: bool) -> None:
+    """Run the agent over VIDEO and record its attention maps, fixations and accident score.
+
+    Open the recording with `rerun OUT.rrd` (or `drivex app VIDEO` for the interactive what-if app).
+    """
+    if spawn and connect is not None:
+        raise click.UsageError("--spawn and --connect are exclusive")
+    if rrd is None and not spawn and connect is None:
+        raise click.UsageError("give --rrd OUT.rrd, --spawn or --connect ADDR")
+    os.environ.setdefault("RERUN_ANALYTICS", "0")
+    runner = _runner()
+    ground_truth = None
+    load_gt = getattr(runner, "load_ground_truth", None)
+    if annotations is not None and callable(load_gt):
+        ground_truth = load_gt(video, annotations)
+
+    from viewers.rerun_log import ExplanationLogger
+
+    records = runner.explain_video(video, run=run, interval=interval, annotations=annotations)
+    with ExplanationLogger(rrd, spawn=spawn, connect=connect, ground_truth=ground_truth, threshold=threshold,
+                           recording_name=video.stem) as logger:
+        for rec in records:
+            logger.log_record(rec)
+    s = logger.summary()
+    if s["steps"] == 0:
+        raise DrivexError(f"{video}: no frames were explained")
+    if as_json:
+        click.echo(json.dumps({"video": str(video), "rrd": None if rrd is None else str(rrd), **s}))
+    else:
+        where = f" -> {rrd} ({rrd.stat().st_size / 1e6:.1f} MB)" if rrd is not None else ""
+        click.echo(f"{video.name}: {s['steps']} steps{where}")
+        click.echo(format_summary(s))
+
+
+@click.command("app")
+@click.argument("source", required=False, type=click.Path(exists=True, path_type=Path),
+                metavar="[VIDEO | RUN | OUT.rrd]")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Address to bind; anything but loopback exposes the app to the network.")
+@click.option("--port", type=click.IntRange(1, 65535), default=8080, show_default=True)
+@click.option("--run", "run", type=click.Path(exists=True, path_type=Path), default=None,
+              help="Run to explain VIDEO with (default: the bundled model).")
+@click.option("--annotations", type=click.Path(path_type=Path), default=None,
+              help="Ground truth of VIDEO from a DADA-layout clip (as for `drivex explain`).")
+@click.option("--interval", type=click.IntRange(min=1), default=None,
+              help="Explain every K-th frame (default: keep the run's step rate).")
+def app(source: Path | None, host: str, port: int, run: Path | None, annotations: Path | None,
+        interval: int | None) -> None:
+    """Interactive browser app: play an explained video, switch attention layers, click to ask
+    "what if it had looked here?".
+
+    SOURCE is a video (explained with the bundled model), a run folder (its own model and example video)
+    or a recording written by `drivex explain`.
+    """
+    if source is not None and source.suffix == ".rrd":
+        raise DrivexError(f"{source}: opening a recording in the app is not supported yet; "
+                          f"use `rerun {source}` or `drivex app VIDEO`")
+    runner = _runner()
+    if source is None or source.is_file():
+        session = runner.make_session(video_path=source, run=run, annotations=annotations, interval=interval)
+    else:
+        session = runner.make_session(video_path=None, run=source, interval=interval)
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        click.echo(f"drivex: warning: serving on {host}, reachable from other machines", err=True)
+
+    from viewers.app import serve
+
+    serve(session, host=host, port=port)
