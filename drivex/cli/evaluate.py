@@ -1,8 +1,8 @@
 """``drivex eval``, ``drivex eval-saliency`` and ``drivex compare``: metrics from saved outputs.
 
-``eval`` scores a DRIVE-layout ``results.npz`` (made by DRIVE's code or by drivex) with the ``drive``
-and ``classic`` protocols of SPEC §7, DRIVE's baselines beside. Evaluating a trained RUN directly
-will be added as an optional RUN argument; until then ``--results`` is required.
+``eval`` scores a DRIVE-layout ``results.npz`` (made by DRIVE's code or by drivex), or runs a trained
+RUN over a dataset split first, with the ``drive`` and ``classic`` protocols of SPEC §7 and DRIVE's
+baselines beside.
 """
 
 from __future__ import annotations
@@ -23,24 +23,55 @@ PROTOCOL_CHOICES = ("drive", "classic", "all")
 
 
 @click.command("eval")
+@click.argument("run", required=False, type=click.Path(path_type=Path))
+@click.option("--data", "data", type=click.Path(path_type=Path), default=None,
+              help="With RUN: the dataset root to evaluate on.")
+@click.option("--split", default="testing", show_default=True, help="With RUN: the split to evaluate.")
 @click.option("--results", "results_path", type=click.Path(path_type=Path), default=None,
               help="Saved predictions in DRIVE's results.npz layout (pred_scores, gt_labels, toas, ...).")
-@click.option("--fps", type=float, required=True,
-              help="Agent steps per second of the saved scores (DRIVE on DADA: 30 / 5 = 6).")
+@click.option("--fps", type=float, default=None,
+              help="With --results: agent steps per second of the saved scores (DRIVE on DADA: 30 / 5 = 6).")
 @click.option("--protocol", type=click.Choice(PROTOCOL_CHOICES), default="all", show_default=True,
               help="Which evaluation protocol(s) of SPEC §7 to compute.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object {protocol: {metric: value}}.")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
-              help="Also write metrics.json, baselines.json, report.md and PNG figures into this folder.")
+              help="Write metrics.json, baselines.json, report.md and PNG figures into this folder "
+                   "(with RUN also results.npz; default RUN/eval_<split>).")
 @click.option("--seed", type=int, default=123, show_default=True, help="Seed of the random baseline.")
-def eval_cmd(results_path: Path | None, fps: float, protocol: str, as_json: bool, out_dir: Path | None,
-             seed: int) -> None:
-    """Evaluate saved predictions (AP, mTTA, AUC, fixation distance) with both protocols."""
+def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path | None, fps: float | None,
+             protocol: str, as_json: bool, out_dir: Path | None, seed: int) -> None:
+    """Evaluate saved predictions, or a trained RUN on a dataset split, with both protocols.
+
+    \b
+    drivex eval RUN --data ROOT [--split testing] [--out DIR]
+    drivex eval --results results.npz --fps 6 [--protocol drive|classic|all] [--json]
+
+    Metrics: mTTA@0.5, AP, precision/recall@0.5, v-AUC, f-AUC, fixation distance (drive protocol, as
+    DRIVE's test script) and AP, mTTA, TTA@R80 (classic protocol, as DSA/UString), baselines beside.
+    """
     from drivex.metrics.evaluation import evaluate, resolve_protocols
     from drivex.metrics.results import load_results
 
+    if run is not None:
+        if results_path is not None:
+            raise DrivexError("give either RUN (with --data) or --results, not both")
+        if data is None:
+            raise DrivexError("RUN needs --data ROOT (the dataset to evaluate on)")
+        from drivex.run_eval import evaluate_run
+
+        done = evaluate_run(run, data, split, out_dir, progress=not as_json)
+        if as_json:
+            click.echo(json.dumps(done.evaluation.metrics_dict()))
+            return
+        click.echo(_text_report(done.evaluation, done.results.n_clips, int(done.results.is_accident.sum())))
+        if done.hazard_attention is not None:
+            click.echo(f"\nattention on the hazard: {done.hazard_attention:.2f}x chance")
+        click.echo(f"\nwrote {done.report.report} (+ results.npz, metrics.json, {len(done.report.figures)} figures)")
+        return
     if results_path is None:
-        raise DrivexError("--results FILE.npz is required (evaluating a trained RUN is not available yet)")
+        raise DrivexError("give a RUN (with --data ROOT) or --results FILE.npz")
+    if fps is None:
+        raise DrivexError("--results needs --fps (agent steps per second of the saved scores)")
     if not fps > 0:
         raise DrivexError(f"--fps must be positive, got {fps:g}")
     results = load_results(results_path)
@@ -147,24 +178,43 @@ def _load_fixations(path: Path, n_maps: int) -> np.ndarray:
 
 @click.command("compare")
 @click.argument("paths", nargs=-1, type=click.Path(path_type=Path))
+@click.option("--data", "data", type=click.Path(path_type=Path), default=None,
+              help="Evaluate each RUN given as an argument on this dataset first (its --split).")
+@click.option("--split", default="testing", show_default=True, help="With --data: the split to evaluate on.")
 @click.option("--metrics", "metrics_paths", multiple=True, type=click.Path(path_type=Path),
               help="metrics.json files to compare (written by `drivex eval --out`); further files may "
                    "follow as arguments: --metrics a/metrics.json b/metrics.json.")
 @click.option("--names", "names", multiple=True,
-              help="Column names, comma-separated or repeated (default: each file's folder name).")
+              help="Column names, comma-separated or repeated (default: each run's or file's folder name).")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
               help="Write compare.md and compare.json into this folder.")
 @click.option("--json", "as_json", is_flag=True, help="Print the JSON table instead of Markdown.")
-def compare(paths: tuple[Path, ...], metrics_paths: tuple[Path, ...], names: tuple[str, ...],
-            out_dir: Path | None, as_json: bool) -> None:
-    """Compare runs in one table: metrics as rows, runs as columns."""
+def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_paths: tuple[Path, ...],
+            names: tuple[str, ...], out_dir: Path | None, as_json: bool) -> None:
+    """Compare runs in one table: metrics as rows, runs as columns (the shape of the thesis' Table 5.1).
+
+    \b
+    drivex compare RUN_A RUN_B ... --data ROOT [--split testing] [--out DIR]
+    drivex compare --metrics a/metrics.json b/metrics.json [--names A,B]
+    """
     from drivex.report.compare import comparison_table, load_metrics, run_names, write_comparison
 
-    if not metrics_paths:
-        raise DrivexError("give --metrics FILE... (comparing trained RUNs directly is not available yet)")
-    files = [*metrics_paths, *paths]
-    split_names = [n.strip() for item in names for n in item.split(",") if n.strip()]
-    labels = run_names(files, split_names)
+    if data is not None:
+        if metrics_paths or not paths:
+            raise DrivexError("with --data give run folders as arguments (and no --metrics)")
+        from drivex.run_eval import evaluate_run
+
+        files = []
+        for run in paths:
+            done = evaluate_run(run, data, split, None, progress=not as_json)
+            files.append(done.report.metrics_json)
+        given = [n.strip() for item in names for n in item.split(",") if n.strip()]
+        labels = run_names(files, given or [Path(run).resolve().name for run in paths])
+    else:
+        if not metrics_paths:
+            raise DrivexError("give run folders with --data ROOT, or --metrics FILE...")
+        files = [*metrics_paths, *paths]
+        labels = run_names(files, [n.strip() for item in names for n in item.split(",") if n.strip()])
     table = comparison_table({label: load_metrics(p) for label, p in zip(labels, files, strict=True)})
     if out_dir is not None:
         md, js = write_comparison(out_dir, table)

@@ -37,13 +37,14 @@ def _table(rows: dict[str, dict]) -> str:
 @click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Run folder to write.")
 @click.option("--input-shape", nargs=2, type=int, default=None, metavar="H W",
               help="Model input size (default: lite 240 320, mlnet 480 640).")
-@click.option("--loss", type=click.Choice(["mlnet", "kld", "cc", "kld+cc"]), default="mlnet", show_default=True,
-              help="DRIVE's MLNet loss (weighted squared error + prior regulariser), or KLD / CC.")
-@click.option("--epochs", type=click.IntRange(min=1), default=8, show_default=True)
+@click.option("--loss", type=click.Choice(["kld+cc", "kld", "cc", "mlnet"]), default="kld+cc", show_default=True,
+              help="KLD + (1 - CC) (default), either alone, or DRIVE's MLNet loss (max-normalised squared error "
+                   "weighted by 1/(1 - y + 0.1), plus the prior regulariser).")
+@click.option("--epochs", type=click.IntRange(min=1), default=6, show_default=True)
 @click.option("--batch-size", type=click.IntRange(min=1), default=8, show_default=True)
 @click.option("--lr", type=float, default=1e-3, show_default=True)
-@click.option("--interval", type=click.IntRange(min=1), default=5, show_default=True,
-              help="Train on every K-th frame of each clip.")
+@click.option("--interval", type=click.IntRange(min=1), default=10, show_default=True,
+              help="Train on every K-th frame of each clip (neighbouring frames are near duplicates).")
 @click.option("--max-clips", type=click.IntRange(min=1), default=None, help="Use at most N clips per split.")
 @click.option("--init", "init_weights", type=click.Path(path_type=Path), default=None,
               help="Start from a weight file (drivex checkpoint, DRIVE's mlnet_25.pth, or a VGG-16 state dict).")

@@ -55,7 +55,7 @@ def load_split(root: Path, split: str, interval: int | None, limit: int | None) 
     return clips[:limit] if limit else clips
 
 
-def _saliency_model(recipe: Recipe, train: list[Clip], val: list[Clip], out: Path, progress: bool):
+def _saliency_model(recipe: Recipe, data: Path, out: Path, progress: bool):
     """G from the recipe's weights, or trained on the dataset's attention maps (stored as RUN/saliency.pt)."""
     s = recipe.saliency
     model = build_saliency_model(s.model, s.input_shape)
@@ -69,7 +69,10 @@ def _saliency_model(recipe: Recipe, train: list[Clip], val: list[Clip], out: Pat
 
         config = SaliencyTrainConfig(model=s.model, input_shape=s.input_shape, epochs=s.pretrain_epochs,
                                      batch_size=s.pretrain_batch_size, lr=s.pretrain_lr, seed=recipe.seed,
-                                     interval=train[0].interval)
+                                     loss=s.pretrain_loss, interval=s.pretrain_interval)
+        limits = recipe.train
+        train = load_split(data, "training", s.pretrain_interval, limits.max_train_clips)
+        val = load_split(data, limits.val_split, s.pretrain_interval, limits.max_val_clips)
         with_maps = [c for c in train if c.salmap_path is not None]
         if not with_maps:
             raise DrivexError("saliency.weights is not set and the data has no attention maps to train G on")
@@ -121,7 +124,7 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     out.mkdir(parents=True, exist_ok=True)
     save_recipe(out / "recipe.yaml", recipe)
 
-    model = _saliency_model(recipe, train, val, out, progress)
+    model = _saliency_model(recipe, data, out, progress)
     observer = AttentionObserver(model, model.input_shape, fusion_config(recipe)).to(recipe.train.device)
     has_fix = kind == "dada" and any(c.fixations is not None for c in train)
     env = make_env(recipe, train, observer, out, has_fix)

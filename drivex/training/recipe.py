@@ -40,6 +40,10 @@ class SaliencySection:
     """Batch size of that training."""
     pretrain_lr: float = 1e-3
     """Learning rate of that training."""
+    pretrain_loss: str = "kld+cc"
+    """Loss of that training (``kld+cc``, ``kld``, ``cc`` or DRIVE's ``mlnet``)."""
+    pretrain_interval: int = 10
+    """Train G on every K-th frame of each training clip (neighbouring frames are near duplicates)."""
 
 
 @dataclass(frozen=True)

@@ -122,7 +122,7 @@ def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size
             boxes = clip.hazard_boxes()
             if boxes is not None and any(b is not None for b in boxes):
                 ha = hazard_attention(_hazard_maps(env, clip, fused_steps[k, :T]), boxes[:T], clip.video_size)
-                if ha.n_steps:
+                if ha.n_scored:
                     ratios.append(ha.mean)
     toas = np.array([c.toa_s for c in clips], np.float64)
     results = EvalResults(scores=scores, labels=np.array([c.label for c in clips], np.int64), toa_s=toas,

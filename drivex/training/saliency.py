@@ -103,14 +103,16 @@ class SaliencyTrainConfig:
     """Saliency model name (``lite`` or ``mlnet``)."""
     input_shape: tuple[int, int] | None = None
     """Model input (H, W); the model's default when None."""
-    loss: str = "mlnet"
-    """``mlnet`` (DRIVE's), ``kld``, ``cc`` or ``kld+cc``."""
-    epochs: int = 8
+    loss: str = "kld+cc"
+    """``kld+cc`` (default), ``kld``, ``cc``, or ``mlnet`` (DRIVE's). On sparse gaze maps the MLNet loss,
+    being invariant to the map's scale after division by its max, lets the output sink to zero; KLD+CC
+    keeps it a distribution and trains reliably."""
+    epochs: int = 6
     batch_size: int = 8
     lr: float = 1e-3
     weight_decay: float = 1e-5
-    interval: int = 5
-    """Use every K-th frame of each clip."""
+    interval: int = 10
+    """Every K-th frame of each clip is used (the clips are opened with this interval)."""
     flip: bool = True
     """Random horizontal flips (frame and map together)."""
     seed: int = 0

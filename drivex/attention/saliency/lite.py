@@ -94,7 +94,7 @@ class LiteSaliency(nn.Module):
         self.to(memory_format=torch.channels_last)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``x`` (B, 3, H, W) -> ``(S (B, 1, H/8, W/8), V (B, 64, H/8, W/8))``; S is rectified (>= 0)."""
+        """``x`` (B, 3, H, W) -> ``(S (B, 1, H/8, W/8), V (B, 64, H/8, W/8))``; S is positive (softplus)."""
         assert x.dim() == 4 and x.shape[1] == 3, f"expected (B, 3, H, W), got {tuple(x.shape)}"
         quarter = self.shallow(self.stem(x.contiguous(memory_format=torch.channels_last)))
         eighth = self.middle(quarter)
@@ -102,6 +102,8 @@ class LiteSaliency(nn.Module):
         taps = torch.cat([F.avg_pool2d(quarter, 2), eighth, deep], dim=1)
         volume = self.int_conv(self.dropout(taps))
         logits = self.pre_final_conv(volume)
-        saliency = torch.relu(logits * upsample_prior(self.prior, logits.shape[2:]))
+        # softplus rather than ReLU: a rectified output can die at zero on sparse gaze maps (the trivial
+        # minimum of the MLNet loss), after which no gradient reaches the network again.
+        saliency = F.softplus(logits * upsample_prior(self.prior, logits.shape[2:]))
         # Callers get the default layout whatever the network computed in.
         return saliency.contiguous(), volume.contiguous()

@@ -1,0 +1,57 @@
+"""Evaluating a trained run on a dataset split: predictions, metrics, report."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from drivex.data.datasets import detect_kind, open_dataset
+from drivex.errors import DrivexError
+from drivex.metrics.evaluation import Evaluation, evaluate
+from drivex.metrics.results import EvalResults, save_results
+from drivex.report.report import ExtraSection, ReportFiles, write_report
+from drivex.runs import load_run
+from drivex.training.agent import make_env
+from drivex.training.rollout import predict
+
+
+@dataclass
+class RunEvaluation:
+    results: EvalResults
+    evaluation: Evaluation
+    hazard_attention: float | None
+    report: ReportFiles
+
+
+def hazard_section(ratio: float | None) -> ExtraSection:
+    """Report section on attention on the hazard (synthetic benchmark only)."""
+    if ratio is None:
+        body = "No hazard boxes in this dataset (attention on the hazard needs drivex's synthetic benchmark)."
+    else:
+        body = (f"Share of fused attention inside the hazard box divided by the box's share of the frame, "
+                f"mean over steps where the hazard is visible: **{ratio:.2f}x chance** (1 = chance).")
+    return ExtraSection("Attention on the hazard", body)
+
+
+def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out: str | Path | None = None,
+                 progress: bool = True, extra_sections: tuple[ExtraSection, ...] = (),
+                 faithfulness=None) -> RunEvaluation:
+    """Run ``run`` deterministically over ``data``'s ``split``; write results.npz, metrics.json, report.md."""
+    agent = load_run(run)
+    clips = list(open_dataset(data, split, interval=agent.recipe.env.interval))
+    if not clips:
+        raise DrivexError(f"{data}/{split}: no clips")
+    if not any(c.label == 1 for c in clips):
+        raise DrivexError(f"{data}/{split}: no accident clip, so AP and TTA are undefined")
+    has_fix = detect_kind(data) == "dada"
+    env = make_env(agent.recipe, clips, agent.observer, None, has_fix)
+    pred = predict(env, agent.learner, clips, agent.recipe.env.batch_size, progress=progress)
+    out = Path(out) if out is not None else agent.path / f"eval_{split}"
+    out.mkdir(parents=True, exist_ok=True)
+    save_results(out / "results.npz", pred.results)
+    evaluation = evaluate(pred.results, pred.step_fps)
+    sections = (hazard_section(pred.hazard_ratio), *extra_sections)
+    report = write_report(out, pred.results, evaluation, extra_sections=sections, faithfulness=faithfulness,
+                          title=f"drivex evaluation: {agent.path.name} on {Path(data).name}/{split}",
+                          source=f"{agent.checkpoint} on {data} ({split}, {len(clips)} clips)")
+    return RunEvaluation(pred.results, evaluation, pred.hazard_ratio, report)

@@ -1,0 +1,138 @@
+"""End-to-end: `drivex train` on a tiny benchmark, then eval / explain / compare / resume on its run."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+import yaml
+from dada_fixture import make_dada
+
+from drivex.runs import load_run
+from drivex.training.recipe import load_recipe
+
+TINY = ["--set", "saliency.input_shape=[96,160]", "--set", "saliency.pretrain_epochs=1", "--set",
+        "replay.batch_size=16", "--set", "env.batch_size=3", "--set", "train.threads=1"]
+
+
+def drivex(*args, **kw):
+    env = dict(os.environ, RERUN_ANALYTICS="0")
+    return subprocess.run([sys.executable, "-m", "drivex.cli.main", *map(str, args)], capture_output=True, text=True,
+                          env=env, **kw)
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    lines = [f"{1 + i % 2}/{i:03d} {i % 2} 0 29 {20 if i % 2 else -1}" for i in range(6)]
+    return make_dada(tmp_path_factory.mktemp("bench") / "d", {"training": lines, "validation": lines[:4],
+                                                              "testing": lines[:4]},
+                     n_frames=30, size_wh=(132, 55))
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_data, tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "td3"
+    start = time.monotonic()
+    res = drivex("train", "--data", tiny_data, "--out", out, "--set", "train.epochs=2", *TINY, "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert time.monotonic() - start < 60
+    return out
+
+
+def test_train_writes_a_complete_run(trained):
+    for name in ("recipe.yaml", "saliency.pt", "agent_best.pt", "agent_last.pt", "state_last.pt", "metrics.jsonl",
+                 "train.rrd"):
+        assert (trained / name).exists(), name
+    rows = [json.loads(line) for line in (trained / "metrics.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in rows] == [1, 2]
+    assert {"losses/critic", "losses/actor", "losses/policy_accident", "losses/policy_fixation",
+            "losses/autoencoder", "val/ap", "val/f_auc", "train/reward"} <= set(rows[-1])
+    recipe = yaml.safe_load((trained / "recipe.yaml").read_text())
+    assert recipe["learner"] == "td3" and recipe["train"]["epochs"] == 2
+
+
+def test_run_loads_and_acts(trained):
+    run = load_run(trained)
+    action, _ = run.learner.act(torch.zeros(2, 128), __import__("drivex.agents", fromlist=["x"]).zero_lstm_state(2),
+                                explore=False)
+    assert action.shape == (2, 3) and action.abs().max() <= 1
+
+
+def test_eval_run_writes_report_and_results(trained, tiny_data, tmp_path):
+    res = drivex("eval", trained, "--data", tiny_data, "--out", tmp_path / "ev", "--json")
+    assert res.returncode == 0, res.stderr
+    metrics = json.loads(res.stdout)
+    assert set(metrics) == {"drive", "classic"} and "f_auc" in metrics["drive"] and "tta_r80" in metrics["classic"]
+    for name in ("results.npz", "metrics.json", "report.md"):
+        assert (tmp_path / "ev" / name).exists()
+    assert json.loads((tmp_path / "ev" / "metrics.json").read_text()) == metrics
+
+
+def test_compare_two_runs(trained, tiny_data, tmp_path):
+    res = drivex("compare", trained, trained, "--data", tiny_data, "--names", "a,b", "--out", tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "| metric | a | b |" in res.stdout and (tmp_path / "compare.json").exists()
+
+
+def test_explain_with_annotations(trained, tiny_data, tmp_path):
+    video = tiny_data / "training" / "rgb_videos" / "2" / "001.avi"
+    res = drivex("explain", video, "--rrd", tmp_path / "x.rrd", "--run", trained, "--annotations",
+                 tiny_data / "training" / "2" / "001", "--json")
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    assert summary["steps"] == 6 and summary["toa_s"] == pytest.approx(20 / 30)
+    from rerun.chunk import RrdReader
+
+    entities = {str(ch.entity_path) for ch in RrdReader(str(tmp_path / "x.rrd")).stream()}
+    assert "/video/fixation/ground_truth" in entities and "/score/accident_time" in entities
+
+
+def test_existing_run_is_not_overwritten(trained, tiny_data):
+    before = (trained / "agent_best.pt").read_bytes()
+    res = drivex("train", "--data", tiny_data, "--out", trained, *TINY)
+    assert res.returncode == 2 and "--resume" in res.stderr and res.stderr.count("\n") == 1
+    assert (trained / "agent_best.pt").read_bytes() == before
+
+
+@pytest.mark.parametrize("override, message", [
+    ("train.epochs=ten", "train.epochs: expected an integer"),
+    ("train.nope=1", "unknown key train.nope"),
+    ("learner=ppo", "learner must be one of"),
+])
+def test_bad_recipe_values(tiny_data, tmp_path, override, message):
+    res = drivex("train", "--data", tiny_data, "--out", tmp_path / "r", "--set", override)
+    assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr
+
+
+def test_recipes_in_train_folder_load():
+    from pathlib import Path
+
+    recipes = sorted((Path(__file__).parents[1] / "train").glob("*.yaml"))
+    assert {p.stem for p in recipes} >= {"td3_lite", "sac_lite", "sl_lite", "td3_mlnet", "sac_mlnet"}
+    for path in recipes:
+        load_recipe(path)
+
+
+@pytest.mark.slow
+def test_killed_and_resumed_run_matches_uninterrupted(tiny_data, tmp_path):
+    args = ["--data", tiny_data, "--set", "train.epochs=3", *TINY, "--quiet", "--set", "train.log_rerun=false"]
+    full = drivex("train", "--out", tmp_path / "full", *args)
+    assert full.returncode == 0, full.stderr
+    env = dict(os.environ, RERUN_ANALYTICS="0")
+    proc = subprocess.Popen([sys.executable, "-m", "drivex.cli.main", "train", "--out", str(tmp_path / "cut"),
+                             *map(str, args)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    log = tmp_path / "cut" / "metrics.jsonl"
+    while proc.poll() is None and not (log.exists() and log.read_text().count("\n") >= 1):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    resumed = drivex("train", "--out", tmp_path / "cut", *args, "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    last = [json.loads(line) for line in (tmp_path / "full" / "metrics.jsonl").read_text().splitlines()]
+    again = [json.loads(line) for line in log.read_text().splitlines()]
+    strip = lambda row: {k: v for k, v in row.items() if not k.startswith("time/")}  # noqa: E731
+    assert [strip(r) for r in again] == [strip(r) for r in last]

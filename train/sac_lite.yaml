@@ -1,0 +1,27 @@
+# DRIVE's SAC on the lite saliency model (for comparison with td3_lite on the same budget).
+# drivex train --config train/sac_lite.yaml --data BENCH --out runs/sac_lite
+learner: sac
+seed: 0
+saliency:
+  model: lite          # 240x320 input, ~0.6 GFLOPs per frame
+  weights: null        # null: first train G on the dataset's attention maps
+  pretrain_epochs: 6
+env:
+  batch_size: 5        # clips per batch of episodes (DRIVE: 5)
+  interval: 5          # 30 fps -> 6 steps per second (DRIVE)
+  fusion: dynamic      # DAF: top-down weight min(0.5, previous score)
+  cache: memory
+reward:
+  lambda_fn: 1.0       # thesis false-negative penalty (0 reproduces DRIVE)
+  lambda_fp: 0.0
+replay:
+  batch_size: 64
+  updates_per_step: 4
+train:
+  epochs: 20
+sac:
+  lr: 3.0e-4
+  lr_alpha: 5.0e-5
+  policy_weight_decay: 1.0e-5
+  target_entropy: -3.0
+  alpha_min: 1.0e-4
