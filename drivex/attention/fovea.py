@@ -321,21 +321,22 @@ class Fovea(nn.Module):
         """The Laplacian pyramid of ``images`` (B, C, H, W); it does not depend on the fixation."""
         assert images.dim() == 4 and tuple(images.shape[-2:]) == self.image_shape, (
             f"expected (B, C, {self.image_shape[0]}, {self.image_shape[1]}), got {tuple(images.shape)}")
-        b, c, h, w = images.shape
+        b, c = images.shape[:2]
         n = b * c
-        current = images.reshape(n * h, w).T  # level l as a (w_l, n * h_l) matrix; at l = 0 a transposed view
+        last = self.config.levels - 1
+        # Level l as a (w_l, n * h_l) matrix; at l = 0 that is a transposed view of the frames.
+        current = images.reshape(n * self.image_shape[0], self.image_shape[1]).T
         bands = []
         for level, op in enumerate(self._operators(images.device, images.dtype)):
             (h, w), (h_next, w_next) = self.level_shapes[level], self.level_shapes[level + 1]
             down = op.down_h.cols(op.down_w.rows(current).view(w_next * n, h))  # (w_next * n, h_next)
             up_h = op.up_h.cols(down).view(w_next, n * h)
             if level == 0:
-                up = op.up_w.cols(up_h.T).view(b, c, h, w)
-                # With one level, up is also the residual and must not be overwritten.
-                bands.append(_subtract_into(images, up) if self.config.levels > 1 else images - up)
+                image, up = images, op.up_w.cols(up_h.T).view(b, c, h, w)
             else:
-                up = op.up_w.rows(up_h).view(w, b, c, h)
-                bands.append(current.view(w, b, c, h) - up)
+                image, up = current.view(w, b, c, h), op.up_w.rows(up_h).view(w, b, c, h)
+            # The last up-projection is also the residual, so it is kept.
+            bands.append(image - up if level == last else _subtract_into(image, up))
             current = down.view(w_next, n * h_next)
         return FoveaPyramid(tuple(bands), up)
 
@@ -354,9 +355,9 @@ class Fovea(nn.Module):
             h, w = self.level_shapes[level]
             rows, cols = crops[level]
             if level == 0:
-                weight = rows[:, None, :, None] * cols[:, None, None, :]  # (B, 1, h, w)
+                weight = (rows[:, :, None] * cols[:, None, :]).unsqueeze(1)  # (B, 1, h, w)
             else:
-                weight = cols.T[:, :, None, None] * rows[None, :, None, :]  # (w, B, 1, h)
+                weight = (cols.T[:, :, None] * rows[None, :, :]).unsqueeze(2)  # (w, B, 1, h)
             if level == last:
                 fovea = torch.addcmul(pyramid.residual, pyramid.bands[level], weight)
                 continue

@@ -82,8 +82,8 @@ def demo(out: Path, clips: int, seed: int, train_fresh: bool, epochs: int, force
     click.echo(f"  recording    {rrd}   (open: rerun {rrd})")
     click.echo(f"  browser app  drivex app {clip.video.path} --annotations {bench / 'testing' / clip.clip_id}"
                + ("" if not train_fresh else f" --run {run}"))
-    (out / "demo.json").write_text(json.dumps({"metrics": metrics, "explain": summary, "report": str(done.report.report),
-                                               "recording": str(rrd)}, indent=2))
+    summary_file = {"metrics": metrics, "explain": summary, "report": str(done.report.report), "recording": str(rrd)}
+    (out / "demo.json").write_text(json.dumps(summary_file, indent=2))
 
 
 def _explain(video: Path, annotations: Path, run: Path, rrd: Path) -> dict:

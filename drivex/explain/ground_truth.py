@@ -46,6 +46,9 @@ class ClipAnnotations:
         return tuple(float(v) for v in self.hazard_boxes[frame])
 
 
+_CLIP_FOLDERS = ("rgb_videos", "salmap_videos", "focus_videos", "coordinate", "annotations")
+
+
 def _locate(path: Path) -> tuple[Path, str, str]:
     """(split folder, acc, vid) of a clip named by ``ROOT/split/acc/vid`` or by one of its files."""
     parts = path.parts
@@ -53,7 +56,7 @@ def _locate(path: Path) -> tuple[Path, str, str]:
         if part in SPLITS and len(parts) > i + 2:
             split_dir = Path(*parts[: i + 1])
             rest = parts[i + 1:]
-            if rest[0] in ("rgb_videos", "salmap_videos", "focus_videos", "coordinate", "annotations") and len(rest) == 3:
+            if rest[0] in _CLIP_FOLDERS and len(rest) == 3:
                 acc, name = rest[1], rest[2]
                 vid = Path(name).stem.removesuffix("_coordinate")
                 return split_dir, acc, vid

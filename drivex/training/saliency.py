@@ -213,8 +213,9 @@ def train_saliency(train_clips: list[Clip], val_clips: list[Clip], out: Path, co
             f.write(json.dumps(row) + "\n")
         meta = {"model": config.model, "input_shape": list(input_shape), "epoch": epoch + 1, "val": metrics}
         save_saliency_weights(model, out / "last.pt", meta=meta)
-        if (metrics["cc"] or -math.inf) > best_cc:
-            best_cc, best = metrics["cc"], metrics
+        cc = -math.inf if metrics["cc"] is None else metrics["cc"]
+        if cc > best_cc or not (out / "best.pt").exists():
+            best_cc, best = cc, metrics
             save_saliency_weights(model, out / "best.pt", meta=meta)
         _save_state(state_path, model, optimiser, epoch + 1, rng, best_cc)
     if best is None:  # resumed a finished run: report what best.pt holds
