@@ -35,8 +35,12 @@ def hazard_section(ratio: float | None) -> ExtraSection:
 
 def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out: str | Path | None = None,
                  progress: bool = True, extra_sections: tuple[ExtraSection, ...] = (),
-                 faithfulness=None) -> RunEvaluation:
-    """Run ``run`` deterministically over ``data``'s ``split``; write results.npz, metrics.json, report.md."""
+                 faithfulness_clips: int = 0) -> RunEvaluation:
+    """Run ``run`` deterministically over ``data``'s ``split``; write results.npz, metrics.json, report.md.
+
+    With ``faithfulness_clips`` > 0 the report also gets deletion / insertion curves on that many
+    accident clips (:mod:`drivex.explain.faithfulness`).
+    """
     agent = load_run(run)
     clips = list(open_dataset(data, split, interval=agent.recipe.env.interval))
     if not clips:
@@ -51,6 +55,11 @@ def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out:
     save_results(out / "results.npz", pred.results)
     evaluation = evaluate(pred.results, pred.step_fps)
     sections = (hazard_section(pred.hazard_ratio), *extra_sections)
+    faithfulness = None
+    if faithfulness_clips:
+        from drivex.explain.faithfulness import faithfulness_curves, select_clips
+
+        faithfulness = faithfulness_curves(agent, select_clips(clips, faithfulness_clips), progress=progress).curves()
     report = write_report(out, pred.results, evaluation, extra_sections=sections, faithfulness=faithfulness,
                           title=f"drivex evaluation: {agent.path.name} on {Path(data).name}/{split}",
                           source=f"{agent.checkpoint} on {data} ({split}, {len(clips)} clips)")

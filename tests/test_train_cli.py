@@ -136,3 +136,20 @@ def test_killed_and_resumed_run_matches_uninterrupted(tiny_data, tmp_path):
     again = [json.loads(line) for line in log.read_text().splitlines()]
     strip = lambda row: {k: v for k, v in row.items() if not k.startswith("time/")}  # noqa: E731
     assert [strip(r) for r in again] == [strip(r) for r in last]
+
+
+def test_app_session_whatif_replays_the_next_step(trained, tiny_data):
+    from drivex.explain.runner import make_session
+
+    video = tiny_data / "training" / "rgb_videos" / "2" / "001.avi"
+    session = make_session(video, run=trained, annotations=tiny_data / "training" / "2" / "001")
+    records = session.records
+    assert len(records) == 6 and session.toa_s == pytest.approx(20 / 30)
+    assert records[1].gt_fixation_video_xy is not None and records[0].gt_fixation_video_xy is None
+    # Looking where the agent itself looked reproduces its own next step (up to integer-pixel rounding).
+    same = session.whatif(2, records[2].fixation_video_xy)
+    assert abs(same.score - records[3].score) < 0.02
+    assert same.top_down.shape == records[3].top_down.shape
+    other = session.whatif(2, (5.0, 5.0))
+    assert other.fusion_weight == pytest.approx(records[3].fusion_weight)
+    assert session.whatif(len(records) - 1, (5.0, 5.0)) is None

@@ -142,3 +142,34 @@ def seeded_generator(seed: int, device: torch.device | str = "cpu") -> torch.Gen
 def policy_parameters(policy: nn.Module, tied: bool) -> list[nn.Parameter]:
     """What a policy's optimiser trains: its head only when the encoder is tied, else everything."""
     return policy.head_parameters() if tied else list(policy.parameters())
+
+
+class NoisyDeterministicActing:
+    """Acting shared by the deterministic learners (TD3, SL): tanh(mean) actions plus clipped Gaussian
+    exploration noise whose std is annealed linearly from ``explore_noise_std`` to
+    ``explore_noise_std_final`` over training.
+
+    Needs ``self.networks`` (an ActorCritic), ``self.config`` (with the three ``explore_noise_*``
+    fields), ``self.generator``, ``self.device`` and ``self.progress``.
+    """
+
+    @property
+    def explore_noise_std(self) -> float:
+        """sigma_explore at the current training progress."""
+        return annealed(self.config.explore_noise_std, self.config.explore_noise_std_final, self.progress)
+
+    def set_progress(self, fraction: float) -> None:
+        """Tell the learner how far training is (0 -> 1), for the exploration-noise annealing."""
+        self.progress = float(fraction)
+
+    @torch.no_grad()
+    def act(self, state: Tensor, lstm_state, explore: bool):
+        """(B, S) states -> actions (B, 3) in [-1, 1] and the new LSTM state; explore adds clipped noise."""
+        self.networks.eval()
+        action, new_lstm = self.networks.deterministic(state, lstm_state)
+        self.networks.train()
+        if explore:
+            noise = clipped_noise(action.shape, self.explore_noise_std, self.config.explore_noise_clip,
+                                  self.generator, self.device)
+            action = (action + noise).clamp(-1.0, 1.0)
+        return action, new_lstm

@@ -10,15 +10,13 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-from torch import Tensor
 
 from drivex.agents.buffer import Transition
 from drivex.agents.common import (
     Autoencoder,
+    NoisyDeterministicActing,
     accident_exp_loss,
     adam,
-    annealed,
-    clipped_noise,
     fixation_loss,
     policy_parameters,
     seeded_generator,
@@ -27,7 +25,7 @@ from drivex.agents.config import SLConfig
 from drivex.agents.networks import ActorCritic, LSTMState
 
 
-class SL:
+class SL(NoisyDeterministicActing):
     """Supervised-only learner with deterministic tanh heads."""
 
     def __init__(self, config: SLConfig | None = None, device: torch.device | str = "cpu"):
@@ -46,27 +44,6 @@ class SL:
         self.generator = seeded_generator(config.seed, self.device)
         self.num_updates = 0
         self.progress = 0.0
-
-    @property
-    def explore_noise_std(self) -> float:
-        """Std of the data-collection noise, annealed by :meth:`set_progress`."""
-        return annealed(self.config.explore_noise_std, self.config.explore_noise_std_final, self.progress)
-
-    def set_progress(self, fraction: float) -> None:
-        """Training progress in [0, 1], for the noise annealing."""
-        self.progress = float(fraction)
-
-    @torch.no_grad()
-    def act(self, state: Tensor, lstm_state: LSTMState, explore: bool) -> tuple[Tensor, LSTMState]:
-        """(B, S) → tanh(mean) actions (B, 3) (plus clipped noise when exploring) and the new LSTM state."""
-        self.networks.eval()
-        action, new_lstm = self.networks.deterministic(state, lstm_state)
-        self.networks.train()
-        if explore:
-            noise = clipped_noise(action.shape, self.explore_noise_std, self.config.explore_noise_clip,
-                                  self.generator, self.device)
-            action = (action + noise).clamp(-1.0, 1.0)
-        return action, new_lstm
 
     def update(self, batch: Transition) -> dict[str, float]:
         """One supervised step of both heads and the RAE; returns the logged scalars."""

@@ -25,9 +25,9 @@ from torch import Tensor
 from drivex.agents.buffer import Transition
 from drivex.agents.common import (
     Autoencoder,
+    NoisyDeterministicActing,
     accident_exp_loss,
     adam,
-    annealed,
     clipped_noise,
     fixation_loss,
     optimiser_step,
@@ -39,7 +39,7 @@ from drivex.agents.config import TD3Config
 from drivex.agents.networks import ActorCritic, LSTMState
 
 
-class TD3:
+class TD3(NoisyDeterministicActing):
     """Twin-delayed deterministic policy gradient over the joint action [accident, fx, fy]."""
 
     def __init__(self, config: TD3Config | None = None, device: torch.device | str = "cpu"):
@@ -60,28 +60,6 @@ class TD3:
         self.generator = seeded_generator(config.seed, self.device)
         self.num_updates = 0
         self.progress = 0.0
-
-    # ----------------------------------------------------------------------------------------- acting
-    @property
-    def explore_noise_std(self) -> float:
-        """sigma_explore, annealed linearly over training by :meth:`set_progress`."""
-        return annealed(self.config.explore_noise_std, self.config.explore_noise_std_final, self.progress)
-
-    def set_progress(self, fraction: float) -> None:
-        """Tell the learner how far training is (0 → 1), for the exploration-noise annealing."""
-        self.progress = float(fraction)
-
-    @torch.no_grad()
-    def act(self, state: Tensor, lstm_state: LSTMState, explore: bool) -> tuple[Tensor, LSTMState]:
-        """(B, S) states → actions (B, 3) in [-1, 1] and the new LSTM state; explore adds clipped noise."""
-        self.networks.eval()
-        action, new_lstm = self.networks.deterministic(state, lstm_state)
-        self.networks.train()
-        if explore:
-            noise = clipped_noise(action.shape, self.explore_noise_std, self.config.explore_noise_clip,
-                                  self.generator, self.device)
-            action = (action + noise).clamp(-1.0, 1.0)
-        return action, new_lstm
 
     # --------------------------------------------------------------------------------------- learning
     @torch.no_grad()

@@ -38,8 +38,11 @@ PROTOCOL_CHOICES = ("drive", "classic", "all")
               help="Write metrics.json, baselines.json, report.md and PNG figures into this folder "
                    "(with RUN also results.npz; default RUN/eval_<split>).")
 @click.option("--seed", type=int, default=123, show_default=True, help="Seed of the random baseline.")
+@click.option("--faithfulness", "faithfulness_clips", type=click.IntRange(min=0), default=0, show_default=True,
+              help="With RUN: add deletion/insertion curves of the attention on this many accident clips to the "
+                   "report (about a minute per clip on CPU with the lite model).")
 def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path | None, fps: float | None,
-             protocol: str, as_json: bool, out_dir: Path | None, seed: int) -> None:
+             protocol: str, as_json: bool, out_dir: Path | None, seed: int, faithfulness_clips: int) -> None:
     """Evaluate saved predictions, or a trained RUN on a dataset split, with both protocols.
 
     \b
@@ -59,7 +62,7 @@ def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path
             raise DrivexError("RUN needs --data ROOT (the dataset to evaluate on)")
         from drivex.run_eval import evaluate_run
 
-        done = evaluate_run(run, data, split, out_dir, progress=not as_json)
+        done = evaluate_run(run, data, split, out_dir, progress=not as_json, faithfulness_clips=faithfulness_clips)
         if as_json:
             click.echo(json.dumps(done.evaluation.metrics_dict()))
             return

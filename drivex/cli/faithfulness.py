@@ -28,7 +28,7 @@ def parse_fractions(text: str) -> list[float]:
 @click.argument("run", type=click.Path(path_type=Path))
 @click.option("--data", type=click.Path(path_type=Path), required=True, help="Dataset root (DADA layout or DAD).")
 @click.option("--split", default="testing", show_default=True, help="Split whose clips are used.")
-@click.option("--clips", "n_clips", type=click.IntRange(min=1), default=8, show_default=True,
+@click.option("--clips", "n_clips", type=click.IntRange(min=1), default=4, show_default=True,
               help="Clips to use, accident clips first (others, if needed, are reported separately).")
 @click.option("--fractions", default=DEFAULT_FRACTIONS, show_default=True,
               help="Increasing fractions of image pixels to remove / restore, in [0, 1].")

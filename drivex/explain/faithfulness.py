@@ -58,7 +58,7 @@ from drivex.report.plots import FaithfulnessCurves
 from drivex.runs import LoadedRun
 from drivex.training.progress import Progress
 
-DEFAULT_FRACTIONS = (0.0, 0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0)
+DEFAULT_FRACTIONS = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0)
 KINDS = ("deletion", "insertion")
 RANKINGS = ("attention", "random")
 MAX_BATCH = 32

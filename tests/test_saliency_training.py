@@ -1,0 +1,67 @@
+"""`drivex train-saliency` and `drivex saliency-eval` on a tiny DADA-layout dataset, and the losses."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+from dada_fixture import make_dada
+
+from drivex.training.saliency import LOSSES
+
+
+def drivex(*args):
+    return subprocess.run([sys.executable, "-m", "drivex.cli.main", *map(str, args)], capture_output=True, text=True,
+                          env=dict(os.environ, RERUN_ANALYTICS="0"))
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    lines = ["1/001 1 0 29 20", "2/002 0 0 29 -1"]
+    return make_dada(tmp_path_factory.mktemp("sal") / "d", {"training": lines, "validation": lines}, n_frames=30,
+                     size_wh=(132, 55))
+
+
+@pytest.mark.parametrize("name", sorted(LOSSES))
+def test_losses_are_finite_and_prefer_the_truth(name):
+    torch.manual_seed(0)
+    gt = torch.zeros(2, 1, 6, 8)
+    gt[:, :, 2, 3] = 1.0
+    prior = torch.ones(1, 1, 1, 1)
+    good = gt * 5 + 0.01
+    bad = torch.roll(good, shifts=4, dims=-1)
+    assert torch.isfinite(LOSSES[name](good, gt, prior))
+    assert LOSSES[name](good, gt, prior) < LOSSES[name](bad, gt, prior)
+
+
+def test_train_then_eval_then_resume(data, tmp_path):
+    out = tmp_path / "sal"
+    args = ["train-saliency", data, "--out", out, "--input-shape", "96", "160", "--epochs", "1", "--interval", "5"]
+    res = drivex(*args)
+    assert res.returncode == 0, res.stderr
+    for name in ("best.pt", "last.pt", "state.pt", "config.json", "metrics.jsonl"):
+        assert (out / name).exists(), name
+    row = json.loads((out / "metrics.jsonl").read_text().splitlines()[0])
+    assert {"epoch", "loss", "val/sim", "val/cc", "val/kld", "val/nss"} <= set(row)
+    again = drivex(*args)
+    assert again.returncode == 2 and "--resume" in again.stderr
+    resumed = drivex(*args[:-4], "--epochs", "2", "--interval", "5", "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert [json.loads(x)["epoch"] for x in (out / "metrics.jsonl").read_text().splitlines()] == [1, 2]
+    ev = drivex("saliency-eval", data, "--weights", out / "best.pt", "--split", "validation", "--json")
+    assert ev.returncode == 0, ev.stderr
+    scores = json.loads(ev.stdout)
+    assert set(scores) == {"model", "center_bias"} and {"sim", "cc", "kld", "nss"} <= set(scores["model"])
+
+
+@pytest.mark.parametrize("make_bad, message", [
+    (lambda p: p.write_bytes(b"not a torch file"), "not a torch weight file"),
+    (lambda p: torch.save({"model": {"nope": torch.zeros(1)}}, p), "missing keys"),
+])
+def test_wrong_weight_files_are_one_line_errors(data, tmp_path, make_bad, message):
+    bad = tmp_path / "w.pt"
+    make_bad(bad)
+    res = drivex("saliency-eval", data, "--weights", bad, "--model", "lite", "--split", "validation")
+    assert res.returncode == 2 and message in res.stderr and res.stderr.count("\n") == 1
