@@ -126,8 +126,8 @@ def test_killed_and_resumed_run_matches_uninterrupted(tiny_data, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "drivex.cli.main", "train", "--out", str(tmp_path / "cut"),
                              *map(str, args)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     log = tmp_path / "cut" / "metrics.jsonl"
-    while proc.poll() is None and not (log.exists() and log.read_text().count("\n") >= 1):
-        time.sleep(0.05)
+    while proc.poll() is None and not (tmp_path / "cut" / "state_last.pt").exists():
+        time.sleep(0.05)  # kill it during its second epoch
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     resumed = drivex("train", "--out", tmp_path / "cut", *args, "--resume")

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import replace
@@ -138,9 +139,11 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     rng = np.random.default_rng(recipe.seed)
     start_epoch, best_ap, best_row = 0, -math.inf, {}
 
+    if resume and not (out / STATE).exists():
+        # Killed before its first epoch ended: nothing to continue, so start (G is kept if it was trained).
+        print(f"note: {out} has no finished epoch yet; starting training from the beginning", file=sys.stderr)
+        resume = False
     if resume:
-        if not (out / STATE).exists():
-            raise DrivexError(f"{out}: nothing to resume (no {STATE})")
         state = torch.load(out / STATE, map_location=recipe.train.device, weights_only=False)
         learner.load_state_dict(state["learner"])
         buffer.load_state_dict(state["buffer"])
@@ -184,14 +187,16 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
             best_ap, best_row = ap, row
             shutil.copyfile(out / LAST, out / f".{BEST}.tmp")
             (out / f".{BEST}.tmp").replace(out / BEST)
-        with open(out / METRICS, "a") as f:
-            f.write(json.dumps(row) + "\n")
-        for sink in sinks:
-            sink.log_scalars(epoch + 1, {k: v for k, v in row.items() if isinstance(v, int | float) and k != "epoch"})
+        # The resume state goes first: a logged epoch always has its checkpoint (a kill between the two
+        # leaves an epoch that --resume re-runs and logs again, see _truncate_log).
         with atomic_path(out / STATE) as tmp:
             torch.save({"learner": learner.state_dict(), "buffer": buffer.state_dict(), "rng": _rng_state(rng),
                         "torch_rng": torch.get_rng_state(), "epoch": epoch + 1, "best_ap": best_ap,
                         "best_row": best_row}, tmp)
+        with open(out / METRICS, "a") as f:
+            f.write(json.dumps(row) + "\n")
+        for sink in sinks:
+            sink.log_scalars(epoch + 1, {k: v for k, v in row.items() if isinstance(v, int | float) and k != "epoch"})
     if not (out / BEST).exists():
         shutil.copyfile(out / LAST, out / BEST)
     return best_row

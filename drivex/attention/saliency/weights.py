@@ -31,13 +31,21 @@ def _names(names: list[str]) -> str:
     return shown + (f" (and {len(names) - _LISTED} more)" if len(names) > _LISTED else "")
 
 
+#: First bytes of the two torch.save formats: a zip archive, or a (legacy) pickle stream.
+_TORCH_MAGIC = (b"PK\x03\x04", b"\x80")
+
+
 def _read(path: Path) -> Any:
     if not path.is_file():
         raise WeightsError(f"{path}: no such weight file")
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if not head.startswith(_TORCH_MAGIC):
+        raise WeightsError(f"{path.name}: not a torch weight file")
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for foreign files; all mean the same here
-        if "weights_only" in str(exc) or "Unsupported global" in str(exc):
+        if "Unsupported global" in str(exc) or "GLOBAL" in str(exc):
             raise WeightsError(f"{path.name}: refused, it holds pickled objects other than tensors "
                                "(unsafe to load)") from None
         raise WeightsError(f"{path.name}: not a torch weight file ({type(exc).__name__})") from None
