@@ -153,3 +153,27 @@ def test_app_session_whatif_replays_the_next_step(trained, tiny_data):
     other = session.whatif(2, (5.0, 5.0))
     assert other.fusion_weight == pytest.approx(records[3].fusion_weight)
     assert session.whatif(len(records) - 1, (5.0, 5.0)) is None
+
+
+def test_app_layout_with_a_real_session(trained, tiny_data):
+    import socket
+
+    import viser
+
+    from drivex.explain.runner import make_session
+    from viewers.app import build_app
+
+    video = tiny_data / "training" / "rgb_videos" / "2" / "001.avi"
+    session = make_session(video, run=trained, annotations=tiny_data / "training" / "2" / "001")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+    try:
+        handles = build_app(server, session)
+        handles.gui_frame.value = 2
+        handles.on_pixel_click((30.0, 20.0))
+        assert handles.whatif_step == 2 and handles.whatif_result is not None
+        assert 0.0 <= handles.whatif_result.score <= 1.0
+    finally:
+        server.stop()

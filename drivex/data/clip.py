@@ -132,3 +132,18 @@ class Clip:
             return None
         boxes = ann["hazard_boxes"]
         return [None if boxes[i] is None else tuple(boxes[i]) for i in self.frame_indices if i < len(boxes)]
+
+
+class ClipSet:
+    """A dataset split: its clips in a list, indexable and iterable (readers fill ``self.clips``)."""
+
+    clips: list[Clip]
+
+    def __len__(self) -> int:
+        return len(self.clips)
+
+    def __getitem__(self, i: int) -> Clip:
+        return self.clips[i]
+
+    def __iter__(self) -> Iterator[Clip]:
+        return iter(self.clips)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from drivex.data.clip import Clip
+from drivex.data.clip import Clip, ClipSet
 from drivex.errors import DataError
 from drivex.io.video import probe
 
@@ -17,7 +17,7 @@ DAD_SPLITS = ("training", "testing")
 _FOLDERS = {"positive": 1, "negative": 0}
 
 
-class DadDataset:
+class DadDataset(ClipSet):
     """The clips of one DAD split, positives first, each folder in file-name order."""
 
     name = "dad"
@@ -43,12 +43,3 @@ class DadDataset:
                                        interval=interval, video=info))
         if not self.clips:
             raise DataError("no videos in positive/ or negative/", split_dir)
-
-    def __len__(self) -> int:
-        return len(self.clips)
-
-    def __getitem__(self, i: int) -> Clip:
-        return self.clips[i]
-
-    def __iter__(self):
-        return iter(self.clips)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drivex.data.clip import Clip
+from drivex.data.clip import Clip, ClipSet
 from drivex.errors import DataError, VideoError
 from drivex.io.video import VideoInfo, probe
 
@@ -110,7 +110,7 @@ def read_coordinates(path: Path, frame_count: int) -> np.ndarray:
     return points
 
 
-class DadaDataset:
+class DadaDataset(ClipSet):
     """The clips of one split of a DADA-layout dataset.
 
     Opening checks the phase file, every video (size, frame rate, frame count) and the frame range
@@ -155,15 +155,6 @@ class DadaDataset:
             annotation_path=split_dir / "annotations" / line.acc / f"{line.vid}.json",
             source_line=line.line,
         )
-
-    def __len__(self) -> int:
-        return len(self.clips)
-
-    def __getitem__(self, i: int) -> Clip:
-        return self.clips[i]
-
-    def __iter__(self):
-        return iter(self.clips)
 
 
 def _probe_for_line(video_path: Path, phase: Path, line: int) -> VideoInfo:

@@ -19,7 +19,7 @@ from drivex.training.progress import Progress
 
 @dataclass
 class EpisodeLog:
-    """Sums over one batch of episodes (means are taken by the caller)."""
+    """One batch of episodes: its return (mean over clips of the summed rewards) and the update losses."""
 
     reward: float = 0.0
     steps: int = 0
@@ -31,7 +31,7 @@ class EpisodeLog:
 
     def means(self) -> dict[str, float]:
         out = {k: float(np.mean(v)) for k, v in self.losses.items()}
-        out["charts/episode_reward"] = self.reward / max(1, self.steps) * self.steps
+        out["charts/episode_reward"] = self.reward
         return out
 
 
