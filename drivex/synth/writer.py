@@ -4,16 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from drivex.errors import VideoError
 from drivex.io.atomic import write_json
+from drivex.io.avi import MjpegAviWriter
 
-FOURCC = cv2.VideoWriter_fourcc(*"MJPG")
-BITS_PER_PIXEL = 11.5
-"""Target bitrate per pixel and second: 3 Mbit/s at 792x330 (about 13 kB a frame, sharp enough, and the
-encoder works half as hard as at FFmpeg's default quality)."""
+JPEG_QUALITY = 80
+"""JPEG quality of every frame (about 20-30 kB a frame at 792x330)."""
 
 
 class ClipPaths:
@@ -27,17 +24,11 @@ class ClipPaths:
         self.annotation = base / "annotations" / acc / f"{vid}.json"
 
 
-def open_video(path: Path, fps: int, size: tuple[int, int], colour: bool) -> cv2.VideoWriter:
-    """An MJPG-in-AVI writer. FFmpeg's MJPG encoder is deterministic (same frames -> same bytes) and
-    about twice as fast as OpenCV's built-in one; a grayscale writer makes the attention video, which
-    every reader decodes as three equal channels."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    params = [cv2.VIDEOWRITER_PROP_IS_COLOR, int(colour),
-              cv2.VIDEOWRITER_PROP_BITRATE, int(BITS_PER_PIXEL * size[0] * size[1])]
-    writer = cv2.VideoWriter(str(path), cv2.CAP_FFMPEG, FOURCC, float(fps), size, params)
-    if not writer.isOpened():
-        raise VideoError(f"cannot open an MJPG video writer for {path} (OpenCV built without FFmpeg?)")
-    return writer
+def open_video(path: Path, fps: int, size: tuple[int, int], colour: bool) -> MjpegAviWriter:
+    """An MJPG-in-AVI writer (:mod:`drivex.io.avi`): libjpeg-turbo frames in a RIFF AVI, deterministic and
+    about twice as fast as OpenCV's FFmpeg MJPG writer. Grayscale frames make the attention video, which
+    every reader decodes as three equal channels (``colour`` only documents which one is meant)."""
+    return MjpegAviWriter(path, fps, size, quality=JPEG_QUALITY)
 
 
 def write_coordinates(path: Path, xy: np.ndarray, recorded: np.ndarray) -> None:
