@@ -190,7 +190,7 @@ def _make_all(cfg: SynthConfig, plans: list[ClipPlan], root: Path, progress: boo
     import click  # the progress bar; only needed here
 
     cv2.setNumThreads(1)  # clips are small; threads would only fight the other processes
-    with click.progressbar(plans, label="synth", file=sys.stderr if progress else _Null()) as bar:
+    with click.progressbar(plans, label="generating clips", file=sys.stderr if progress else _Null()) as bar:
         return [make_clip(cfg, plan, root) for plan in bar]
 
 
