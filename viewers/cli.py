@@ -49,9 +49,9 @@ def format_summary(s: dict) -> str:
 @click.option("--rrd", "rrd", type=click.Path(dir_okay=False, path_type=Path), metavar="OUT.rrd",
               help="Write the recording here (atomically). Needed unless --spawn or --connect.")
 @click.option("--run", "run", type=click.Path(exists=True, file_okay=False, path_type=Path),
-              help="Trained run folder (default: the bundled model).")
+              help="Trained run folder (default: the bundled model, trained on drivex's synthetic scenes only).")
 @click.option("--interval", type=click.IntRange(min=1), default=None,
-              help="Explain every K-th frame (default: the run's frame interval).")
+              help="Explain every K-th frame (default: the video's fps over the run's step rate, e.g. 30/6 = 5).")
 @click.option("--annotations", type=click.Path(path_type=Path), default=None,
               help="Ground truth of this video from a DADA-layout clip: ROOT/<split>/<acc>/<vid>, or one of the "
                    "clip's files (its video, coordinate file or annotation JSON). Adds the human fixation, the "
@@ -67,6 +67,8 @@ def explain(video: Path, rrd: Path | None, run: Path | None, interval: int | Non
     """Run the agent over VIDEO and record its attention maps, fixations and accident score.
 
     Open the recording with `rerun OUT.rrd` (or `drivex app VIDEO` for the interactive what-if app).
+    Without --run the bundled model is used: it was trained on drivex's synthetic benchmark, not on real
+    footage, so on real video its maps and scores show how the method works, not a validated detector.
     """
     if spawn and connect is not None:
         raise click.UsageError("--spawn and --connect are exclusive")
@@ -104,7 +106,7 @@ def explain(video: Path, rrd: Path | None, run: Path | None, interval: int | Non
               help="Address to bind; anything but loopback exposes the app to the network.")
 @click.option("--port", type=click.IntRange(1, 65535), default=8080, show_default=True)
 @click.option("--run", "run", type=click.Path(exists=True, path_type=Path), default=None,
-              help="Run to explain VIDEO with (default: the bundled model).")
+              help="Run to explain VIDEO with (default: the bundled model, trained on synthetic scenes only).")
 @click.option("--annotations", type=click.Path(path_type=Path), default=None,
               help="Ground truth of VIDEO from a DADA-layout clip (as for `drivex explain`).")
 @click.option("--interval", type=click.IntRange(min=1), default=None,
