@@ -78,7 +78,9 @@ class DashcamEnv:
 
     def __post_init__(self) -> None:
         self.input_shape = self.observer.input_shape
-        self._wh = torch.tensor([self.input_shape[1], self.input_shape[0]], dtype=torch.float32, device=self.device)
+        # (W, H) of the model input: fixations are normalised by it for rewards and the learner.
+        h, w = self.input_shape
+        self.input_wh = torch.tensor([w, h], dtype=torch.float32, device=self.device)
         self._rng = np.random.default_rng()
         self._letterboxes: dict[tuple[int, int], Letterbox] = {}
         self.episode: EpisodeData | None = None
@@ -149,7 +151,7 @@ class DashcamEnv:
             sal[b, : len(f)], vol[b, : len(f)] = bu.saliency, bu.volume
             gt = clip.fixations_input(self.letterbox(clip))
             if gt is not None:
-                fix[b, : len(f)] = torch.from_numpy(gt).float() / self._wh.cpu()
+                fix[b, : len(f)] = torch.from_numpy(gt).float() / self.input_wh.cpu()
         return EpisodeData(
             frames=frames, bottom_up=BottomUp(sal, vol), lengths=torch.tensor(lengths, device=self.device),
             is_accident=torch.tensor([c.label == 1 for c in clips], device=self.device),
@@ -198,7 +200,7 @@ class DashcamEnv:
         assert actions.shape == (ep.lengths.shape[0], 3), f"actions {tuple(actions.shape)}"
         score = ((actions[:, 0] + 1.0) / 2.0).clamp(0.0, 1.0)
         fix_xy = self._actions_to_points(actions[:, 1:])
-        fix_norm = fix_xy / self._wh
+        fix_norm = fix_xy / self.input_wh
         active = t < ep.lengths
         last = t >= ep.lengths - 1
         t_next = min(t + 1, ep.frames.shape[1] - 1)

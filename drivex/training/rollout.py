@@ -22,7 +22,6 @@ class EpisodeLog:
     """One batch of episodes: its return (mean over clips of the summed rewards) and the update losses."""
 
     reward: float = 0.0
-    steps: int = 0
     losses: dict[str, list[float]] = field(default_factory=dict)
 
     def add_losses(self, logs: dict[str, float]) -> None:
@@ -58,7 +57,6 @@ def train_episode(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], buff
             time_s=info["time_s"][rows], toa_s=info["toa_s"][rows], is_accident=info["is_accident"][rows].float(),
             next_fixation_xy=info["next_fixation_norm"][rows]))
         log.reward += float(reward[rows].sum()) / max(1, int(rows.sum()))
-        log.steps += 1
         if len(buffer) >= replay.batch_size:
             for _ in range(replay.updates_per_step):
                 log.add_losses(learner.update(buffer.sample(replay.batch_size)))
@@ -109,7 +107,7 @@ def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size
             state, _, _, _, info = env.step(action)
             scores[rows, t] = info["score"].cpu().numpy()
             pred_fix[rows, t] = info["fixation_xy"].cpu().numpy()
-            gt_fix[rows, t] = (info["next_fixation_norm"] * env._wh).cpu().numpy()
+            gt_fix[rows, t] = (info["next_fixation_norm"] * env.input_wh).cpu().numpy()
             fused.append(info["fused"][:, 0].cpu().numpy())
             if on_step is not None:
                 on_step(t, info)
