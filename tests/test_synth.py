@@ -131,10 +131,26 @@ def _check_timing(root: Path, fps: int) -> None:
                 assert start + 2 * fps <= toa <= end - fps // 2
                 assert fps <= toa - ann["hazard_onset_frame"] <= 3 * fps
                 assert ann["hazard_boxes"][toa] is not None
+                assert ann["hazard_onset_frame"] < ann["distinct_frame"] <= toa
             elif ann["near_miss"]:
-                assert ann["hazard_onset_frame"] is not None
+                assert ann["hazard_onset_frame"] < ann["distinct_frame"] <= ann["closest_frame"]
             else:
-                assert ann["hazard_onset_frame"] is None
+                assert ann["hazard_onset_frame"] is None and ann["distinct_frame"] is None
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_near_miss_follows_the_accident_curve_until_its_distinct_frame(seed: int) -> None:
+    from drivex.synth.world import ABORT_RANGE, Timing, distinct_frame, progress_curve
+
+    fps, onset, toa = 30, 40, 100
+    accident, _, none = progress_curve(150, Timing(onset, toa, True), fps, np.random.default_rng(seed), False)
+    near, closest, abort_s = progress_curve(150, Timing(onset, toa, False), fps, np.random.default_rng(seed), True)
+    assert none is None and abort_s is not None
+    split = distinct_frame(Timing(onset, toa, False), abort_s)
+    np.testing.assert_allclose(near[:split], accident[:split])
+    assert np.all(near[split + 1:closest + 1] < accident[split + 1:closest + 1])
+    # an accident is dated where the earliest usual abort would show
+    assert distinct_frame(Timing(onset, toa, True), None) == onset + int(np.ceil(ABORT_RANGE[0] * (toa - onset)))
 
 
 @pytest.mark.slow

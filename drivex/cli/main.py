@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "import-drive": ("drivex.cli.import_drive:import_drive", "Turn DRIVE's released weights into a drivex run."),
     "explain": ("viewers.cli:explain", "Explain a video: attention maps and scores to a Rerun recording."),
     "app": ("viewers.cli:app", "Interactive browser app (viser) with 'what if it looked here'."),
+    "oracle": ("drivex.cli.oracle:oracle", "Phase oracle: the best any scores could reach on a synthetic benchmark."),
     "faithfulness": ("drivex.cli.faithfulness:faithfulness", "Deletion/insertion faithfulness of the attention."),
     "bench": ("drivex.cli.bench:bench", "Benchmarks that print measured speed figures."),
 }

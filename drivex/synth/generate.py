@@ -135,6 +135,7 @@ def make_clip(cfg: SynthConfig, plan: ClipPlan, root: Path) -> ClipMeta:
         "scenario": plan.scenario, "label": plan.label, "hazard_onset_frame": world.onset,
         "toa_frame": world.toa, "hazard_boxes": boxes_to_json(boxes[world.hazard]),
         "near_miss": plan.near_miss, "reaction_frame": gaze.notice, "closest_frame": world.closest,
+        "distinct_frame": world.distinct,
         "hazard_kind": world.actors[world.hazard].kind, "weather": weather, "light": light, "fps": cfg.fps,
     })
     return ClipMeta(plan.split, acc, plan.vid, plan.scenario, plan.label, plan.near_miss, cfg.frames,

@@ -25,6 +25,10 @@ EGO_HALF_WIDTH = 0.9
 """Half width of the ego car (m)."""
 CROSSING_SLACK = 1.2
 """The side road / zebra centre lies this far beyond the ego front at the contact frame (m)."""
+ABORT_RANGE = (0.45, 0.62)
+"""Where a near miss usually aborts, as a share ``s`` of its onset->(would-be) contact span. Until then it
+follows the accident's progress curve exactly, so an accident only becomes distinct from every near miss
+late in its span; :func:`distinct_frame` dates it generously at the range's low end."""
 
 # kind -> (width, height, length) ranges in metres, (low, high)
 ACTOR_SIZES: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, float]]] = {
@@ -121,6 +125,8 @@ class ClipWorld:
     """Contact frame (-1 without accident)."""
     closest: int | None
     """Frame where a near miss comes closest (None otherwise)."""
+    distinct: int | None
+    """First frame whose hazard motion tells this clip from the other label's (see :func:`distinct_frame`)."""
     fps: int
     """Frame rate."""
     road: Road
@@ -160,9 +166,22 @@ class Timing:
     """Whether contact happens."""
 
 
+def distinct_frame(timing: Timing, abort_s: float | None) -> int | None:
+    """First frame from which the hazard's motion differs from the other label's; None without a manoeuvre.
+
+    A near miss departs from the accident curve at its abort point ``abort_s``. An accident is dated at
+    the low end of :data:`ABORT_RANGE`: generous, since near misses aborting later still look the same.
+    """
+    if timing.onset is None:
+        return None
+    share = ABORT_RANGE[0] if abort_s is None else abort_s
+    return min(timing.onset + int(np.ceil(share * (timing.toa - timing.onset))), timing.toa)
+
+
 def progress_curve(frames: int, timing: Timing, fps: int, rng: np.random.Generator, retreat: bool,
-                   f_clear: float = 1.0) -> tuple[np.ndarray, int | None]:
-    """(T,) progress f in [0, 1] along the hazard's path, and the closest frame of a near miss.
+                   f_clear: float = 1.0) -> tuple[np.ndarray, int | None, float | None]:
+    """(T,) progress f in [0, 1] along the hazard's path, the closest frame of a near miss, and its abort
+    point ``s_a`` (None for accidents and clips without a manoeuvre).
 
     Accident: ``f = s^2`` up to contact, then 1. Near miss: the same until an abort point ``s_a``, then
     the closing speed falls linearly to zero at ``f_max < 1``; with ``retreat`` f then eases back to 0
@@ -170,14 +189,14 @@ def progress_curve(frames: int, timing: Timing, fps: int, rng: np.random.Generat
     """
     f = np.zeros(frames)
     if timing.onset is None:
-        return f, None
+        return f, None, None
     t = np.arange(frames, dtype=float)
     span = timing.toa - timing.onset
     s = np.clip((t - timing.onset) / span, 0.0, None)
     if timing.accident:
-        return np.minimum(s**2, 1.0), None
+        return np.minimum(s**2, 1.0), None, None
     f_max = min(rng.uniform(0.55, 0.72), f_clear)
-    s_a = min(rng.uniform(0.45, 0.62), np.sqrt(0.75 * f_max))
+    s_a = min(rng.uniform(*ABORT_RANGE), np.sqrt(0.75 * f_max))
     d = (f_max - s_a**2) / s_a  # braking length in s units: f_a + v_a d / 2 = f_max with v_a = 2 s_a
     u = s - s_a
     braking = s_a**2 + 2 * s_a * u - (s_a / d) * u**2
@@ -186,7 +205,7 @@ def progress_curve(frames: int, timing: Timing, fps: int, rng: np.random.Generat
     if retreat:
         back = np.clip((t - stop) / (1.5 * fps), 0.0, 1.0)
         f = np.where(t > stop, f_max * (1 - back * back * (3 - 2 * back)), f)
-    return f, min(int(np.ceil(stop)), frames - 1)
+    return f, min(int(np.ceil(stop)), frames - 1), float(s_a)
 
 
 def heading(x: np.ndarray, z: np.ndarray, ego_v: np.ndarray, fps: int, base: float) -> np.ndarray:
@@ -483,11 +502,12 @@ def build_world(scenario: str, label: int, near_miss: bool, frames: int, fps: in
     ego_s, ego_v = _ego_motion(frames, fps, timing.toa, accident, rng)
     road = make_road(scenario, rng, float(ego_s[timing.toa]))
     path = HAZARDS[scenario](rng, road, timing, ego_s, ego_v, fps)
-    f, closest = progress_curve(frames, timing, fps, rng, path.retreat, path.clear_progress())
+    f, closest, abort_s = progress_curve(frames, timing, fps, rng, path.retreat, path.clear_progress())
     colour = person_colour(rng) if path.kind in ("pedestrian", "bike") else vehicle_colour(rng)
     hazard = _hazard_actor(path, f, timing, ego_v, fps, rng, colour)
     traffic = _lane_traffic(rng, road, ego_v, fps, density, hazard) + _walkers(rng, road, ego_s, fps, density)
     props = _props(rng, road, float(ego_s[-1]) + 145.0)
-    return ClipWorld(scenario, label, near_miss, timing.onset, timing.toa if accident else -1, closest, fps,
+    return ClipWorld(scenario, label, near_miss, timing.onset, timing.toa if accident else -1, closest,
+                     distinct_frame(timing, abort_s), fps,
                      road, ego_s, ego_v, (hazard, *traffic), 0, tuple(props), weather, light,
                      _shake(frames, fps, ego_v, timing.toa, accident, shake, rng))

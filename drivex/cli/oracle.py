@@ -1,0 +1,56 @@
+"""``drivex oracle``: how far any scoring can go on a synthetic benchmark, before training anything."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from drivex.errors import DrivexError
+
+
+@click.command("oracle")
+@click.argument("data", type=click.Path(path_type=Path))
+@click.option("--split", default="testing", show_default=True, help="Split to score.")
+@click.option("--interval", type=click.IntRange(min=1), default=None,
+              help="Frames per agent step (default: the dataset's, 5 for DADA layout).")
+@click.option("--target", "targets", multiple=True, metavar="PROTOCOL.METRIC=VALUE",
+              help="A target to test, e.g. drive.ap=0.85 (repeatable; default: the training issue's five "
+                   "score targets drive.ap=0.85, drive.f_auc=0.9, drive.mtta_at_05=1.5, classic.ap=0.75, "
+                   "classic.tta_r80=1).")
+@click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object.")
+@click.option("--out", type=click.Path(path_type=Path), default=None, help="Also write the Markdown report here.")
+@click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar on stderr.")
+def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...], as_json: bool,
+           out: Path | None, progress: bool) -> None:
+    """Phase oracle: the best any agent's scores could reach on a `drivex synth` benchmark.
+
+    Each step of a clip is in one phase (quiet, ambiguous, committed, contact, aborted) read from the
+    benchmark's annotations. Steps of a phase look alike to an agent, e.g. the start of a near miss
+    and of an accident, so the oracle scores each phase with one constant. It searches every such
+    scoring with the real drive and classic protocols and reports, per target, the best value alone
+    and with all the other targets met, and which pairs of targets no scoring meets together.
+
+    \b
+    drivex oracle BENCH                      # the training issue's targets, testing split
+    drivex oracle BENCH --target drive.ap=0.85 --target drive.mtta_at_05=1.5 --json
+    """
+    from drivex.data.datasets import open_dataset
+    from drivex.io.atomic import atomic_open
+    from drivex.metrics.oracle import DEFAULT_TARGETS, clip_search, format_report, parse_target
+    from drivex.training.progress import Progress
+
+    try:
+        chosen = tuple(parse_target(t) for t in targets) or DEFAULT_TARGETS
+    except ValueError as e:
+        raise DrivexError(str(e)) from None
+    clips = list(open_dataset(data, split, interval=interval))
+    if not clips:
+        raise DrivexError(f"{data}/{split}: no clips")
+    report = clip_search(clips, chosen, wrap=lambda items: Progress(items, "oracle scorings", enabled=progress))
+    text = format_report(report, f"{data} ({split}, {len(clips)} clips)")
+    if out is not None:
+        with atomic_open(out, "w", encoding="utf-8") as f:
+            f.write(text)
+    click.echo(json.dumps(report.to_dict(), indent=2) if as_json else text.rstrip())
