@@ -10,7 +10,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from drivex.agents.config import AutoencoderConfig, AuxLossConfig
-from drivex.agents.networks import StateDecoder, StateEncoder, accident_score
+from drivex.agents.networks import ActorCritic, StateDecoder, StateEncoder, accident_score
 from drivex.rewards import has_fixation
 
 
@@ -173,3 +173,55 @@ class NoisyDeterministicActing:
                                   self.generator, self.device)
             action = (action + noise).clamp(-1.0, 1.0)
         return action, new_lstm
+
+
+class LearnerBase:
+    """What every learner holds, and its exact-resume state.
+
+    The shared networks (DRIVE's tied encoder), one optimiser per policy head ("gradient masking"), the
+    RAE step, the learner's own noise generator and its counters. Subclasses add their critic parts
+    and list them in :meth:`persistent`; :meth:`state_dict` then saves all of it.
+    """
+
+    def __init__(self, config: Any, device: torch.device | str, gaussian: bool, policy_lr: float):
+        self.config = config
+        self.device = torch.device(device)
+        net = config.network
+        self.networks = ActorCritic(net, gaussian=gaussian).to(self.device)
+        self.detach_latent = net.tie_encoder
+        self.accident_optimiser = adam(policy_parameters(self.networks.accident, net.tie_encoder),
+                                       policy_lr, config.policy_weight_decay)
+        self.fixation_optimiser = adam(policy_parameters(self.networks.fixation, net.tie_encoder),
+                                       policy_lr, config.policy_weight_decay)
+        self.autoencoder = Autoencoder(self.networks.critic.state_encoder, net.dim_latent, net.dim_state,
+                                       config.autoencoder, self.device)
+        self.generator = seeded_generator(config.seed, self.device)
+        self.num_updates = 0
+        self.progress = 0.0
+
+    def persistent(self) -> dict[str, Any]:
+        """Name -> part with ``state_dict``/``load_state_dict`` saved for a resume (subclasses extend it)."""
+        return {"networks": self.networks, "accident_optimiser": self.accident_optimiser,
+                "fixation_optimiser": self.fixation_optimiser, "autoencoder": self.autoencoder}
+
+    def step_heads(self, loss_accident: Tensor, loss_fixation: Tensor) -> None:
+        """One step of each head's optimiser. The two losses reach disjoint parameters, so one backward
+        of their sum gives each head only its own gradient."""
+        self.accident_optimiser.zero_grad(set_to_none=True)
+        self.fixation_optimiser.zero_grad(set_to_none=True)
+        (loss_accident + loss_fixation).backward()
+        self.accident_optimiser.step()
+        self.fixation_optimiser.step()
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed for an exact resume: the persistent parts, counters and RNG."""
+        state = {name: part.state_dict() for name, part in self.persistent().items()}
+        state.update(num_updates=self.num_updates, progress=self.progress, generator=self.generator.get_state())
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for name, part in self.persistent().items():
+            part.load_state_dict(state[name])
+        self.num_updates = int(state["num_updates"])
+        self.progress = float(state["progress"])
+        self.generator.set_state(state["generator"])

@@ -24,42 +24,31 @@ from torch import Tensor
 
 from drivex.agents.buffer import Transition
 from drivex.agents.common import (
-    Autoencoder,
+    LearnerBase,
     accident_exp_loss,
     adam,
     fixation_loss,
     optimiser_step,
-    policy_parameters,
     polyak_update,
-    seeded_generator,
 )
 from drivex.agents.config import SACConfig
-from drivex.agents.networks import ActorCritic, LSTMState, deterministic_action, sample_squashed_gaussian
+from drivex.agents.networks import LSTMState, deterministic_action, sample_squashed_gaussian
 
 
-class SAC:
+class SAC(LearnerBase):
     """Soft actor-critic over the joint action [accident, fx, fy] (DRIVE's learner)."""
 
     def __init__(self, config: SACConfig | None = None, device: torch.device | str = "cpu"):
         config = SACConfig() if config is None else config
-        self.config = config
-        self.device = torch.device(device)
-        net = config.network
-        self.networks = ActorCritic(net, gaussian=True).to(self.device)
+        super().__init__(config, device, gaussian=True, policy_lr=config.lr)
         self.critic_target = copy.deepcopy(self.networks.critic).requires_grad_(False).eval()
-        self.detach_latent = net.tie_encoder
         self.critic_optimiser = adam(self.networks.critic.parameters(), config.lr)
-        self.accident_optimiser = adam(policy_parameters(self.networks.accident, net.tie_encoder),
-                                       config.lr, config.policy_weight_decay)
-        self.fixation_optimiser = adam(policy_parameters(self.networks.fixation, net.tie_encoder),
-                                       config.lr, config.policy_weight_decay)
         self.log_alpha = torch.full((1,), config.initial_log_alpha, device=self.device, requires_grad=True)
         self.alpha_optimiser = adam([self.log_alpha], config.lr_alpha)
-        self.autoencoder = Autoencoder(self.networks.critic.state_encoder, net.dim_latent, net.dim_state,
-                                       config.autoencoder, self.device)
-        self.generator = seeded_generator(config.seed, self.device)
-        self.num_updates = 0
-        self.progress = 0.0
+
+    def persistent(self) -> dict[str, Any]:
+        return {**super().persistent(), "critic_target": self.critic_target,
+                "critic_optimiser": self.critic_optimiser, "alpha_optimiser": self.alpha_optimiser}
 
     @property
     def alpha(self) -> Tensor:
@@ -115,11 +104,7 @@ class SAC:
         aux_fix = fixation_loss(deterministic_action(fixation), batch.next_fixation_xy, cfg.aux)
         loss_acc = (alpha * acc.log_prob - q_acc).mean() + cfg.aux.beta_accident * aux_acc
         loss_fix = (alpha * fix.log_prob - q_fix).mean() + cfg.aux.beta_fixation * aux_fix
-        self.accident_optimiser.zero_grad(set_to_none=True)
-        self.fixation_optimiser.zero_grad(set_to_none=True)
-        (loss_acc + loss_fix).backward()  # disjoint parameters: each head gets only its own gradient
-        self.accident_optimiser.step()
-        self.fixation_optimiser.step()
+        self.step_heads(loss_acc, loss_fix)
 
         log_pi = (acc.log_prob + fix.log_prob).detach()
         alpha_loss = -(self.log_alpha * (log_pi + cfg.target_entropy)).mean()
@@ -144,25 +129,10 @@ class SAC:
         return logs
 
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed for an exact resume: networks, target, optimisers, alpha, counters and RNG."""
-        return {"networks": self.networks.state_dict(), "critic_target": self.critic_target.state_dict(),
-                "critic_optimiser": self.critic_optimiser.state_dict(),
-                "accident_optimiser": self.accident_optimiser.state_dict(),
-                "fixation_optimiser": self.fixation_optimiser.state_dict(),
-                "log_alpha": self.log_alpha.detach().clone(), "alpha_optimiser": self.alpha_optimiser.state_dict(),
-                "autoencoder": self.autoencoder.state_dict(), "num_updates": self.num_updates,
-                "progress": self.progress, "generator": self.generator.get_state()}
+        """The base learner's resume state plus log alpha."""
+        return {**super().state_dict(), "log_alpha": self.log_alpha.detach().clone()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.networks.load_state_dict(state["networks"])
-        self.critic_target.load_state_dict(state["critic_target"])
-        self.critic_optimiser.load_state_dict(state["critic_optimiser"])
-        self.accident_optimiser.load_state_dict(state["accident_optimiser"])
-        self.fixation_optimiser.load_state_dict(state["fixation_optimiser"])
+        super().load_state_dict(state)
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"])
-        self.alpha_optimiser.load_state_dict(state["alpha_optimiser"])
-        self.autoencoder.load_state_dict(state["autoencoder"])
-        self.num_updates = int(state["num_updates"])
-        self.progress = float(state["progress"])
-        self.generator.set_state(state["generator"])

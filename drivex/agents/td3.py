@@ -24,42 +24,30 @@ from torch import Tensor
 
 from drivex.agents.buffer import Transition
 from drivex.agents.common import (
-    Autoencoder,
+    LearnerBase,
     NoisyDeterministicActing,
     accident_exp_loss,
     adam,
     clipped_noise,
     fixation_loss,
     optimiser_step,
-    policy_parameters,
     polyak_update,
-    seeded_generator,
 )
 from drivex.agents.config import TD3Config
-from drivex.agents.networks import ActorCritic, LSTMState
+from drivex.agents.networks import LSTMState
 
 
-class TD3(NoisyDeterministicActing):
+class TD3(NoisyDeterministicActing, LearnerBase):
     """Twin-delayed deterministic policy gradient over the joint action [accident, fx, fy]."""
 
     def __init__(self, config: TD3Config | None = None, device: torch.device | str = "cpu"):
         config = TD3Config() if config is None else config
-        self.config = config
-        self.device = torch.device(device)
-        net = config.network
-        self.networks = ActorCritic(net, gaussian=False).to(self.device)
+        super().__init__(config, device, gaussian=False, policy_lr=config.actor_lr)
         self.target = copy.deepcopy(self.networks).requires_grad_(False).eval()  # BN: running stats
-        self.detach_latent = net.tie_encoder
         self.critic_optimiser = adam(self.networks.critic.parameters(), config.critic_lr)
-        self.accident_optimiser = adam(policy_parameters(self.networks.accident, net.tie_encoder),
-                                       config.actor_lr, config.policy_weight_decay)
-        self.fixation_optimiser = adam(policy_parameters(self.networks.fixation, net.tie_encoder),
-                                       config.actor_lr, config.policy_weight_decay)
-        self.autoencoder = Autoencoder(self.networks.critic.state_encoder, net.dim_latent, net.dim_state,
-                                       config.autoencoder, self.device)
-        self.generator = seeded_generator(config.seed, self.device)
-        self.num_updates = 0
-        self.progress = 0.0
+
+    def persistent(self) -> dict[str, Any]:
+        return {**super().persistent(), "target": self.target, "critic_optimiser": self.critic_optimiser}
 
     # --------------------------------------------------------------------------------------- learning
     @torch.no_grad()
@@ -98,12 +86,7 @@ class TD3(NoisyDeterministicActing):
         aux_fix = fixation_loss(a_fix, batch.next_fixation_xy, cfg.aux)
         loss_acc = -q1_acc.mean() + cfg.aux.beta_accident * aux_acc
         loss_fix = -q1_fix.mean() + cfg.aux.beta_fixation * aux_fix
-        # the two losses reach disjoint parameters, so one backward gives each head only its own gradient
-        self.accident_optimiser.zero_grad(set_to_none=True)
-        self.fixation_optimiser.zero_grad(set_to_none=True)
-        (loss_acc + loss_fix).backward()
-        self.accident_optimiser.step()
-        self.fixation_optimiser.step()
+        self.step_heads(loss_acc, loss_fix)
         return {"losses/actor": -q1_acc.mean().item(), "losses/policy_accident": loss_acc.item(),
                 "losses/policy_fixation": loss_fix.item(), "losses/accident_aux": aux_acc.item(),
                 "losses/fixation_aux": aux_fix.item()}
@@ -118,24 +101,3 @@ class TD3(NoisyDeterministicActing):
         logs["losses/autoencoder"] = self.autoencoder.update(batch.state)
         logs["charts/explore_noise_std"] = self.explore_noise_std
         return logs
-
-    # ------------------------------------------------------------------------------------- persistence
-    def state_dict(self) -> dict[str, Any]:
-        """Everything needed for an exact resume: networks, targets, optimisers, counters and RNG."""
-        return {"networks": self.networks.state_dict(), "target": self.target.state_dict(),
-                "critic_optimiser": self.critic_optimiser.state_dict(),
-                "accident_optimiser": self.accident_optimiser.state_dict(),
-                "fixation_optimiser": self.fixation_optimiser.state_dict(),
-                "autoencoder": self.autoencoder.state_dict(), "num_updates": self.num_updates,
-                "progress": self.progress, "generator": self.generator.get_state()}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.networks.load_state_dict(state["networks"])
-        self.target.load_state_dict(state["target"])
-        self.critic_optimiser.load_state_dict(state["critic_optimiser"])
-        self.accident_optimiser.load_state_dict(state["accident_optimiser"])
-        self.fixation_optimiser.load_state_dict(state["fixation_optimiser"])
-        self.autoencoder.load_state_dict(state["autoencoder"])
-        self.num_updates = int(state["num_updates"])
-        self.progress = float(state["progress"])
-        self.generator.set_state(state["generator"])
