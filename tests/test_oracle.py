@@ -17,7 +17,8 @@ from drivex.metrics.oracle import Target, clip_phases, parse_target, phase_scori
 from drivex.synth import SynthConfig, generate
 
 FPS = 6.0
-QUIET, AMBIGUOUS, COMMITTED, CONTACT, ABORTED = (oracle.PHASES.index(p) for p in oracle.PHASES)
+QUIET, AMBIGUOUS, COMMITTED, CONTACT, ABORTED = (oracle.QUIET, oracle.AMBIGUOUS, oracle.COMMITTED, oracle.CONTACT,
+                                                 oracle.ABORTED)
 
 
 def drivex(*args: str) -> subprocess.CompletedProcess:
@@ -124,3 +125,8 @@ def test_cli_errors_are_one_line(bench: Path, tmp_path: Path) -> None:
             break
     r = drivex("oracle", str(old), "--no-progress")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "distinct_frame" in r.stderr
+
+
+def test_cli_refuses_data_without_synthetic_annotations(tiny_dada: Path) -> None:
+    r = drivex("oracle", str(tiny_dada), "--split", "training", "--no-progress")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "annotation" in r.stderr
