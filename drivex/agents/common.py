@@ -150,17 +150,14 @@ class NoisyDeterministicActing:
     ``explore_noise_std_final`` over training.
 
     Needs ``self.networks`` (an ActorCritic), ``self.config`` (with the three ``explore_noise_*``
-    fields), ``self.generator``, ``self.device`` and ``self.progress``.
+    fields), ``self.generator``, ``self.device`` and ``self.progress`` (set by
+    :meth:`LearnerBase.set_progress`).
     """
 
     @property
     def explore_noise_std(self) -> float:
         """sigma_explore at the current training progress."""
         return annealed(self.config.explore_noise_std, self.config.explore_noise_std_final, self.progress)
-
-    def set_progress(self, fraction: float) -> None:
-        """Tell the learner how far training is (0 -> 1), for the exploration-noise annealing."""
-        self.progress = float(fraction)
 
     @torch.no_grad()
     def act(self, state: Tensor, lstm_state, explore: bool):
@@ -203,6 +200,11 @@ class LearnerBase:
         """Name -> part with ``state_dict``/``load_state_dict`` saved for a resume (subclasses extend it)."""
         return {"networks": self.networks, "accident_optimiser": self.accident_optimiser,
                 "fixation_optimiser": self.fixation_optimiser, "autoencoder": self.autoencoder}
+
+    def set_progress(self, fraction: float) -> None:
+        """Tell the learner how far training is (0 -> 1): TD3 and SL anneal their exploration noise by it,
+        SAC only records it (its exploration is the entropy term)."""
+        self.progress = float(fraction)
 
     def step_heads(self, loss_accident: Tensor, loss_fixation: Tensor) -> None:
         """One step of each head's optimiser. The two losses reach disjoint parameters, so one backward

@@ -55,10 +55,6 @@ class SAC(LearnerBase):
         """alpha = max(exp(log_alpha), alpha_min), detached (a constant in the critic and actor losses)."""
         return self.log_alpha.detach().exp().clamp_min(self.config.alpha_min)
 
-    def set_progress(self, fraction: float) -> None:
-        """Recorded for the logs; SAC anneals nothing (its exploration is the entropy term)."""
-        self.progress = float(fraction)
-
     @torch.no_grad()
     def act(self, state: Tensor, lstm_state: LSTMState, explore: bool) -> tuple[Tensor, LSTMState]:
         """(B, S) → actions (B, 3): a sample of the squashed Gaussians, or tanh(mean) when not exploring."""
