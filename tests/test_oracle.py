@@ -11,14 +11,22 @@ import numpy as np
 import pytest
 
 from drivex.data.datasets import open_dataset
-from drivex.metrics import oracle
 from drivex.metrics.accident import classic_protocol, drive_protocol
-from drivex.metrics.oracle import Target, clip_phases, parse_target, phase_scorings, search
+from drivex.metrics.oracle import (
+    ABORTED,
+    AMBIGUOUS,
+    COMMITTED,
+    CONTACT,
+    QUIET,
+    Target,
+    clip_phases,
+    parse_target,
+    phase_scorings,
+    search,
+)
 from drivex.synth import SynthConfig, generate
 
 FPS = 6.0
-QUIET, AMBIGUOUS, COMMITTED, CONTACT, ABORTED = (oracle.QUIET, oracle.AMBIGUOUS, oracle.COMMITTED, oracle.CONTACT,
-                                                 oracle.ABORTED)
 
 
 def drivex(*args: str) -> subprocess.CompletedProcess:

@@ -171,7 +171,7 @@ class OracleReport:
 
 def _pad(rows: Sequence[np.ndarray]) -> np.ndarray:
     """Rows of different length -> (N, T), each repeating its last value (as drivex's predictions do)."""
-    out = np.zeros((len(rows), max(len(r) for r in rows)))
+    out = np.zeros((len(rows), max(len(r) for r in rows)), dtype=rows[0].dtype)
     for i, r in enumerate(rows):
         out[i, : len(r)] = r
         out[i, len(r):] = r[-1]
@@ -198,7 +198,7 @@ def search(phases: Sequence[np.ndarray], labels: np.ndarray, toa_s: np.ndarray, 
     ``wrap`` wraps the list of scorings for iteration (a progress bar).
     """
     targets = tuple(targets)
-    padded = _pad([p.astype(float) for p in phases]).astype(np.int64)
+    padded = _pad(phases)
     labels, toa_s = np.asarray(labels), np.asarray(toa_s, dtype=np.float64)
     scorings = list(phase_scorings(levels))
     results = []
@@ -223,7 +223,7 @@ def search(phases: Sequence[np.ndarray], labels: np.ndarray, toa_s: np.ndarray, 
     for i, j in itertools.combinations(range(len(targets)), 2):
         both = met[:, i] & met[:, j]
         pairs[(i, j)] = results[int(np.argmax(np.where(both, margin, -math.inf)))] if both.any() else None
-    counts = np.bincount(np.concatenate([p for p in phases]).astype(np.int64), minlength=len(PHASES))
+    counts = np.bincount(np.concatenate(phases), minlength=len(PHASES))
     return OracleReport(
         targets=targets, phase_steps={name: int(n) for name, n in zip(PHASES, counts, strict=True)},
         searched=len(results), best_alone=tuple(best(everything, i) for i in range(len(targets))),
