@@ -138,3 +138,58 @@ def test_cli_errors_are_one_line(bench: Path, tmp_path: Path) -> None:
 def test_cli_refuses_data_without_synthetic_annotations(tiny_dada: Path) -> None:
     r = drivex("oracle", str(tiny_dada), "--split", "training", "--no-progress")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "annotation" in r.stderr
+
+
+# ------------------------------------------------------------------------------ fixation predictors ---
+
+def _next_step_error(clip, prediction: np.ndarray, input_hw=(240, 320)) -> float | None:
+    """Mean distance of prediction[t] to the human fixation of step t+1, over steps that have one."""
+    from drivex.data.preprocess import Letterbox
+
+    fix = clip.fixations_input(Letterbox(clip.video_size[1], clip.video_size[0], *input_hw))
+    has = (fix[1:] > 0).all(axis=1)
+    return float(np.linalg.norm(prediction[:-1][has] - fix[1:][has], axis=1).mean()) if has.any() else None
+
+
+def test_fixation_predictors_are_scored_against_the_next_step(bench: Path) -> None:
+    from drivex.data.preprocess import Letterbox
+    from drivex.metrics.fixation_bounds import fixation_bounds, median_fixation
+
+    clips = list(open_dataset(bench, "testing"))
+    bounds = fixation_bounds(clips, (240, 320))
+    assert bounds.constant_from == "the scored split itself"
+    constant = median_fixation(clips, (240, 320))
+    per_clip_const, per_clip_prev = [], []
+    for clip in clips:
+        fix = clip.fixations_input(Letterbox(clip.video_size[1], clip.video_size[0], 240, 320))
+        previous = np.where((fix > 0).all(axis=1, keepdims=True), fix, constant)
+        if (err := _next_step_error(clip, np.broadcast_to(constant, fix.shape))) is not None:
+            per_clip_const.append(err)
+            per_clip_prev.append(_next_step_error(clip, previous))
+    assert bounds.distances["constant"] == pytest.approx(np.mean(per_clip_const), rel=1e-5)
+    assert bounds.distances["previous gaze"] == pytest.approx(np.mean(per_clip_prev), rel=1e-5)
+    # The simulated driver pursues the hazard, so following its box beats any single point.
+    assert bounds.distances["hazard"] < bounds.distances["constant"]
+
+
+def test_fixation_distances_scale_with_the_input(bench: Path) -> None:
+    from drivex.metrics.fixation_bounds import fixation_bounds
+
+    clips = list(open_dataset(bench, "testing"))
+    small, large = fixation_bounds(clips, (240, 320)), fixation_bounds(clips, (480, 640))
+    for name, d in small.distances.items():
+        assert large.distances[name] == pytest.approx(2 * d, rel=0.05), name  # rounding to whole pixels
+
+
+def test_cli_reports_fixation_predictors(bench: Path) -> None:
+    r = drivex("oracle", str(bench), "--no-progress", "--target", "drive.ap=0.85", "--input-shape", "240", "320",
+               "--fixation-target", "30")
+    assert r.returncode == 0, r.stderr
+    assert "Fixation distance of informed predictors (240x320 input, target <= 30 px)" in r.stdout
+    assert "| hazard |" in r.stdout and "| previous gaze |" in r.stdout
+    r = drivex("oracle", str(bench), "--no-progress", "--json", "--target", "drive.ap=0.85")
+    fixation = json.loads(r.stdout)["fixation"]
+    assert fixation["input_hw"] == [480, 640] and set(fixation["distance_px"]) == {"constant", "hazard",
+                                                                                 "previous gaze"}
+    r = drivex("oracle", str(bench), "--input-shape", "240")
+    assert r.returncode == 2 and "--input-shape" in r.stderr

@@ -19,11 +19,15 @@ from drivex.errors import DrivexError
               help="A target to test, e.g. drive.ap=0.85 (repeatable; default: the training issue's five "
                    "score targets drive.ap=0.85, drive.f_auc=0.9, drive.mtta_at_05=1.5, classic.ap=0.75, "
                    "classic.tta_r80=1).")
+@click.option("--input-shape", nargs=2, type=click.IntRange(min=8), default=(480, 640), show_default=True,
+              metavar="H W", help="Model input the fixation distances are measured in (DRIVE's is 480 640).")
+@click.option("--fixation-target", type=click.FloatRange(min=0), default=60.0, show_default=True,
+              help="Fixation distance to compare with, in pixels at --input-shape (0: none).")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object.")
 @click.option("--out", type=click.Path(path_type=Path), default=None, help="Also write the Markdown report here.")
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar on stderr.")
-def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...], as_json: bool,
-           out: Path | None, progress: bool) -> None:
+def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...], input_shape: tuple[int, int],
+           fixation_target: float, as_json: bool, out: Path | None, progress: bool) -> None:
     """Phase oracle: the best any agent's scores could reach on a `drivex synth` benchmark.
 
     Each step of a clip is in one phase (quiet, ambiguous, committed, contact, aborted) read from the
@@ -32,12 +36,17 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
     scoring with the real drive and classic protocols and reports, per target, the best value alone
     and with all the other targets met, and which pairs of targets no scoring meets together.
 
+    It also scores informed fixation predictors the way the drive protocol scores an agent: the
+    training split's median fixation, the hazard's box from its onset, and the driver's previous
+    fixation, in pixels of --input-shape.
+
     \b
     drivex oracle BENCH                      # the training issue's targets, testing split
     drivex oracle BENCH --target drive.ap=0.85 --target drive.mtta_at_05=1.5 --json
     """
     from drivex.data.datasets import open_dataset
     from drivex.io.atomic import atomic_open
+    from drivex.metrics.fixation_bounds import fixation_bounds, format_bounds
     from drivex.metrics.oracle import DEFAULT_TARGETS, clip_search, format_report, parse_target
     from drivex.training.progress import Progress
 
@@ -50,7 +59,27 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
         raise DrivexError(f"{data}/{split}: no clips")
     report = clip_search(clips, chosen, wrap=lambda items: Progress(items, "oracle scorings", enabled=progress))
     text = format_report(report, f"{data} ({split}, {len(clips)} clips)")
+    if any(c.fixations is not None for c in clips):
+        bounds = fixation_bounds(clips, tuple(input_shape), reference=_training_clips(data, split, interval))
+        text += "\n" + format_bounds(bounds, fixation_target or None)
+    else:
+        bounds = None
+        text += "\nNo clip has a ground-truth fixation: no fixation distances.\n"
     if out is not None:
         with atomic_open(out, "w", encoding="utf-8") as f:
             f.write(text)
-    click.echo(json.dumps(report.to_dict(), indent=2) if as_json else text.rstrip())
+    result = {**report.to_dict(), "fixation": None if bounds is None else bounds.to_dict()}
+    click.echo(json.dumps(result, indent=2) if as_json else text.rstrip())
+
+
+def _training_clips(data: Path, split: str, interval: int | None) -> list | None:
+    """The training split (the constant predictor's reference), or None where there is none."""
+    from drivex.data.datasets import open_dataset
+    from drivex.errors import DataError
+
+    if split == "training":
+        return None
+    try:
+        return list(open_dataset(data, "training", interval=interval))
+    except DataError:
+        return None
