@@ -193,3 +193,13 @@ def test_cli_reports_fixation_predictors(bench: Path) -> None:
                                                                                  "previous gaze"}
     r = drivex("oracle", str(bench), "--input-shape", "240")
     assert r.returncode == 2 and "--input-shape" in r.stderr
+
+
+def test_fixation_predictors_on_data_without_annotations(tiny_dada: Path) -> None:
+    from drivex.metrics.fixation_bounds import fixation_bounds, format_bounds
+
+    clips = list(open_dataset(tiny_dada, "training"))
+    bounds = fixation_bounds(clips, (240, 320))
+    assert np.isnan(bounds.distances["hazard"])
+    assert np.isfinite(bounds.distances["constant"]) and np.isfinite(bounds.distances["previous gaze"])
+    assert "| hazard | n/a | n/a |" in format_bounds(bounds, 30)

@@ -73,9 +73,6 @@ def _pursuit_end(ann: dict, clip_frames: int) -> int:
 def _hazard_track(clip: Clip, letterbox: Letterbox, fallback: np.ndarray) -> np.ndarray:
     """(T, 2) prediction of the ``hazard`` predictor for each step (for the frame of step t+1)."""
     ann = clip.annotation
-    if ann is None or "hazard_boxes" not in ann:
-        raise DataError("no synthetic annotation with hazard boxes: the hazard predictor needs a benchmark made "
-                        "by `drivex synth`", clip.annotation_path or clip.video.path)
     pred = np.broadcast_to(fallback, (clip.num_steps, 2)).copy()
     onset = ann.get("hazard_onset_frame")
     if onset is None:
@@ -90,14 +87,15 @@ def _hazard_track(clip: Clip, letterbox: Letterbox, fallback: np.ndarray) -> np.
 
 
 def fixation_bounds(clips: Sequence[Clip], input_hw: tuple[int, int] = (480, 640),
-                    reference: Sequence[Clip] | None = None, reference_name: str = "training",
-                    with_hazard: bool = True) -> FixationBounds:
+                    reference: Sequence[Clip] | None = None, reference_name: str = "training") -> FixationBounds:
     """Score the :data:`PREDICTORS` on ``clips`` by the ``drive`` protocol's fixation distance.
 
     The constant is the median fixation of ``reference`` (the training split, so it is learnable),
-    or of ``clips`` themselves when the reference is missing or has no fixations.
+    or of ``clips`` themselves when the reference is missing or has no fixations. ``hazard`` is NaN
+    unless every clip has a synthetic annotation (real datasets have no hazard boxes).
     """
     clips = list(clips)
+    with_hazard = all(c.annotation is not None and "hazard_boxes" in c.annotation for c in clips)
     constant = median_fixation(reference, input_hw) if reference else None
     source = reference_name
     if constant is None:
