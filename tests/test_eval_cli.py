@@ -158,3 +158,8 @@ def test_compare_metrics_files(tmp_path, results_npz):
     assert "| metric | TD3 | SAC |" in named.stdout
     bad = run("compare", "--metrics", a, b, "--names", "one")
     assert bad.returncode == 2 and "2 metrics files" in bad.stderr
+    grouped = run("compare", "--metrics", a, b, a, "--names", "TD3,TD3,SAC", "--json")
+    table = json.loads(grouped.stdout)
+    assert table["runs"] == ["TD3", "SAC"] and table["runs_per_column"] == {"TD3": 2, "SAC": 1}
+    ap = metrics["drive"]["ap"]
+    assert table["rows"][1]["spread"] == {"TD3": {"min": ap, "max": ap, "n": 2}}

@@ -1,6 +1,7 @@
 """report.md, its figures, the faithfulness hook and the comparison table."""
 
 import numpy as np
+import pytest
 
 from drivex.metrics.evaluation import evaluate
 from drivex.metrics.results import EvalResults
@@ -52,3 +53,20 @@ def test_comparison_table_rows_and_missing_values():
     assert table.values[table.rows.index(("classic", "ap"))] == (0.25, None)
     md = table.to_markdown()
     assert "| AP (%) | 50.00 | 75.00 |" in md and "| AP (%) | 25.00 | n/a |" in md
+
+
+def test_comparison_table_groups_seeds_into_mean_and_range():
+    seeds = [{"drive": {"ap": 0.4, "f_auc": 0.8}}, {"drive": {"ap": 0.6, "f_auc": None}}, {"drive": {"ap": 0.8}}]
+    table = comparison_table({"TD3": seeds, "SL": {"drive": {"ap": 0.5}}})
+    assert table.runs_per_column == (3, 1)
+    row = table.rows.index(("drive", "ap"))
+    assert table.values[row][0] == pytest.approx(0.6) and table.values[row][1] == 0.5
+    assert table.spread[row] == ((0.4, 0.8, 3), None)
+    f_auc = table.rows.index(("drive", "f_auc"))
+    assert table.values[f_auc] == (0.8, None) and table.spread[f_auc] == ((0.8, 0.8, 1), None)  # missing skipped
+    md = table.to_markdown()
+    assert "| metric | TD3 (mean of 3, min-max) | SL |" in md
+    assert "| AP (%) | 60.00 (40.00-80.00) | 50.00 |" in md
+    js = table.to_json()
+    assert js["runs_per_column"] == {"TD3": 3, "SL": 1}
+    assert js["rows"][row]["spread"] == {"TD3": {"min": 0.4, "max": 0.8, "n": 3}}

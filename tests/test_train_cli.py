@@ -177,3 +177,24 @@ def test_app_layout_with_a_real_session(trained, tiny_data):
         assert 0.0 <= handles.whatif_result.score <= 1.0
     finally:
         server.stop()
+
+
+@pytest.mark.slow
+def test_compare_learners_script_groups_seeds(tiny_data, tmp_path):
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "train" / "compare_learners.sh"
+    env = dict(os.environ, RERUN_ANALYTICS="0", SEEDS="0 1",
+               PATH=os.path.dirname(sys.executable) + os.pathsep + os.environ["PATH"])
+    res = subprocess.run(["bash", str(script), str(tiny_data), str(tmp_path), "--set", "train.epochs=1", *TINY,
+                          "--quiet"], capture_output=True, text=True, env=env)
+    assert res.returncode == 0, res.stderr[-2000:]
+    for learner in ("td3", "sac", "sl"):
+        for seed in (0, 1):
+            recipe = yaml.safe_load((tmp_path / f"{learner}_s{seed}" / "recipe.yaml").read_text())
+            assert recipe["seed"] == seed
+            if learner != "td3":  # G comes from the TD3 run of the same seed
+                assert recipe["saliency"]["weights"] == str(tmp_path / f"td3_s{seed}" / "saliency.pt")
+    table = json.loads((tmp_path / "compare.json").read_text())
+    assert table["runs"] == ["TD3", "SAC", "SL"] and table["runs_per_column"] == {"TD3": 2, "SAC": 2, "SL": 2}
+    assert "(mean of 2, min-max)" in (tmp_path / "compare.md").read_text()

@@ -188,7 +188,8 @@ def _load_fixations(path: Path, n_maps: int) -> np.ndarray:
               help="metrics.json files to compare (written by `drivex eval --out`); further files may "
                    "follow as arguments: --metrics a/metrics.json b/metrics.json.")
 @click.option("--names", "names", multiple=True,
-              help="Column names, comma-separated or repeated (default: each run's or file's folder name).")
+              help="Column names, comma-separated or repeated (default: each run's or file's folder name); "
+                   "runs given one name are grouped into one column (mean and min-max).")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
               help="Write compare.md and compare.json into this folder.")
 @click.option("--json", "as_json", is_flag=True, help="Print the JSON table instead of Markdown.")
@@ -196,11 +197,22 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
             names: tuple[str, ...], out_dir: Path | None, as_json: bool) -> None:
     """Compare runs in one table: metrics as rows, runs as columns (the shape of the thesis' Table 5.1).
 
+    Runs given the same name in --names form one column: the mean over them and their min-max range,
+    e.g. one recipe trained with several seeds.
+
     \b
     drivex compare RUN_A RUN_B ... --data ROOT [--split testing] [--out DIR]
     drivex compare --metrics a/metrics.json b/metrics.json [--names A,B]
+    drivex compare td3_s0 td3_s1 sac_s0 sac_s1 --data ROOT --names TD3,TD3,SAC,SAC
     """
-    from drivex.report.compare import comparison_table, load_metrics, run_names, write_comparison
+    from drivex.report.compare import (
+        comparison_table,
+        grouped_columns,
+        load_metrics,
+        run_names,
+        unique_names,
+        write_comparison,
+    )
 
     if data is not None:
         if metrics_paths or not paths:
@@ -212,13 +224,13 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
             done = evaluate_run(run, data, split, None, progress=not as_json)
             files.append(done.report.metrics_json)
         given = [n.strip() for item in names for n in item.split(",") if n.strip()]
-        labels = run_names(files, given or [Path(run).resolve().name for run in paths])
+        labels = run_names(files, given) if given else unique_names([Path(run).resolve().name for run in paths])
     else:
         if not metrics_paths:
             raise DrivexError("give run folders with --data ROOT, or --metrics FILE...")
         files = [*metrics_paths, *paths]
         labels = run_names(files, [n.strip() for item in names for n in item.split(",") if n.strip()])
-    table = comparison_table({label: load_metrics(p) for label, p in zip(labels, files, strict=True)})
+    table = comparison_table(grouped_columns(labels, [load_metrics(p) for p in files]))
     if out_dir is not None:
         md, js = write_comparison(out_dir, table)
     click.echo(json.dumps(table.to_json()) if as_json else table.to_markdown().rstrip())
