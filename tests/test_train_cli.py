@@ -198,3 +198,35 @@ def test_compare_learners_script_groups_seeds(tiny_data, tmp_path):
     table = json.loads((tmp_path / "compare.json").read_text())
     assert table["runs"] == ["TD3", "SAC", "SL"] and table["runs_per_column"] == {"TD3": 2, "SAC": 2, "SL": 2}
     assert "(mean of 2, min-max)" in (tmp_path / "compare.md").read_text()
+
+
+def test_hold_out_is_stratified_and_repeatable(tiny_data):
+    import copy
+
+    from drivex.data.datasets import open_dataset
+    from drivex.training.agent import hold_out
+
+    clips = [copy.copy(c) for _ in range(5) for c in open_dataset(tiny_data, "training")]  # 15 of each label
+    kept, held = hold_out(clips, 0.1, seed=3)
+    assert len(kept) + len(held) == 30 and sorted(c.label for c in held) == [0, 0, 1, 1]
+    assert [id(c) for c in hold_out(clips, 0.1, seed=3)[1]] == [id(c) for c in held]
+    assert {id(c) for c in kept}.isdisjoint(id(c) for c in held)
+    with pytest.raises(Exception, match="too few to hold one out"):
+        hold_out(clips[:3], 0.1, seed=0)  # one clip of label 1
+
+
+def test_train_on_dad_holds_out_validation(trained, tmp_path):
+    from dada_fixture import write_video
+
+    for folder in ("positive", "negative"):
+        for k in range(3):
+            write_video(tmp_path / "dad" / "training" / folder / f"{folder[:3]}{k}.mp4", 100, size_wh=(80, 45),
+                        fps=20, value=lambda j, k=k: (7 * j + 40 * k) % 256)
+    res = drivex("train", "--data", tmp_path / "dad", "--out", tmp_path / "r0", *TINY, "--quiet")
+    assert res.returncode == 2 and "saliency.weights" in res.stderr and "Traceback" not in res.stderr
+    res = drivex("train", "--data", tmp_path / "dad", "--out", tmp_path / "r1", *TINY, "--set", "train.epochs=1",
+                 "--set", "env.interval=10", "--set", f"saliency.weights={trained / 'saliency.pt'}", "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert "no validation split; validating on 2 training clips held out" in res.stderr
+    rows = [json.loads(line) for line in (tmp_path / "r1" / "metrics.jsonl").read_text().splitlines()]
+    assert rows[-1]["val/fixation_distance"] is None and rows[-1]["val/ap"] is not None

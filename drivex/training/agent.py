@@ -30,7 +30,7 @@ from drivex.data.datasets import detect_kind, open_dataset
 from drivex.env.cache import BottomUpCache, FrameCache
 from drivex.env.dashcam import DashcamEnv, EnvConfig
 from drivex.env.observer import AttentionObserver
-from drivex.errors import DrivexError
+from drivex.errors import DataError, DrivexError
 from drivex.io.atomic import atomic_path
 from drivex.metrics.evaluation import score
 from drivex.runs import BEST, LAST, SALIENCY, fusion_config, learner_config_for, save_agent, save_recipe
@@ -56,6 +56,54 @@ def load_split(root: Path, split: str, interval: int | None, limit: int | None) 
     return clips[:limit] if limit else clips
 
 
+HELD_OUT_SHARE = 0.1
+"""Share of the training clips held out for validation when the dataset has no validation split."""
+
+
+def _has_split(root: Path, split: str, interval: int | None) -> bool:
+    try:
+        return len(open_dataset(root, split, interval=interval)) > 0
+    except DataError:
+        return False
+
+
+def hold_out(clips: Sequence[Clip], share: float, seed: int) -> tuple[list[Clip], list[Clip]]:
+    """(kept, held out): about ``share`` of the clips of each label, at least one per label, drawn with ``seed``.
+
+    The draw depends only on the clips' order and labels, so the same lines are held out whatever the
+    frame interval they are read at (G's pretraining and the agent read the split at different ones).
+    """
+    rng = np.random.default_rng(seed)
+    held: set[int] = set()
+    for label in (0, 1):
+        members = [i for i, c in enumerate(clips) if c.label == label]
+        if len(members) < 2:
+            raise DrivexError(f"the data has no validation split and only {len(members)} training clip(s) with "
+                              f"label {label}, too few to hold one out: set train.val_split to a split it has")
+        held.update(rng.choice(members, size=max(1, round(share * len(members))), replace=False).tolist())
+    return ([c for i, c in enumerate(clips) if i not in held], [c for i, c in enumerate(clips) if i in held])
+
+
+def training_and_validation(root: Path, recipe: Recipe, interval: int | None,
+                            announce: bool = False) -> tuple[list[Clip], list[Clip]]:
+    """The training clips and the validation clips (``train.val_split``, limits applied).
+
+    A dataset without a validation split (DAD has none) gets one held out of its training split, a
+    stratified tenth drawn with the recipe's seed; ``announce`` says so on stderr.
+    """
+    limits = recipe.train
+    train = load_split(root, "training", interval, None)
+    if limits.val_split == "validation" and not _has_split(root, "validation", interval):
+        train, val = hold_out(train, HELD_OUT_SHARE, recipe.seed)
+        if announce:
+            print(f"note: {root} has no validation split; validating on {len(val)} training clips held out "
+                  f"(seed {recipe.seed}), training on the other {len(train)}", file=sys.stderr)
+    else:
+        val = load_split(root, limits.val_split, interval, None)
+    return (train[:limits.max_train_clips] if limits.max_train_clips else train,
+            val[:limits.max_val_clips] if limits.max_val_clips else val)
+
+
 def _saliency_model(recipe: Recipe, data: Path, out: Path, progress: bool):
     """G from the recipe's weights, or trained on the dataset's attention maps (stored as RUN/saliency.pt)."""
     s = recipe.saliency
@@ -71,12 +119,11 @@ def _saliency_model(recipe: Recipe, data: Path, out: Path, progress: bool):
         config = SaliencyTrainConfig(model=s.model, input_shape=s.input_shape, epochs=s.pretrain_epochs,
                                      batch_size=s.pretrain_batch_size, lr=s.pretrain_lr, seed=recipe.seed,
                                      loss=s.pretrain_loss, interval=s.pretrain_interval)
-        limits = recipe.train
-        train = load_split(data, "training", s.pretrain_interval, limits.max_train_clips)
-        val = load_split(data, limits.val_split, s.pretrain_interval, limits.max_val_clips)
+        train, val = training_and_validation(data, recipe, s.pretrain_interval)
         with_maps = [c for c in train if c.salmap_path is not None]
         if not with_maps:
-            raise DrivexError("saliency.weights is not set and the data has no attention maps to train G on")
+            raise DrivexError("saliency.weights is not set and the data has no attention maps to train G on (DAD has "
+                              "none): give --set saliency.weights=G.pt, e.g. a RUN/saliency.pt trained on DADA")
         train_saliency(with_maps, [c for c in val if c.salmap_path is not None] or with_maps[:2],
                        out / "saliency", config, progress=progress)
         load_saliency_weights(model, out / "saliency" / "best.pt")
@@ -120,8 +167,7 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     torch.manual_seed(recipe.seed)
     kind = detect_kind(data)
     interval = recipe.env.interval
-    train = load_split(data, "training", interval, recipe.train.max_train_clips)
-    val = load_split(data, recipe.train.val_split, interval, recipe.train.max_val_clips)
+    train, val = training_and_validation(data, recipe, interval, announce=True)
     out.mkdir(parents=True, exist_ok=True)
     save_recipe(out / "recipe.yaml", recipe)
 
