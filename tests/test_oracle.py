@@ -199,7 +199,26 @@ def test_fixation_predictors_on_data_without_annotations(tiny_dada: Path) -> Non
     from drivex.metrics.fixation_bounds import fixation_bounds, format_bounds
 
     clips = list(open_dataset(tiny_dada, "training"))
-    bounds = fixation_bounds(clips, (240, 320))
-    assert np.isnan(bounds.distances["hazard"])
+    bounds = fixation_bounds(clips, (240, 320), target_px=30)
+    assert np.isnan(bounds.distances["hazard"]) and bounds.to_dict()["distance_px"]["hazard"] is None
     assert np.isfinite(bounds.distances["constant"]) and np.isfinite(bounds.distances["previous gaze"])
-    assert "| hazard | n/a | n/a |" in format_bounds(bounds, 30)
+    assert "| hazard | n/a | n/a |" in format_bounds(bounds)
+    json.dumps(bounds.to_dict(), allow_nan=False)
+
+
+def test_cli_takes_the_constant_from_the_training_split(bench: Path, tmp_path: Path) -> None:
+    import shutil
+
+    from drivex.metrics.fixation_bounds import fixation_bounds, median_fixation
+
+    root = tmp_path / "with_training"
+    shutil.copytree(bench, root)
+    shutil.copytree(root / "testing", root / "training")
+    (root / "training" / "testing.txt").rename(root / "training" / "training.txt")
+    reference = list(open_dataset(root, "training"))
+    bounds = fixation_bounds(list(open_dataset(root, "testing")), (240, 320), reference=reference)
+    assert bounds.constant_from == "training"
+    assert bounds.constant_xy == tuple(median_fixation(reference, (240, 320)))
+    r = drivex("oracle", str(root), "--no-progress", "--target", "drive.ap=0.85", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["fixation"]["constant_from"] == "training"

@@ -67,6 +67,7 @@ def test_comparison_table_groups_seeds_into_mean_and_range():
     md = table.to_markdown()
     assert "| metric | TD3 (mean of 3, min-max) | SL |" in md
     assert "| AP (%) | 60.00 (40.00-80.00) | 50.00 |" in md
+    assert "| f-AUC | 0.8000 (0.8000-0.8000, n=1) | n/a |" in md
     js = table.to_json()
     assert js["runs_per_column"] == {"TD3": 3, "SL": 1}
     assert js["rows"][row]["spread"] == {"TD3": {"min": 0.4, "max": 0.8, "n": 3}}

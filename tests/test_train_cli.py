@@ -230,3 +230,30 @@ def test_train_on_dad_holds_out_validation(trained, tmp_path):
     assert "no validation split; validating on 2 training clips held out" in res.stderr
     rows = [json.loads(line) for line in (tmp_path / "r1" / "metrics.jsonl").read_text().splitlines()]
     assert rows[-1]["val/fixation_distance"] is None and rows[-1]["val/ap"] is not None
+    held_out = tmp_path / "r1" / "validation_held_out.txt"
+    assert len(held_out.read_text().splitlines()) == 2
+    held_out.write_text("positive/pos9 1 0 99\n")  # as if an earlier run had held out other clips
+    res = drivex("train", "--data", tmp_path / "dad", "--out", tmp_path / "r1", *TINY, "--set", "train.epochs=2",
+                 "--set", "env.interval=10", "--set", f"saliency.weights={trained / 'saliency.pt'}", "--resume",
+                 "--quiet")
+    assert res.returncode == 2 and "validation_held_out.txt" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_held_out_validation_is_the_same_at_every_interval(tiny_data, tmp_path):
+    import shutil
+
+    from drivex.training.agent import training_and_validation
+
+    root = tmp_path / "no_val"
+    shutil.copytree(tiny_data, root)
+    shutil.rmtree(root / "validation")
+    recipe = load_recipe(None, ["seed=5"])
+    ids = []
+    for interval in (5, 10):
+        train, val, held = training_and_validation(root, recipe, interval)
+        assert held and sorted(c.label for c in val) == [0, 1] and len(train) == 4
+        ids.append([(c.clip_id, c.start) for c in val])
+    assert ids[0] == ids[1]
+    limited = load_recipe(None, ["seed=5", "train.max_val_clips=1", "train.max_train_clips=2"])
+    train, val, _ = training_and_validation(root, limited, 5)
+    assert len(val) == 1 and len(train) == 2

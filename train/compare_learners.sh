@@ -19,6 +19,15 @@ bench=$1 out=$2
 shift 2
 here=$(cd "$(dirname "$0")" && pwd)
 read -r -a seeds <<< "${SEEDS:-0}"
+if [ ${#seeds[@]} -eq 0 ]; then
+  echo "$0: SEEDS is empty; give seeds like SEEDS=\"0 1 2\"" >&2
+  exit 2
+fi
+for arg in "$@"; do
+  case $arg in
+    seed=*) echo "$0: give seeds with SEEDS=\"...\", not --set seed=" >&2; exit 2 ;;
+  esac
+done
 mkdir -p "$out"
 runs=() names=()
 for seed in "${seeds[@]}"; do

@@ -9,6 +9,9 @@ import click
 
 from drivex.errors import DrivexError
 
+DEFAULT_FIXATION_TARGET_PX = 60.0
+"""The training issue's fixation target, in pixels at DRIVE's 480x640 input."""
+
 
 @click.command("oracle")
 @click.argument("data", type=click.Path(path_type=Path))
@@ -21,13 +24,14 @@ from drivex.errors import DrivexError
                    "classic.tta_r80=1).")
 @click.option("--input-shape", nargs=2, type=click.IntRange(min=8), default=(480, 640), show_default=True,
               metavar="H W", help="Model input the fixation distances are measured in (DRIVE's is 480 640).")
-@click.option("--fixation-target", type=click.FloatRange(min=0), default=60.0, show_default=True,
-              help="Fixation distance to compare with, in pixels at --input-shape (0: none).")
+@click.option("--fixation-target", type=click.FloatRange(min=0), default=None,
+              help="Fixation distance to compare with, in pixels at --input-shape (0: none; default: the "
+                   "training issue's 60 px at 480x640, scaled to the --input-shape width).")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object.")
 @click.option("--out", type=click.Path(path_type=Path), default=None, help="Also write the Markdown report here.")
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar on stderr.")
 def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...], input_shape: tuple[int, int],
-           fixation_target: float, as_json: bool, out: Path | None, progress: bool) -> None:
+           fixation_target: float | None, as_json: bool, out: Path | None, progress: bool) -> None:
     """Phase oracle: the best any agent's scores could reach on a `drivex synth` benchmark.
 
     Each step of a clip is in one phase (quiet, ambiguous, committed, contact, aborted) read from the
@@ -59,9 +63,12 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
         raise DrivexError(f"{data}/{split}: no clips")
     report = clip_search(clips, chosen, wrap=lambda items: Progress(items, "oracle scorings", enabled=progress))
     text = format_report(report, f"{data} ({split}, {len(clips)} clips)")
+    if fixation_target is None:
+        fixation_target = DEFAULT_FIXATION_TARGET_PX * input_shape[1] / 640
     if any(c.fixations is not None for c in clips):
-        bounds = fixation_bounds(clips, tuple(input_shape), reference=_training_clips(data, split, interval))
-        text += "\n" + format_bounds(bounds, fixation_target or None)
+        bounds = fixation_bounds(clips, tuple(input_shape), reference=_training_clips(data, split, interval),
+                                 target_px=fixation_target or None)
+        text += "\n" + format_bounds(bounds)
     else:
         bounds = None
         text += "\nNo clip has a ground-truth fixation: no fixation distances.\n"
@@ -75,11 +82,7 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
 def _training_clips(data: Path, split: str, interval: int | None) -> list | None:
     """The training split (the constant predictor's reference), or None where there is none."""
     from drivex.data.datasets import open_dataset
-    from drivex.errors import DataError
 
-    if split == "training":
+    if split == "training" or not (data / "training").is_dir():
         return None
-    try:
-        return list(open_dataset(data, "training", interval=interval))
-    except DataError:
-        return None
+    return list(open_dataset(data, "training", interval=interval))

@@ -44,10 +44,19 @@ class FixationBounds:
     """The split the constant is the median of."""
     distances: dict[str, float]
     """Predictor name -> fixation distance; NaN where it does not apply (no annotations)."""
+    target_px: float | None = None
+    """A fixation distance to compare with (same pixels), if any."""
+
+    def meets_target(self, name: str) -> bool | None:
+        d = self.distances[name]
+        return None if self.target_px is None or not np.isfinite(d) else bool(d <= self.target_px)
 
     def to_dict(self) -> dict:
+        """JSON-ready: non-finite distances become None."""
         return {"input_hw": list(self.input_hw), "constant_xy": list(self.constant_xy),
-                "constant_from": self.constant_from, "distance_px": self.distances}
+                "constant_from": self.constant_from, "target_px": self.target_px,
+                "distance_px": {k: float(v) if np.isfinite(v) else None for k, v in self.distances.items()},
+                "meets_target": {k: self.meets_target(k) for k in self.distances}}
 
 
 def _letterbox(clip: Clip, input_hw: tuple[int, int]) -> Letterbox:
@@ -87,7 +96,8 @@ def _hazard_track(clip: Clip, letterbox: Letterbox, fallback: np.ndarray) -> np.
 
 
 def fixation_bounds(clips: Sequence[Clip], input_hw: tuple[int, int] = (480, 640),
-                    reference: Sequence[Clip] | None = None, reference_name: str = "training") -> FixationBounds:
+                    reference: Sequence[Clip] | None = None, reference_name: str = "training",
+                    target_px: float | None = None) -> FixationBounds:
     """Score the :data:`PREDICTORS` on ``clips`` by the ``drive`` protocol's fixation distance.
 
     The constant is the median fixation of ``reference`` (the training split, so it is learnable),
@@ -119,12 +129,13 @@ def fixation_bounds(clips: Sequence[Clip], input_hw: tuple[int, int] = (480, 640
     distances = {name: fixation_distance(p, truth) for name, p in preds.items()}
     if not with_hazard:
         distances["hazard"] = float("nan")
-    return FixationBounds(tuple(input_hw), (float(constant[0]), float(constant[1])), source, distances)
+    return FixationBounds(tuple(input_hw), (float(constant[0]), float(constant[1])), source, distances, target_px)
 
 
-def format_bounds(bounds: FixationBounds, target_px: float | None = None) -> str:
-    """Markdown table of the predictors' distances (and whether each meets ``target_px``)."""
+def format_bounds(bounds: FixationBounds) -> str:
+    """Markdown table of the predictors' distances (and whether each meets the target, if there is one)."""
     h, w = bounds.input_hw
+    target_px = bounds.target_px
     head = f"| predictor | fixation distance (px at {h}x{w}) |" + (" meets the target? |" if target_px else "")
     target = f", target <= {target_px:g} px" if target_px else ""
     lines = [f"## Fixation distance of informed predictors ({h}x{w} input{target})",
@@ -133,6 +144,7 @@ def format_bounds(bounds: FixationBounds, target_px: float | None = None) -> str
     for name in PREDICTORS:
         d = bounds.distances[name]
         cell = "n/a" if np.isnan(d) else f"{d:.1f}"
-        met = "" if not target_px else (" n/a |" if np.isnan(d) else f" {'yes' if d <= target_px else 'no'} |")
+        meets = bounds.meets_target(name)
+        met = "" if not target_px else f" {'n/a' if meets is None else 'yes' if meets else 'no'} |"
         lines.append(f"| {name} | {cell} |{met}")
     return "\n".join(lines) + "\n"

@@ -64,7 +64,8 @@ class ComparisonTable:
             for (p, key), vals, spreads in zip(self.rows, self.values, self.spread, strict=True):
                 if p == protocol:
                     fmt = METRICS[p][key]
-                    lines.append([fmt.label, *(_cell(fmt, v, s) for v, s in zip(vals, spreads, strict=True))])
+                    lines.append([fmt.label, *(_cell(fmt, v, s, n) for v, s, n in
+                                               zip(vals, spreads, self.runs_per_column, strict=True))])
             parts += [f"### {PROTOCOL_TITLES.get(protocol, protocol)}", "", markdown_table(header, lines), ""]
         return "\n".join(parts).rstrip() + "\n"
 
@@ -99,10 +100,12 @@ def _summarise(values: Sequence[float | None]) -> tuple[float | None, Spread | N
     return sum(have) / len(have), (min(have), max(have), len(have))
 
 
-def _cell(fmt: MetricFormat, value: float | None, spread: Spread | None) -> str:
+def _cell(fmt: MetricFormat, value: float | None, spread: Spread | None, runs: int) -> str:
+    """``mean (min-max)``, with ``n=k`` when only k of the column's runs have the value."""
     if spread is None or value is None:
         return fmt.format(value)
-    return f"{fmt.format(value)} ({fmt.format(spread[0])}-{fmt.format(spread[1])})"
+    fewer = f", n={spread[2]}" if spread[2] < runs else ""
+    return f"{fmt.format(value)} ({fmt.format(spread[0])}-{fmt.format(spread[1])}{fewer})"
 
 
 def load_metrics(path: str | Path) -> RunMetrics:

@@ -30,7 +30,7 @@ from drivex.data.datasets import detect_kind, open_dataset
 from drivex.env.cache import BottomUpCache, FrameCache
 from drivex.env.dashcam import DashcamEnv, EnvConfig
 from drivex.env.observer import AttentionObserver
-from drivex.errors import DataError, DrivexError
+from drivex.errors import DrivexError
 from drivex.io.atomic import atomic_path
 from drivex.metrics.evaluation import score
 from drivex.runs import BEST, LAST, SALIENCY, fusion_config, learner_config_for, save_agent, save_recipe
@@ -60,48 +60,57 @@ HELD_OUT_SHARE = 0.1
 """Share of the training clips held out for validation when the dataset has no validation split."""
 
 
-def _has_split(root: Path, split: str, interval: int | None) -> bool:
-    try:
-        return len(open_dataset(root, split, interval=interval)) > 0
-    except DataError:
-        return False
+HELD_OUT = "validation_held_out.txt"
+"""Run file listing the training clips held out for validation (one ``clip_id label start end`` per line)."""
 
 
 def hold_out(clips: Sequence[Clip], share: float, seed: int) -> tuple[list[Clip], list[Clip]]:
     """(kept, held out): about ``share`` of the clips of each label, at least one per label, drawn with ``seed``.
 
-    The draw depends only on the clips' order and labels, so the same lines are held out whatever the
-    frame interval they are read at (G's pretraining and the agent read the split at different ones).
+    Kept clips stay in dataset order; held-out ones come in a seeded random order, so that cutting them
+    to ``max_val_clips`` still leaves both labels. The draw depends only on the clips' order and labels,
+    so the same lines are held out whatever the frame interval they are read at (G's pretraining and
+    the agent read the split at different ones).
     """
     rng = np.random.default_rng(seed)
-    held: set[int] = set()
+    held: list[int] = []
     for label in (0, 1):
         members = [i for i, c in enumerate(clips) if c.label == label]
         if len(members) < 2:
             raise DrivexError(f"the data has no validation split and only {len(members)} training clip(s) with "
-                              f"label {label}, too few to hold one out: set train.val_split to a split it has")
-        held.update(rng.choice(members, size=max(1, round(share * len(members))), replace=False).tolist())
-    return ([c for i, c in enumerate(clips) if i not in held], [c for i, c in enumerate(clips) if i in held])
+                              f"label {label}, too few to hold one out: add a validation split")
+        held += rng.choice(members, size=max(1, round(share * len(members))), replace=False).tolist()
+    chosen = set(held)
+    return [c for i, c in enumerate(clips) if i not in chosen], [clips[i] for i in rng.permutation(held)]
 
 
-def training_and_validation(root: Path, recipe: Recipe, interval: int | None,
-                            announce: bool = False) -> tuple[list[Clip], list[Clip]]:
-    """The training clips and the validation clips (``train.val_split``, limits applied).
+def training_and_validation(root: Path, recipe: Recipe, interval: int | None) -> tuple[list[Clip], list[Clip], bool]:
+    """(training clips, validation clips, held out?), the recipe's clip limits applied.
 
-    A dataset without a validation split (DAD has none) gets one held out of its training split, a
-    stratified tenth drawn with the recipe's seed; ``announce`` says so on stderr.
+    The validation clips are ``train.val_split``. A dataset without a validation folder (DAD has none)
+    gets a validation set held out of its training split instead, a stratified tenth drawn with the
+    recipe's seed (the third value is then True).
     """
     limits = recipe.train
     train = load_split(root, "training", interval, None)
-    if limits.val_split == "validation" and not _has_split(root, "validation", interval):
+    held = limits.val_split == "validation" and not (Path(root) / "validation").is_dir()
+    if held:
         train, val = hold_out(train, HELD_OUT_SHARE, recipe.seed)
-        if announce:
-            print(f"note: {root} has no validation split; validating on {len(val)} training clips held out "
-                  f"(seed {recipe.seed}), training on the other {len(train)}", file=sys.stderr)
     else:
         val = load_split(root, limits.val_split, interval, None)
     return (train[:limits.max_train_clips] if limits.max_train_clips else train,
-            val[:limits.max_val_clips] if limits.max_val_clips else val)
+            val[:limits.max_val_clips] if limits.max_val_clips else val, held)
+
+
+def _record_held_out(out: Path, val: Sequence[Clip], resume: bool) -> None:
+    """Write RUN/validation_held_out.txt; on resume, refuse a held-out set that differs from the run's."""
+    text = "".join(f"{c.clip_id} {c.label} {c.start} {c.end}\n" for c in val)
+    path = out / HELD_OUT
+    if resume and path.exists() and path.read_text() != text:
+        raise DrivexError(f"{path}: this run validated on other held-out clips (was the seed or the data "
+                          "changed?); resume with the run's recipe, or start afresh with --force")
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
 
 
 def _saliency_model(recipe: Recipe, data: Path, out: Path, progress: bool):
@@ -119,7 +128,7 @@ def _saliency_model(recipe: Recipe, data: Path, out: Path, progress: bool):
         config = SaliencyTrainConfig(model=s.model, input_shape=s.input_shape, epochs=s.pretrain_epochs,
                                      batch_size=s.pretrain_batch_size, lr=s.pretrain_lr, seed=recipe.seed,
                                      loss=s.pretrain_loss, interval=s.pretrain_interval)
-        train, val = training_and_validation(data, recipe, s.pretrain_interval)
+        train, val, _ = training_and_validation(data, recipe, s.pretrain_interval)
         with_maps = [c for c in train if c.salmap_path is not None]
         if not with_maps:
             raise DrivexError("saliency.weights is not set and the data has no attention maps to train G on (DAD has "
@@ -167,8 +176,12 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     torch.manual_seed(recipe.seed)
     kind = detect_kind(data)
     interval = recipe.env.interval
-    train, val = training_and_validation(data, recipe, interval, announce=True)
+    train, val, held = training_and_validation(data, recipe, interval)
     out.mkdir(parents=True, exist_ok=True)
+    if held:
+        _record_held_out(out, val, resume)
+        print(f"note: {data} has no validation split; validating on {len(val)} training clips held out (seed "
+              f"{recipe.seed}, listed in {out / HELD_OUT}), training on {len(train)}", file=sys.stderr)
     save_recipe(out / "recipe.yaml", recipe)
 
     model = _saliency_model(recipe, data, out, progress)
