@@ -213,6 +213,7 @@ def test_cli_takes_the_constant_from_the_training_split(bench: Path, tmp_path: P
 
     root = tmp_path / "with_training"
     shutil.copytree(bench, root)
+    shutil.rmtree(root / "training", ignore_errors=True)  # the bench's training split is empty
     shutil.copytree(root / "testing", root / "training")
     (root / "training" / "testing.txt").rename(root / "training" / "training.txt")
     reference = list(open_dataset(root, "training"))
