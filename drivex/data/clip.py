@@ -89,6 +89,11 @@ class Clip:
         """Decode the sampled frames (RGB uint8), one at a time."""
         return read_frames(self.video.path, self.frame_indices)
 
+    def letterbox(self, input_hw: tuple[int, int]) -> Letterbox:
+        """The geometry that fits this clip's video into an (H, W) model input."""
+        width, height = self.video_size
+        return Letterbox(height, width, *input_hw)
+
     def fixations_input(self, letterbox: Letterbox) -> np.ndarray | None:
         """(T, 2) fixations in model-input pixels, (0, 0) = none."""
         return None if self.fixations is None else letterbox.to_input(self.fixations)

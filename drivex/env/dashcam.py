@@ -82,16 +82,15 @@ class DashcamEnv:
         h, w = self.input_shape
         self.input_wh = torch.tensor([w, h], dtype=torch.float32, device=self.device)
         self._rng = np.random.default_rng()
-        self._letterboxes: dict[tuple[int, int], Letterbox] = {}
+        self._letterboxes: dict[tuple[int, int], Letterbox] = {}  # by video (width, height)
         self.episode: EpisodeData | None = None
         self.batch_clips: list[Clip] = []
 
     # -- data --------------------------------------------------------------------------------------
     def letterbox(self, clip: Clip) -> Letterbox:
-        w, h = clip.video_size
-        if (h, w) not in self._letterboxes:
-            self._letterboxes[(h, w)] = Letterbox(h, w, *self.input_shape)
-        return self._letterboxes[(h, w)]
+        if clip.video_size not in self._letterboxes:
+            self._letterboxes[clip.video_size] = clip.letterbox(self.input_shape)
+        return self._letterboxes[clip.video_size]
 
     def _load_frames(self, clip: Clip) -> np.ndarray:
         """(T, H, W, 3) uint8 letterboxed frames of a clip, through the frame cache."""

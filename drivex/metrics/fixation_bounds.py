@@ -59,15 +59,10 @@ class FixationBounds:
                 "meets_target": {k: self.meets_target(k) for k in self.distances}}
 
 
-def _letterbox(clip: Clip, input_hw: tuple[int, int]) -> Letterbox:
-    width, height = clip.video_size
-    return Letterbox(height, width, *input_hw)
-
-
 def median_fixation(clips: Sequence[Clip], input_hw: tuple[int, int]) -> np.ndarray | None:
     """(2,) median human fixation over all steps that have one, in input pixels; None if no step has one."""
     points = [f[(f > 0).all(axis=1)] for c in clips
-              if (f := c.fixations_input(_letterbox(c, input_hw))) is not None]
+              if (f := c.fixations_input(c.letterbox(input_hw))) is not None]
     points = [p for p in points if len(p)]
     return np.median(np.concatenate(points), axis=0) if points else None
 
@@ -116,7 +111,7 @@ def fixation_bounds(clips: Sequence[Clip], input_hw: tuple[int, int] = (480, 640
     truth = np.zeros((len(clips), steps, 2))
     preds = {name: np.broadcast_to(constant, truth.shape).copy() for name in PREDICTORS}
     for i, clip in enumerate(clips):
-        letterbox = _letterbox(clip, input_hw)
+        letterbox = clip.letterbox(input_hw)
         fix = clip.fixations_input(letterbox)
         if fix is None:
             continue

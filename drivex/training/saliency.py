@@ -20,7 +20,6 @@ from torch import nn
 from drivex.attention.fusion import minmax_normalise
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights, save_saliency_weights
 from drivex.data.clip import Clip
-from drivex.data.preprocess import Letterbox
 from drivex.env.observer import model_input
 from drivex.errors import DataError, DrivexError
 from drivex.io.atomic import atomic_path
@@ -35,7 +34,7 @@ class SaliencySamples:
                  progress: bool = True):
         frames, maps, fixations = [], [], []
         for clip in Progress(clips, "loading frames", enabled=progress):
-            lb = Letterbox(clip.video_size[1], clip.video_size[0], *input_shape)
+            lb = clip.letterbox(input_shape)
             if clip.salmap_path is None:
                 raise DataError("clip has no attention-map video (salmap_videos) to train on", clip.video.path)
             for frame in clip.frames():
