@@ -214,6 +214,7 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
         write_comparison,
     )
 
+    given = [n.strip() for item in names for n in item.split(",") if n.strip()]
     if data is not None:
         if metrics_paths or not paths:
             raise DrivexError("with --data give run folders as arguments (and no --metrics)")
@@ -223,13 +224,12 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
         for run in paths:
             done = evaluate_run(run, data, split, None, progress=not as_json)
             files.append(done.report.metrics_json)
-        given = [n.strip() for item in names for n in item.split(",") if n.strip()]
         labels = run_names(files, given) if given else unique_names([Path(run).resolve().name for run in paths])
     else:
         if not metrics_paths:
             raise DrivexError("give run folders with --data ROOT, or --metrics FILE...")
         files = [*metrics_paths, *paths]
-        labels = run_names(files, [n.strip() for item in names for n in item.split(",") if n.strip()])
+        labels = run_names(files, given)
     table = comparison_table(grouped_columns(labels, [load_metrics(p) for p in files]))
     if out_dir is not None:
         md, js = write_comparison(out_dir, table)

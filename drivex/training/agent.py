@@ -49,16 +49,15 @@ class MetricsSink(Protocol):
     def close(self) -> None: ...
 
 
-def load_split(root: Path, split: str, interval: int | None, limit: int | None) -> list[Clip]:
+def load_split(root: Path, split: str, interval: int | None) -> list[Clip]:
     clips = list(open_dataset(root, split, interval=interval))
     if not clips:
         raise DrivexError(f"{root}/{split}: no clips")
-    return clips[:limit] if limit else clips
+    return clips
 
 
 HELD_OUT_SHARE = 0.1
 """Share of the training clips held out for validation when the dataset has no validation split."""
-
 
 HELD_OUT = "validation_held_out.txt"
 """Run file listing the training clips held out for validation (one ``clip_id label start end`` per line)."""
@@ -92,12 +91,12 @@ def training_and_validation(root: Path, recipe: Recipe, interval: int | None) ->
     recipe's seed (the third value is then True).
     """
     limits = recipe.train
-    train = load_split(root, "training", interval, None)
+    train = load_split(root, "training", interval)
     held = limits.val_split == "validation" and not (Path(root) / "validation").is_dir()
     if held:
         train, val = hold_out(train, HELD_OUT_SHARE, recipe.seed)
     else:
-        val = load_split(root, limits.val_split, interval, None)
+        val = load_split(root, limits.val_split, interval)
     return (train[:limits.max_train_clips] if limits.max_train_clips else train,
             val[:limits.max_val_clips] if limits.max_val_clips else val, held)
 
