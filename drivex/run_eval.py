@@ -35,13 +35,13 @@ def hazard_section(ratio: float | None) -> ExtraSection:
 
 def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out: str | Path | None = None,
                  progress: bool = True, extra_sections: tuple[ExtraSection, ...] = (),
-                 faithfulness_clips: int = 0) -> RunEvaluation:
+                 faithfulness_clips: int = 0, precision: str | None = None) -> RunEvaluation:
     """Run ``run`` deterministically over ``data``'s ``split``; write results.npz, metrics.json, report.md.
 
     With ``faithfulness_clips`` > 0 the report also gets deletion / insertion curves on that many
-    accident clips (:mod:`drivex.explain.faithfulness`).
+    accident clips (:mod:`drivex.explain.faithfulness`). ``precision`` is G's (None: the run's own).
     """
-    agent = load_run(run)
+    agent = load_run(run, precision=precision)
     clips = list(open_dataset(data, split, interval=agent.recipe.env.interval))
     if not clips:
         raise DrivexError(f"{data}/{split}: no clips")

@@ -20,6 +20,7 @@ import torch
 import yaml
 
 from drivex.agents import Learner, make_learner
+from drivex.agents.policy import Policy
 from drivex.attention.fusion import FusionConfig
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights
 from drivex.config_io import from_dict, to_dict
@@ -49,12 +50,13 @@ def fusion_config(recipe: Recipe) -> FusionConfig:
 
 @dataclass
 class LoadedRun:
-    """A trained agent ready to act: the recipe, G inside an observer, and the learner."""
+    """A trained agent ready to act: the recipe, G inside an observer, and the learner (for eval, explain
+    and the app an inference-only :class:`~drivex.agents.policy.Policy`, see :func:`load_run`)."""
 
     path: Path
     recipe: Recipe
     observer: AttentionObserver
-    learner: Learner
+    learner: Learner | Policy
     checkpoint: Path
     meta: dict
 
@@ -82,19 +84,29 @@ def resolve_checkpoint(run: str | Path, which: str = "best") -> tuple[Path, Path
     raise DrivexError(f"{run}: not a drivex run (no {BEST} or {LAST})")
 
 
-def load_run(run: str | Path, which: str = "best", device: str = "cpu") -> LoadedRun:
-    """Load a run (folder or ``agent_*.pt``) for evaluation or explanation."""
+def load_run(run: str | Path, which: str = "best", device: str = "cpu", precision: str | None = None,
+             inference: bool = True) -> LoadedRun:
+    """Load a run (folder or ``agent_*.pt``) for evaluation or explanation.
+
+    ``precision`` (``auto``, ``fp32``, ``bf16``, ``fp16``) is what G runs in (:mod:`drivex.precision`);
+    None takes the run's ``train.precision`` (fp32 for runs from before that field).
+    With ``inference`` (the default) the agent is a :class:`Policy`: its networks only, no optimisers,
+    targets or noise state; ``inference=False`` builds the full learner.
+    """
+    from drivex.precision import resolve_precision
+
     folder, ckpt = resolve_checkpoint(run, which)
     recipe_path = folder / RECIPE
     if not recipe_path.exists():
         raise DrivexError(f"{folder}: not a drivex run (no {RECIPE})")
     recipe = from_dict(Recipe, yaml.safe_load(recipe_path.read_text()) or {})
+    resolved = resolve_precision(precision or recipe.train.precision, device)
     model = build_saliency_model(recipe.saliency.model, recipe.saliency.input_shape)
     if not (folder / SALIENCY).exists():
         raise DrivexError(f"{folder}: the run has no saliency model ({SALIENCY}); for an imported DRIVE run, "
                           "import it again with --mlnet mlnet_25.pth")
     load_saliency_weights(model, folder / SALIENCY)
-    observer = AttentionObserver(model, model.input_shape, fusion_config(recipe)).to(device)
+    observer = AttentionObserver(model, model.input_shape, fusion_config(recipe), precision=resolved).to(device)
     try:
         state = torch.load(ckpt, map_location=device, weights_only=True)
     except Exception as e:
@@ -102,9 +114,13 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu") -> Loade
     if not isinstance(state, dict) or "learner" not in state or "meta" not in state:
         raise WeightsError(f"{ckpt.name}: not a drivex agent checkpoint (expected 'learner' and 'meta')")
     meta = state["meta"]
-    learner = make_learner(recipe.learner, learner_config_for(recipe, meta["image_hw"], model.input_shape), device)
+    config = learner_config_for(recipe, meta["image_hw"], model.input_shape)
+    learner = Policy(recipe.learner, config, device) if inference else make_learner(recipe.learner, config, device)
     try:
-        learner.load_state_dict(state["learner"])
+        if inference:
+            learner.load_learner_state(state["learner"])
+        else:
+            learner.load_state_dict(state["learner"])
     except (KeyError, RuntimeError) as e:
         raise WeightsError(f"{ckpt.name}: does not fit a {recipe.learner} learner ({str(e).splitlines()[0]})") from None
     return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta))

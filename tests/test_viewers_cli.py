@@ -27,8 +27,8 @@ def fake_runner(monkeypatch):
     mod.__spec__ = importlib.machinery.ModuleSpec(cli.RUNNER, loader=None)
     mod.calls = []
 
-    def explain_video(video_path, run=None, interval=None, annotations=None):
-        mod.calls.append((video_path, run, interval, annotations))
+    def explain_video(video_path, run=None, interval=None, annotations=None, precision="auto"):
+        mod.calls.append((video_path, run, interval, annotations, precision))
         yield from make_records(12, hazard=True)
 
     mod.explain_video = explain_video
@@ -46,7 +46,16 @@ def test_explain_writes_recording_and_json(fake_runner, tmp_path):
     s = json.loads(res.output)
     assert out.exists() and s["steps"] == 12 and s["rrd"] == str(out) and s["toa_s"] == 0.3
     assert s["first_alarm_s"] is not None and s["tta_s"] is not None
-    assert fake_runner.calls[0][2] == 5
+    assert fake_runner.calls[0][2] == 5 and fake_runner.calls[0][4] == "auto"
+    assert s["process_s"] is None or s["process_s"] > 0
+
+
+def test_explain_passes_precision(fake_runner, tmp_path):
+    args = [str(VIDEO), "--rrd", str(tmp_path / "o.rrd"), "--precision"]
+    assert CliRunner().invoke(cli.explain, args + ["fp32"]).exit_code == 0
+    assert fake_runner.calls[-1][4] == "fp32"
+    res = CliRunner().invoke(cli.explain, args + ["half"])
+    assert res.exit_code == 2 and "half" in res.output
 
 
 def test_explain_text_summary(fake_runner, tmp_path):

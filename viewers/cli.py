@@ -16,6 +16,8 @@ from types import ModuleType
 import click
 
 from drivex.errors import DrivexError
+from drivex.precision import PRECISIONS
+from drivex.proc import process_age_s
 
 RUNNER = "drivex.explain.runner"
 
@@ -61,9 +63,12 @@ def format_summary(s: dict) -> str:
               help="Also stream to a running Rerun viewer at HOST:PORT or rerun+http://HOST:PORT/proxy.")
 @click.option("--threshold", type=click.FloatRange(0.0, 1.0), default=0.5, show_default=True,
               help="Alarm threshold drawn on the score timeline and used for the first alarm.")
+@click.option("--precision", type=click.Choice(PRECISIONS), default="auto", show_default=True,
+              help="What the saliency model runs in: auto = bf16 where the CPU (AMX / AVX512-BF16) or GPU has it, "
+                   "else fp32.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
 def explain(video: Path, rrd: Path | None, run: Path | None, interval: int | None, annotations: Path | None,
-            spawn: bool, connect: str | None, threshold: float, as_json: bool) -> None:
+            spawn: bool, connect: str | None, threshold: float, precision: str, as_json: bool) -> None:
     """Run the agent over VIDEO and record its attention maps, fixations and accident score.
 
     Open the recording with `rerun OUT.rrd` (or `drivex app VIDEO` for the interactive what-if app).
@@ -83,7 +88,7 @@ def explain(video: Path, rrd: Path | None, run: Path | None, interval: int | Non
 
     from viewers.rerun_log import ExplanationLogger
 
-    records = runner.explain_video(video, run=run, interval=interval, annotations=annotations)
+    records = runner.explain_video(video, run=run, interval=interval, annotations=annotations, precision=precision)
     with ExplanationLogger(rrd, spawn=spawn, connect=connect, ground_truth=ground_truth, threshold=threshold,
                            recording_name=video.stem) as logger:
         for rec in records:
@@ -92,7 +97,8 @@ def explain(video: Path, rrd: Path | None, run: Path | None, interval: int | Non
     if s["steps"] == 0:
         raise DrivexError(f"{video}: no frames were explained")
     if as_json:
-        click.echo(json.dumps({"video": str(video), "rrd": None if rrd is None else str(rrd), **s}))
+        timing = {"first_frame_s": getattr(records, "first_frame_age_s", None), "process_s": process_age_s()}
+        click.echo(json.dumps({"video": str(video), "rrd": None if rrd is None else str(rrd), **s, **timing}))
     else:
         where = f" -> {rrd} ({rrd.stat().st_size / 1e6:.1f} MB)" if rrd is not None else ""
         click.echo(f"{video.name}: {s['steps']} steps{where}")
@@ -111,8 +117,11 @@ def explain(video: Path, rrd: Path | None, run: Path | None, interval: int | Non
               help="Ground truth of VIDEO from a DADA-layout clip (as for `drivex explain`).")
 @click.option("--interval", type=click.IntRange(min=1), default=None,
               help="Explain every K-th frame (default: keep the run's step rate).")
+@click.option("--precision", type=click.Choice(PRECISIONS), default="auto", show_default=True,
+              help="What the saliency model runs in: auto = bf16 where the CPU (AMX / AVX512-BF16) or GPU has it, "
+                   "else fp32.")
 def app(source: Path | None, host: str, port: int, run: Path | None, annotations: Path | None,
-        interval: int | None) -> None:
+        interval: int | None, precision: str) -> None:
     """Interactive browser app: play an explained video, switch attention layers, click to ask
     "what if it had looked here?".
 
@@ -124,9 +133,10 @@ def app(source: Path | None, host: str, port: int, run: Path | None, annotations
                           f"use `rerun {source}` or `drivex app VIDEO`")
     runner = _runner()
     if source is None or source.is_file():
-        session = runner.make_session(video_path=source, run=run, annotations=annotations, interval=interval)
+        session = runner.make_session(video_path=source, run=run, annotations=annotations, interval=interval,
+                                      precision=precision)
     else:
-        session = runner.make_session(video_path=None, run=source, interval=interval)
+        session = runner.make_session(video_path=None, run=source, interval=interval, precision=precision)
     if host not in ("127.0.0.1", "localhost", "::1"):
         click.echo(f"drivex: warning: serving on {host}, reachable from other machines", err=True)
 

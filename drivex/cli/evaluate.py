@@ -15,6 +15,7 @@ import click
 import numpy as np
 
 from drivex.errors import DataError, DrivexError
+from drivex.precision import PRECISIONS
 
 if TYPE_CHECKING:
     from drivex.metrics.evaluation import Evaluation
@@ -41,8 +42,11 @@ PROTOCOL_CHOICES = ("drive", "classic", "all")
 @click.option("--faithfulness", "faithfulness_clips", type=click.IntRange(min=0), default=0, show_default=True,
               help="With RUN: add deletion/insertion curves of the attention on this many accident clips to the "
                    "report (about a minute per clip on CPU with the lite model).")
+@click.option("--precision", type=click.Choice(PRECISIONS), default=None,
+              help="What the saliency model runs in (auto, fp32, bf16, fp16); default: the run's train.precision.")
 def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path | None, fps: float | None,
-             protocol: str, as_json: bool, out_dir: Path | None, seed: int, faithfulness_clips: int) -> None:
+             protocol: str, as_json: bool, out_dir: Path | None, seed: int, faithfulness_clips: int,
+             precision: str | None) -> None:
     """Evaluate saved predictions, or a trained RUN on a dataset split, with both protocols.
 
     \b
@@ -62,7 +66,8 @@ def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path
             raise DrivexError("RUN needs --data ROOT (the dataset to evaluate on)")
         from drivex.run_eval import evaluate_run
 
-        done = evaluate_run(run, data, split, out_dir, progress=not as_json, faithfulness_clips=faithfulness_clips)
+        done = evaluate_run(run, data, split, out_dir, progress=not as_json, faithfulness_clips=faithfulness_clips,
+                            precision=precision)
         if as_json:
             click.echo(json.dumps(done.evaluation.metrics_dict()))
             return

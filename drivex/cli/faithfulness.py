@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import click
 
 from drivex.errors import DrivexError
+from drivex.precision import PRECISIONS
 
 if TYPE_CHECKING:
     from drivex.explain.faithfulness import FaithfulnessResult
@@ -37,8 +38,10 @@ def parse_fractions(text: str) -> list[float]:
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
               help="Folder for faithfulness.json and faithfulness.png (default RUN/faithfulness_<split>).")
 @click.option("--json", "as_json", is_flag=True, help="Print faithfulness.json's object instead of the table.")
+@click.option("--precision", type=click.Choice(PRECISIONS), default=None,
+              help="What the saliency model runs in (auto, fp32, bf16, fp16); default: the run's train.precision.")
 def faithfulness(run: Path, data: Path, split: str, n_clips: int, fractions: str, seed: int,
-                 out_dir: Path | None, as_json: bool) -> None:
+                 out_dir: Path | None, as_json: bool, precision: str | None) -> None:
     """Is the fused attention faithful? Mask the pixels it ranks highest and watch the accident score.
 
     \b
@@ -56,7 +59,7 @@ def faithfulness(run: Path, data: Path, split: str, n_clips: int, fractions: str
     from drivex.runs import load_run
 
     values = check_fractions(parse_fractions(fractions))
-    agent = load_run(run)
+    agent = load_run(run, precision=precision)
     clips = select_clips(open_dataset(data, split, interval=agent.recipe.env.interval), n_clips)
     if not clips:
         raise DrivexError(f"{data}/{split}: no clips")

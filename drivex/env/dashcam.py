@@ -135,7 +135,10 @@ class DashcamEnv:
         if self.bottom_up_cache is not None:
             from drivex.attention.saliency import weights_fingerprint
 
-            self.bottom_up_cache.bind(weights_fingerprint(self.observer.model), self.input_shape)
+            # reduced precision gives other values: its entries are kept apart (fp32 keys stay as they were)
+            precision = getattr(self.observer, "precision", "fp32")
+            key = weights_fingerprint(self.observer.model) + ("" if precision == "fp32" else f"_{precision}")
+            self.bottom_up_cache.bind(key, self.input_shape)
         lengths = [c.num_steps for c in clips]
         t_max, (h, w) = max(lengths), self.input_shape
         frames = torch.zeros((len(clips), t_max, h, w, 3), dtype=torch.uint8)

@@ -17,6 +17,7 @@ from drivex.attention.fovea import Fovea, FoveaConfig
 from drivex.attention.fusion import FusionConfig, fuse, fusion_weight, minmax_normalise
 from drivex.attention.state import attention_state
 from drivex.data.preprocess import DRIVE_MEAN, DRIVE_STD
+from drivex.precision import prepare_model, run_model
 
 
 def model_input(frames_uint8: torch.Tensor | np.ndarray, device: str | torch.device = "cpu") -> torch.Tensor:
@@ -53,13 +54,15 @@ class Observation(NamedTuple):
 class AttentionObserver(nn.Module):
     """``G`` (a saliency model returning (S, V)), its fovea, and the fusion rule.
 
-    The model is frozen here (eval mode, no gradients): the agent never trains it.
+    The model is frozen here (eval mode, no gradients): the agent never trains it. ``precision`` (a
+    resolved name, see :mod:`drivex.precision`) is what G's two passes run in; outputs are float32.
     """
 
     def __init__(self, saliency_model: nn.Module, input_shape: tuple[int, int],
-                 fusion: FusionConfig | None = None, fovea: FoveaConfig | None = None):
+                 fusion: FusionConfig | None = None, fovea: FoveaConfig | None = None, precision: str = "fp32"):
         super().__init__()
-        self.model = saliency_model.eval().requires_grad_(False)
+        self.precision = precision
+        self.model = prepare_model(saliency_model.eval().requires_grad_(False), precision)
         self.input_shape = (int(input_shape[0]), int(input_shape[1]))
         self.fovea = Fovea(self.input_shape, fovea)
         self.fusion = fusion or FusionConfig()
@@ -73,13 +76,13 @@ class AttentionObserver(nn.Module):
     @torch.no_grad()
     def bottom_up(self, frames: torch.Tensor) -> BottomUp:
         """``frames`` (B, 3, H, W) normalised input -> :class:`BottomUp`."""
-        saliency, volume = self.model(frames)
+        saliency, volume = run_model(self.model, frames, self.precision)
         return BottomUp(minmax_normalise(saliency), volume)
 
     @torch.no_grad()
     def top_down(self, frames: torch.Tensor, fixation_xy: torch.Tensor) -> torch.Tensor:
         """S_td (B, 1, h, w), normalised: G on the frames foveated at ``fixation_xy`` (B, 2) input pixels."""
-        saliency, _ = self.model(self.fovea(frames, fixation_xy))
+        saliency, _ = run_model(self.model, self.fovea(frames, fixation_xy), self.precision)
         return minmax_normalise(saliency)
 
     @torch.no_grad()

@@ -1,9 +1,11 @@
 """Running a trained agent over any video, streaming, to produce explanation records.
 
-Frames are read in chunks; the bottom-up pass of a chunk runs as one batch ahead of the agent (it does
-not depend on actions), then the agent steps through the chunk: top-down map at its last fixation,
-fusion, state, action. Memory stays bounded by the chunk, whatever the video's length. Maps are
-cropped to the video's own frame (the letterbox padding removed) before they go into a record.
+Frames are read in chunks, decoded and letterboxed in a background thread while G runs on the
+previous chunk (:func:`drivex.io.prefetch.prefetch`); each chunk goes to the device once, as uint8.
+The bottom-up pass of a chunk runs as one batch ahead of the agent (it does not depend on actions),
+then the agent steps through the chunk: top-down map at its last fixation, fusion, state, action.
+Memory stays bounded by the chunk, whatever the video's length. Maps are cropped to the video's own
+frame (the letterbox padding removed) before they go into a record.
 """
 
 from __future__ import annotations
@@ -22,7 +24,9 @@ from drivex.env.observer import BottomUp, model_input
 from drivex.errors import DrivexError
 from drivex.explain.ground_truth import ClipAnnotations, load_clip_annotations
 from drivex.explain.records import ExplanationRecord, GroundTruth
+from drivex.io.prefetch import prefetch
 from drivex.io.video import VideoReader, probe
+from drivex.proc import process_age_s
 from drivex.runs import LoadedRun, load_run
 
 #: The model that ships inside the package (trained on drivex's synthetic benchmark).
@@ -30,13 +34,13 @@ BUNDLED_RUN = Path(drivex.__file__).parent / "assets" / "default_run"
 CHUNK = 16
 
 
-def resolve_run(run: str | Path | None) -> LoadedRun:
-    """The given run, or the bundled default model."""
+def resolve_run(run: str | Path | None, precision: str | None = "auto") -> LoadedRun:
+    """The given run, or the bundled default model, inference-only, G in ``precision`` (see drivex.precision)."""
     if run is not None:
-        return load_run(run)
+        return load_run(run, precision=precision)
     if not (BUNDLED_RUN / "agent_best.pt").exists():
         raise DrivexError("this installation has no bundled model; pass --run RUN (from `drivex train`)")
-    return load_run(BUNDLED_RUN)
+    return load_run(BUNDLED_RUN, precision=precision)
 
 
 def default_interval(loaded: LoadedRun, video_fps: float) -> int:
@@ -66,6 +70,8 @@ class VideoExplainer:
     on_step: Callable[[int, StepContext], None] | None = None
     chunk: int = CHUNK
     info: object = field(init=False)
+    first_frame_age_s: float | None = field(init=False, default=None)
+    """Age of the process when the first frame was decoded (start-up: imports, loading the run)."""
 
     def __post_init__(self) -> None:
         self.info = probe(self.video)
@@ -77,15 +83,22 @@ class VideoExplainer:
         y0, y1, x0, x1 = self.letterbox.image_region(tuple(maps.shape[-2:]))
         return maps[:, 0, y0:y1, x0:x1].float().cpu().numpy()
 
-    def _chunks(self) -> Iterator[list]:
+    def _decoded_chunks(self) -> Iterator[tuple[list, np.ndarray]]:
+        """(frames, letterboxed (n, H, W, 3) uint8) per chunk of ``self.chunk`` frames."""
         chunk = []
         for frame in VideoReader(self.video, interval=self.interval):
+            if self.first_frame_age_s is None:
+                self.first_frame_age_s = process_age_s()
             chunk.append(frame)
             if len(chunk) == self.chunk:
-                yield chunk
+                yield chunk, np.stack([self.letterbox.pad_image(f.rgb) for f in chunk])
                 chunk = []
         if chunk:
-            yield chunk
+            yield chunk, np.stack([self.letterbox.pad_image(f.rgb) for f in chunk])
+
+    def _chunks(self) -> Iterator[tuple[list, np.ndarray]]:
+        """The decoded chunks, produced one ahead in a background thread (decode overlaps G)."""
+        return prefetch(self._decoded_chunks(), depth=1)
 
     @torch.no_grad()
     def __iter__(self) -> Iterator[ExplanationRecord]:
@@ -93,9 +106,8 @@ class VideoExplainer:
         device = next(observer.model.parameters()).device
         lstm = zero_lstm_state(1, learner.config.network.hidden, device)
         prev_fix, prev_score, step = None, None, 0
-        for chunk in self._chunks():
-            padded = np.stack([lb.pad_image(f.rgb) for f in chunk])
-            x = model_input(padded, device)
+        for chunk, padded in self._chunks():
+            x = model_input(padded, device)  # one host-to-device copy per chunk, of uint8
             bu = observer.bottom_up(x)
             for j, frame in enumerate(chunk):
                 bu_j = BottomUp(bu.saliency[j:j + 1], bu.volume[j:j + 1])
@@ -122,10 +134,13 @@ class VideoExplainer:
 
 
 def explain_video(video: str | Path, run: str | Path | None = None, interval: int | None = None,
-                  annotations: str | Path | None = None) -> Iterator[ExplanationRecord]:
-    """Records of every ``interval``-th frame of ``video`` under ``run`` (default: the bundled model)."""
+                  annotations: str | Path | None = None, precision: str | None = "auto") -> VideoExplainer:
+    """Records of every ``interval``-th frame of ``video`` under ``run`` (default: the bundled model).
+
+    The explainer is returned (iterate over it once); after the first record its ``first_frame_age_s``
+    tells how long the process took to get to the first decoded frame."""
     ann = load_clip_annotations(annotations) if annotations is not None else None
-    return iter(VideoExplainer(resolve_run(run), Path(video), interval, ann))
+    return VideoExplainer(resolve_run(run, precision), Path(video), interval, ann)
 
 
 def load_ground_truth(video: str | Path, annotations: str | Path) -> GroundTruth:
@@ -196,9 +211,10 @@ def _example_video(agent: LoadedRun) -> tuple[Path, ClipAnnotations | None]:
 
 
 def make_session(video_path: str | Path | None = None, run: str | Path | None = None,
-                 annotations: str | Path | None = None, interval: int | None = None) -> ExplainSession:
+                 annotations: str | Path | None = None, interval: int | None = None,
+                 precision: str | None = "auto") -> ExplainSession:
     """A session for the app: a video under a run (default: bundled), or a run's own example clip."""
-    agent = resolve_run(run)
+    agent = resolve_run(run, precision)
     ann = load_clip_annotations(annotations) if annotations is not None else None
     if video_path is None:
         video, ann = _example_video(agent)

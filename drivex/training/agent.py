@@ -33,6 +33,7 @@ from drivex.env.observer import AttentionObserver
 from drivex.errors import DrivexError
 from drivex.io.atomic import atomic_path
 from drivex.metrics.evaluation import score
+from drivex.precision import resolve_precision
 from drivex.runs import BEST, LAST, SALIENCY, fusion_config, learner_config_for, save_agent, save_recipe
 from drivex.training.progress import Progress
 from drivex.training.recipe import Recipe
@@ -184,7 +185,9 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     save_recipe(out / "recipe.yaml", recipe)
 
     model = _saliency_model(recipe, data, out, progress)
-    observer = AttentionObserver(model, model.input_shape, fusion_config(recipe)).to(recipe.train.device)
+    precision = resolve_precision(recipe.train.precision, recipe.train.device)
+    observer = AttentionObserver(model, model.input_shape, fusion_config(recipe), precision=precision)
+    observer = observer.to(recipe.train.device)
     has_fix = kind == "dada" and any(c.fixations is not None for c in train)
     env = make_env(recipe, train, observer, out, has_fix)
     val_env = make_env(recipe, val, observer, out, has_fix)

@@ -90,8 +90,18 @@ class TrainSection:
     """torch CPU threads; null keeps torch's default."""
     device: str = "cpu"
     """Training device (``cpu`` or ``cuda``)."""
+    precision: str = "fp32"
+    """What G's forward passes run in: ``fp32``, ``bf16``, ``fp16`` (GPU) or ``auto`` (bf16 where the
+    hardware has it, see drivex.precision). The agent's networks and every master weight stay fp32.
+    Also the default of `drivex eval` and `drivex faithfulness` on the run."""
     log_rerun: bool = True
     """Write training curves to RUN/train.rrd (needs the viewers package)."""
+
+    def __post_init__(self) -> None:
+        from drivex.precision import PRECISIONS
+
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"train.precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}")
 
 
 @dataclass(frozen=True)
