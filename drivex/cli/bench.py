@@ -17,6 +17,24 @@ def bench() -> None:
     """
 
 
+@bench.command("all")
+@click.option("--quick", is_flag=True, help="Shorter videos and fewer repeats (under 5 minutes on 2 cores).")
+@click.option("--only", "only", multiple=True, help="Run only these sections (repeatable): explain_lite, "
+              "explain_mlnet, explain_memory, env, updates, replay, synth.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the Markdown table.")
+def bench_all_cmd(quick: bool, only: tuple[str, ...], as_json: bool) -> None:
+    """Every figure in one run: explain speed (lite, mlnet fp32 vs bf16), start-up, memory, env steps,
+    TD3 vs SAC updates, replay memory, synth frames/s, with the hardware, threads and versions."""
+    from drivex.bench_all import SECTIONS, bench_all, format_table
+    from drivex.errors import DrivexError
+
+    unknown = [s for s in only if s not in SECTIONS]
+    if unknown:
+        raise DrivexError(f"unknown bench section {unknown[0]!r} (choose from {', '.join(SECTIONS)})")
+    r = bench_all(quick=quick, sections=only or tuple(SECTIONS), log=lambda m: click.echo(m, err=True))
+    click.echo(json.dumps(r) if as_json else format_table(r))
+
+
 @bench.command("synth")
 @click.option("--seconds", type=float, default=10.0, show_default=True, help="Seconds of video to generate.")
 @click.option("--json", "as_json", is_flag=True)
