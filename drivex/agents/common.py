@@ -11,6 +11,7 @@ from torch import Tensor, nn
 
 from drivex.agents.config import AutoencoderConfig, AuxLossConfig
 from drivex.agents.networks import ActorCritic, StateDecoder, StateEncoder, accident_score
+from drivex.distributed import average_gradients
 from drivex.rewards import has_fixation
 
 
@@ -30,9 +31,10 @@ def adam(params: Iterable[nn.Parameter], lr: float, weight_decay: float = 0.0) -
 
 
 def optimiser_step(optimiser: torch.optim.Optimizer, loss: Tensor) -> None:
-    """zero_grad → backward → step for one optimiser and the loss it owns."""
+    """zero_grad → backward → (average over processes under torchrun) → step, for one optimiser and its loss."""
     optimiser.zero_grad(set_to_none=True)
     loss.backward()
+    average_gradients(optimiser)
     optimiser.step()
 
 
@@ -118,6 +120,8 @@ class Autoencoder:
         self.encoder_optimiser.zero_grad(set_to_none=True)
         self.decoder_optimiser.zero_grad(set_to_none=True)
         loss.backward()
+        average_gradients(self.encoder_optimiser)
+        average_gradients(self.decoder_optimiser)
         self.encoder_optimiser.step()
         self.decoder_optimiser.step()
         return loss.item()
@@ -212,6 +216,8 @@ class LearnerBase:
         self.accident_optimiser.zero_grad(set_to_none=True)
         self.fixation_optimiser.zero_grad(set_to_none=True)
         (loss_accident + loss_fixation).backward()
+        average_gradients(self.accident_optimiser)
+        average_gradients(self.fixation_optimiser)
         self.accident_optimiser.step()
         self.fixation_optimiser.step()
 

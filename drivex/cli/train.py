@@ -38,17 +38,20 @@ def train(config: Path | None, data: Path, out: Path, overrides: tuple[str, ...]
     epoch ends with validation by the `drive` protocol; OUT holds agent_best.pt (best validation AP),
     agent_last.pt, state_last.pt (for --resume), metrics.jsonl, recipe.yaml, saliency.pt and train.rrd.
     """
+    from drivex.distributed import env_rank, teardown
     from drivex.training.agent import STATE, train_agent
     from drivex.training.recipe import load_recipe
 
     recipe = load_recipe(config, list(overrides))
+    main = env_rank() == 0  # under torchrun only rank 0 writes the run (and prints)
     if out.exists() and (out / STATE).exists() and not (resume or force):
         raise DrivexError(f"{out}: already holds a run; pass --resume to continue it or --force to start afresh")
-    if force and not resume:
-        for name in (STATE, "agent_best.pt", "agent_last.pt", "saliency.pt"):
+    if force and not resume and main:
+        for name in (STATE, "agent_best.pt", "agent_last.pt", "saliency.pt", *(p.name for p in
+                     out.glob("state_last.rank*.pt"))):
             (out / name).unlink(missing_ok=True)
     sinks = []
-    if recipe.train.log_rerun:
+    if recipe.train.log_rerun and main:
         logger = _curve_logger(out / "train.rrd")
         if logger is not None:
             sinks.append(logger)
@@ -57,6 +60,9 @@ def train(config: Path | None, data: Path, out: Path, overrides: tuple[str, ...]
     finally:
         for sink in sinks:
             sink.close()
+        teardown()
+    if not main:
+        return
     shown = {k: v for k, v in best.items() if k.startswith("val/") and v is not None}
     click.echo(f"best epoch {best.get('epoch', '-')}: " + ", ".join(f"{k[4:]}={v:.4g}" for k, v in shown.items()))
     click.echo(f"run: {out}  (evaluate: drivex eval {out} --data {data})")

@@ -6,6 +6,11 @@ holds a batch the learner runs ``updates_per_step`` updates. After each epoch th
 with the ``drive`` protocol; ``agent_last.pt`` and ``state_last.pt`` are written atomically, and
 ``agent_best.pt`` when validation AP improves. ``--resume`` restarts from the last finished epoch and
 reproduces an uninterrupted run exactly on CPU.
+
+Under ``torchrun`` (see :mod:`drivex.distributed`) each process trains on its shard of the clips with
+its own environment, cache and replay, gradients are averaged at every optimiser step, and rank 0
+alone validates and writes the run (checkpoints, metrics.jsonl, train.rrd). Each rank keeps its own
+resume file (``state_last.pt`` for rank 0, ``state_last.rank{k}.pt`` for the others).
 """
 
 from __future__ import annotations
@@ -27,6 +32,8 @@ from drivex.agents import ReplayBuffer, make_learner
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights, save_saliency_weights
 from drivex.data.clip import Clip
 from drivex.data.datasets import detect_kind, open_dataset
+from drivex.distributed import DistContext, parameter_checksum
+from drivex.distributed import setup as setup_distributed
 from drivex.env.cache import BottomUpCache, FrameCache
 from drivex.env.dashcam import DashcamEnv, EnvConfig
 from drivex.env.observer import AttentionObserver
@@ -40,6 +47,12 @@ from drivex.training.recipe import Recipe
 from drivex.training.rollout import Predictions, predict, train_episode
 
 STATE = "state_last.pt"
+
+
+def rank_state(rank: int) -> str:
+    """The resume file of a rank (rank 0's is the run's ``state_last.pt``)."""
+    return STATE if rank == 0 else f"state_last.rank{rank}.pt"
+
 METRICS = "metrics.jsonl"
 
 
@@ -143,7 +156,7 @@ def _saliency_model(recipe: Recipe, data: Path, out: Path, progress: bool):
 
 
 def make_env(recipe: Recipe, clips: Sequence[Clip], observer: AttentionObserver, out: Path | None,
-             has_fixations: bool) -> DashcamEnv:
+             has_fixations: bool, device: str | None = None) -> DashcamEnv:
     budget = int(recipe.env.cache_gb * (1 << 30))
     cache = None
     if recipe.env.cache != "none":
@@ -152,7 +165,7 @@ def make_env(recipe: Recipe, clips: Sequence[Clip], observer: AttentionObserver,
     reward = replace(recipe.reward, use_fixation_reward=recipe.reward.use_fixation_reward and has_fixations)
     return DashcamEnv(list(clips), observer, EnvConfig(batch_size=recipe.env.batch_size), reward_config=reward,
                       bottom_up_cache=cache, frame_cache=FrameCache(budget) if cache is not None else None,
-                      device=recipe.train.device)
+                      device=device or recipe.train.device)
 
 
 def validation_row(pred: Predictions) -> dict[str, float | None]:
@@ -173,39 +186,59 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     """Train per ``recipe`` on ``data``'s training split into ``out``; returns the best validation row."""
     if recipe.train.threads:
         torch.set_num_threads(recipe.train.threads)
+    ctx = setup_distributed(recipe.train.device)
+    device = ctx.device
     torch.manual_seed(recipe.seed)
     kind = detect_kind(data)
     interval = recipe.env.interval
     train, val, held = training_and_validation(data, recipe, interval)
     out.mkdir(parents=True, exist_ok=True)
-    if held:
+    if held and ctx.is_main:
         _record_held_out(out, val, resume)
         print(f"note: {data} has no validation split; validating on {len(val)} training clips held out (seed "
               f"{recipe.seed}, listed in {out / HELD_OUT}), training on {len(train)}", file=sys.stderr)
-    save_recipe(out / "recipe.yaml", recipe)
-
-    model = _saliency_model(recipe, data, out, progress)
-    precision = resolve_precision(recipe.train.precision, recipe.train.device)
-    observer = AttentionObserver(model, model.input_shape, fusion_config(recipe), precision=precision)
-    observer = observer.to(recipe.train.device)
-    has_fix = kind == "dada" and any(c.fixations is not None for c in train)
-    env = make_env(recipe, train, observer, out, has_fix)
-    val_env = make_env(recipe, val, observer, out, has_fix)
-    val_env.bottom_up_cache, val_env.frame_cache = env.bottom_up_cache, env.frame_cache
+    if ctx.is_main:
+        save_recipe(out / "recipe.yaml", recipe)
+        model = _saliency_model(recipe, data, out, progress)
+    ctx.barrier()  # G is trained (or loaded) once, by rank 0; the others read it
+    if not ctx.is_main:
+        model = build_saliency_model(recipe.saliency.model, recipe.saliency.input_shape)
+        load_saliency_weights(model, out / SALIENCY)
     image_hw = (train[0].video_size[1], train[0].video_size[0])
-    learner = make_learner(recipe.learner, learner_config_for(recipe, image_hw, model.input_shape),
-                           recipe.train.device)
+    step_fps = train[0].step_fps
+    train = ctx.shard(train)
+    progress = progress and ctx.is_main
+    precision = resolve_precision(recipe.train.precision, device)
+    observer = AttentionObserver(model, model.input_shape, fusion_config(recipe), precision=precision)
+    observer = observer.to(device)
+    has_fix = kind == "dada" and any(c.fixations is not None for c in train)
+    env = make_env(recipe, train, observer, out, has_fix, device)
+    val_env = make_env(recipe, val, observer, out, has_fix, device)
+    val_env.bottom_up_cache, val_env.frame_cache = env.bottom_up_cache, env.frame_cache
+    # Same initial networks on every rank (seeded, then rank 0's broadcast); exploration noise,
+    # replay sampling and clip order differ by rank.
+    config = replace(learner_config_for(recipe, image_hw, model.input_shape), seed=recipe.seed + ctx.rank)
+    learner = make_learner(recipe.learner, config, device)
+    ctx.broadcast_modules(_modules(learner))
     r = recipe.replay
-    buffer = ReplayBuffer(r.capacity, device=recipe.train.device, states_fp16=r.states_fp16, seed=recipe.seed)
-    rng = np.random.default_rng(recipe.seed)
+    buffer = ReplayBuffer(r.capacity, device=device, states_fp16=r.states_fp16, seed=recipe.seed + ctx.rank)
+    rng = np.random.default_rng(recipe.seed + ctx.rank)
     start_epoch, best_ap, best_row = 0, -math.inf, {}
 
-    if resume and not (out / STATE).exists():
+    state_file = out / rank_state(ctx.rank)
+    if resume and not ctx.all_true((out / STATE).exists()):
         # Killed before its first epoch ended: nothing to continue, so start (G is kept if it was trained).
-        print(f"note: {out} has no finished epoch yet; starting training from the beginning", file=sys.stderr)
+        if ctx.is_main:
+            print(f"note: {out} has no finished epoch yet; starting training from the beginning", file=sys.stderr)
         resume = False
+    if resume and not ctx.all_true(state_file.exists()):
+        raise DrivexError(f"{out}: the run was trained on another number of processes (no {rank_state(ctx.rank)} "
+                          f"for rank {ctx.rank}); resume with the same torchrun --nproc-per-node and --nnodes")
     if resume:
-        state = torch.load(out / STATE, map_location=recipe.train.device, weights_only=False)
+        state = torch.load(state_file, map_location=device, weights_only=False)
+        if state.get("world_size", 1) != ctx.world_size:
+            raise DrivexError(f"{out}: the run was trained on {state.get('world_size', 1)} process(es), not "
+                              f"{ctx.world_size}; resume with the same number")
         learner.load_state_dict(state["learner"])
         buffer.load_state_dict(state["buffer"])
         rng.bit_generator.state = json.loads(state["rng"])
@@ -227,7 +260,7 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         rewards = []
         for k, batch in enumerate(bar):
             learner.set_progress((epoch * n_batches + k) / (epochs * n_batches))
-            log = train_episode(env, learner, batch, buffer, recipe.replay)
+            log = train_episode(env, learner, batch, buffer, recipe.replay, ctx)
             rewards.append(log.reward)
             for name, v in log.means().items():
                 losses.setdefault(name, []).append(v)
@@ -237,30 +270,57 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         row: dict[str, float | None] = {"epoch": epoch + 1, "train/reward": float(np.mean(rewards)),
                                         **{n: float(np.mean(v)) for n, v in losses.items()},
                                         "time/epoch_s": time.monotonic() - t0}
-        if (epoch + 1) % recipe.train.val_every == 0 or epoch + 1 == epochs:
+        row = _across_ranks(ctx, row, learner)
+        if ctx.is_main and ((epoch + 1) % recipe.train.val_every == 0 or epoch + 1 == epochs):
             row.update(validation_row(predict(val_env, learner, val, recipe.env.batch_size)))
         meta = {"epoch": epoch + 1, "image_hw": list(image_hw), "learner": recipe.learner,
-                "step_fps": train[0].step_fps, "data": str(Path(data).resolve()),
+                "step_fps": step_fps, "data": str(Path(data).resolve()),
                 "val": {k: v for k, v in row.items() if k.startswith("val/")}}
-        save_agent(out / LAST, learner, meta)
+        if ctx.is_main:
+            save_agent(out / LAST, learner, meta)
         ap = row.get("val/ap")
-        if ap is not None and ap > best_ap:
+        if ctx.is_main and ap is not None and ap > best_ap:
             best_ap, best_row = ap, row
             shutil.copyfile(out / LAST, out / f".{BEST}.tmp")
             (out / f".{BEST}.tmp").replace(out / BEST)
         # The resume state goes first: a logged epoch always has its checkpoint (a kill between the two
         # leaves an epoch that --resume re-runs and logs again, see _truncate_log).
-        with atomic_path(out / STATE) as tmp:
+        with atomic_path(state_file) as tmp:
             torch.save({"learner": learner.state_dict(), "buffer": buffer.state_dict(), "rng": _rng_state(rng),
                         "torch_rng": torch.get_rng_state(), "epoch": epoch + 1, "best_ap": best_ap,
-                        "best_row": best_row}, tmp)
+                        "best_row": best_row, "world_size": ctx.world_size}, tmp)
+        ctx.barrier()  # every rank's resume file of this epoch exists before the epoch is logged
+        if not ctx.is_main:
+            continue
         with open(out / METRICS, "a") as f:
             f.write(json.dumps(row) + "\n")
         for sink in sinks:
             sink.log_scalars(epoch + 1, {k: v for k, v in row.items() if isinstance(v, int | float) and k != "epoch"})
-    if not (out / BEST).exists():
+    if ctx.is_main and not (out / BEST).exists():
         shutil.copyfile(out / LAST, out / BEST)
     return best_row
+
+
+def _modules(learner) -> list[torch.nn.Module]:
+    """The learner's networks and targets (what must agree across ranks)."""
+    return [part for part in learner.persistent().values() if isinstance(part, torch.nn.Module)] + \
+        [learner.autoencoder.decoder]
+
+
+def _across_ranks(ctx: DistContext, row: dict, learner) -> dict:
+    """The epoch's training numbers averaged over ranks, with ``dist/world_size`` (and, with several
+    ranks, ``dist/replicas_differ``: 0 when every rank holds bit-identical networks)."""
+    row = dict(row, **{"dist/world_size": ctx.world_size})
+    if ctx.world_size == 1:
+        return row
+    rows = ctx.gather(row)
+    for key in list(row):
+        values = [r.get(key) for r in rows]
+        if key.startswith(("train/", "losses/", "charts/")) and all(isinstance(v, float) for v in values):
+            row[key] = float(np.mean(values))
+    sums = ctx.gather(parameter_checksum(_modules(learner)))
+    row["dist/replicas_differ"] = float(max(sums) - min(sums))
+    return row
 
 
 def _truncate_log(path: Path, epochs_done: int) -> None:

@@ -11,6 +11,7 @@ import torch
 from drivex.agents import Learner, ReplayBuffer, Transition, zero_lstm_state
 from drivex.agents.config import ReplayConfig
 from drivex.data.clip import Clip
+from drivex.distributed import DistContext
 from drivex.env.dashcam import DashcamEnv
 from drivex.metrics.hazard import hazard_attention
 from drivex.metrics.results import EvalResults
@@ -39,28 +40,37 @@ def _hidden(learner: Learner) -> int:
 
 
 def train_episode(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], buffer: ReplayBuffer,
-                  replay: ReplayConfig) -> EpisodeLog:
+                  replay: ReplayConfig, dist: DistContext | None = None) -> EpisodeLog:
     """One batch of episodes with exploration; every active transition is stored, and once the buffer
-    holds a batch, ``updates_per_step`` learner updates follow each environment step (DRIVE's loop)."""
+    holds a batch, ``updates_per_step`` learner updates follow each environment step (DRIVE's loop).
+
+    Under torchrun (``dist`` of several processes) every update all-reduces gradients, so all ranks
+    must update in lockstep: a rank whose episodes ended keeps updating until every rank's have, and
+    updates start once every rank's buffer holds a batch.
+    """
+    dist = dist or DistContext()
     log = EpisodeLog()
     state, info = env.reset(options={"clips": list(clips)})
     lstm = zero_lstm_state(state.shape[0], _hidden(learner), state.device)
     done = ~info["active"]
-    while not bool(done.all()):
-        action, next_lstm = learner.act(state, lstm, explore=True)
-        next_state, reward, terminated, _, info = env.step(action)
-        rows = info["active"]
-        buffer.add(Transition(
-            state=state[rows], action=action[rows], reward=reward[rows], next_state=next_state[rows],
-            done=terminated[rows].float(), lstm_h=lstm.h[rows], lstm_c=lstm.c[rows],
-            next_lstm_h=next_lstm.h[rows], next_lstm_c=next_lstm.c[rows],
-            time_s=info["time_s"][rows], toa_s=info["toa_s"][rows], is_accident=info["is_accident"][rows].float(),
-            next_fixation_xy=info["next_fixation_norm"][rows]))
-        log.reward += float(reward[rows].sum()) / max(1, int(rows.sum()))
-        if len(buffer) >= replay.batch_size:
+    while not dist.all_true(bool(done.all())):
+        stepping = not bool(done.all())
+        if stepping:
+            action, next_lstm = learner.act(state, lstm, explore=True)
+            next_state, reward, terminated, _, info = env.step(action)
+            rows = info["active"]
+            buffer.add(Transition(
+                state=state[rows], action=action[rows], reward=reward[rows], next_state=next_state[rows],
+                done=terminated[rows].float(), lstm_h=lstm.h[rows], lstm_c=lstm.c[rows],
+                next_lstm_h=next_lstm.h[rows], next_lstm_c=next_lstm.c[rows],
+                time_s=info["time_s"][rows], toa_s=info["toa_s"][rows],
+                is_accident=info["is_accident"][rows].float(), next_fixation_xy=info["next_fixation_norm"][rows]))
+            log.reward += float(reward[rows].sum()) / max(1, int(rows.sum()))
+        if dist.all_true(len(buffer) >= replay.batch_size):
             for _ in range(replay.updates_per_step):
                 log.add_losses(learner.update(buffer.sample(replay.batch_size)))
-        state, lstm, done = next_state, next_lstm, done | terminated
+        if stepping:
+            state, lstm, done = next_state, next_lstm, done | terminated
     return log
 
 
