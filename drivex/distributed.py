@@ -20,6 +20,7 @@ What is distributed (data parallel, as DistributedDataParallel does it):
 
 from __future__ import annotations
 
+import datetime
 import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -118,7 +119,8 @@ def setup(device: str = "cpu") -> DistContext:
         device = f"cuda:{local_rank}"
         torch.cuda.set_device(local_rank)
     if not dist.is_initialized():
-        dist.init_process_group(backend="nccl" if cuda else "gloo")
+        # Long timeout: the other ranks wait while rank 0 pretrains G or validates.
+        dist.init_process_group(backend="nccl" if cuda else "gloo", timeout=datetime.timedelta(hours=4))
     return DistContext(dist.get_rank(), dist.get_world_size(), local_rank, device)
 
 

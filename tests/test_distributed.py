@@ -103,3 +103,14 @@ def test_two_process_gloo_training_matches_one_process(tiny_data, tmp_path):  # 
 def test_python_dash_m_drivex_works():
     out = subprocess.run([sys.executable, "-m", "drivex", "--version"], capture_output=True, text=True)
     assert out.returncode == 0 and "drivex" in out.stdout
+
+
+def test_two_process_train_saliency_uses_ddp(tiny_data, tmp_path):  # noqa: F811
+    out = tmp_path / "g"
+    res = _torchrun("train-saliency", tiny_data, "--out", out, "--input-shape", "96", "160", "--epochs", "1",
+                    "--interval", "5")
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.count("weights:") == 1  # rank 0 alone reports and writes
+    assert json.loads((out / "config.json").read_text())["world_size"] == 2
+    assert len((out / "metrics.jsonl").read_text().splitlines()) == 1
+    assert (out / "best.pt").exists() and (out / "state.pt").exists()

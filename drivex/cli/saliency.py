@@ -60,6 +60,7 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
     the centre-bias baseline beside it. Writes OUT/best.pt and OUT/last.pt (weights for --weights of
     other commands), OUT/metrics.jsonl, OUT/config.json and OUT/state.pt for --resume.
     """
+    from drivex.distributed import setup, teardown
     from drivex.training.saliency import SaliencyTrainConfig
     from drivex.training.saliency import train_saliency as run
 
@@ -68,8 +69,14 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
     config = SaliencyTrainConfig(model=model, input_shape=tuple(input_shape) if input_shape else None, loss=loss,
                                  epochs=epochs, batch_size=batch_size, lr=lr, interval=interval, seed=seed,
                                  max_clips=max_clips, init_weights=str(init_weights) if init_weights else None)
-    result = run(_clips(data, "training", interval, max_clips), _clips(data, "validation", interval, max_clips),
-                 out, config, resume=resume)
+    dist = setup("cpu")  # under torchrun: DDP over gloo (G trains on CPU here)
+    try:
+        result = run(_clips(data, "training", interval, max_clips), _clips(data, "validation", interval, max_clips),
+                     out, config, resume=resume, dist=dist)
+    finally:
+        teardown()
+    if not dist.is_main:
+        return
     click.echo(_table({"model (best)": result["model"], "centre bias": result["center_bias"]}))
     click.echo(f"weights: {out / 'best.pt'}")
 

@@ -20,6 +20,7 @@ from torch import nn
 from drivex.attention.fusion import minmax_normalise
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights, save_saliency_weights
 from drivex.data.clip import Clip
+from drivex.distributed import DistContext
 from drivex.env.observer import model_input
 from drivex.errors import DataError, DrivexError
 from drivex.io.atomic import atomic_path
@@ -156,20 +157,28 @@ def _save_state(path: Path, model: nn.Module, optimiser: torch.optim.Optimizer, 
 
 
 def train_saliency(train_clips: list[Clip], val_clips: list[Clip], out: Path, config: SaliencyTrainConfig,
-                   resume: bool = False, progress: bool = True) -> dict:
+                   resume: bool = False, progress: bool = True, dist: DistContext | None = None) -> dict:
     """Train G; writes ``out/{last,best}.pt`` (weights), ``state.pt`` (resume), ``metrics.jsonl``, ``config.json``.
 
-    Returns the best validation metrics, with the centre-bias baseline beside them.
+    Returns the best validation metrics, with the centre-bias baseline beside them. With ``dist`` of
+    several processes (torchrun) the model is wrapped in DistributedDataParallel, each rank trains on
+    its shard of the clips (the same number of batches on every rank), and rank 0 alone validates and
+    writes; ranks > 0 draw their flips from their own seed (a resume restarts that stream).
     """
+    dist = dist or DistContext()
     torch.manual_seed(config.seed)
     model = build_saliency_model(config.model, config.input_shape)
     if config.init_weights:
         load_saliency_weights(model, config.init_weights)
     input_shape, output_shape = tuple(model.input_shape), tuple(model.output_shape)
-    train = SaliencySamples(train_clips, input_shape, output_shape, progress)
-    val = SaliencySamples(val_clips, input_shape, output_shape, progress)
+    train = SaliencySamples(dist.shard(train_clips), input_shape, output_shape, progress and dist.is_main)
+    val = SaliencySamples(val_clips, input_shape, output_shape, progress and dist.is_main)
+    progress = progress and dist.is_main
+    net = model
+    if dist.world_size > 1:
+        net = nn.parallel.DistributedDataParallel(model)  # broadcasts rank 0's weights; all-reduces gradients
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    rng = np.random.default_rng(config.seed)
+    rng = np.random.default_rng(config.seed if dist.is_main else [config.seed, dist.rank])
     out.mkdir(parents=True, exist_ok=True)
     state_path, log_path = out / "state.pt", out / "metrics.jsonl"
     start_epoch, best_cc = 0, -math.inf
@@ -179,13 +188,16 @@ def train_saliency(train_clips: list[Clip], val_clips: list[Clip], out: Path, co
         state = torch.load(state_path, weights_only=False)
         model.load_state_dict(state["model"])
         optimiser.load_state_dict(state["optimiser"])
-        rng.bit_generator.state = json.loads(state["rng"])
+        if dist.is_main:
+            rng.bit_generator.state = json.loads(state["rng"])
         torch.set_rng_state(state["torch_rng"])
         start_epoch, best_cc = state["epoch"], state["best_cc"]
-    else:
+    elif dist.is_main:
         log_path.unlink(missing_ok=True)
-    with atomic_path(out / "config.json") as tmp:
-        tmp.write_text(json.dumps(asdict(config) | {"input_shape": list(input_shape)}, indent=2))
+    if dist.is_main:
+        with atomic_path(out / "config.json") as tmp:
+            tmp.write_text(json.dumps(asdict(config) | {"input_shape": list(input_shape), "world_size":
+                                                        dist.world_size}, indent=2))
     baseline = center_bias_scores(val)
     loss_fn = LOSSES[config.loss]
     best = None
@@ -193,19 +205,24 @@ def train_saliency(train_clips: list[Clip], val_clips: list[Clip], out: Path, co
         model.train()
         order = rng.permutation(len(train))
         batches = [order[i:i + config.batch_size] for i in range(0, len(order), config.batch_size)]
+        batches = batches[:min(dist.gather(len(batches)))]  # DDP: every rank runs the same number of steps
         bar = Progress(batches, f"epoch {epoch + 1}/{config.epochs}", enabled=progress)
         losses = []
         for idx in bar:
             x, y = model_input(train.frames[idx]), torch.from_numpy(train.maps[idx])[:, None]
             if config.flip and rng.random() < 0.5:
                 x, y = x.flip(-1), y.flip(-1)
-            pred, _ = model(x)
+            pred, _ = net(x)
             loss = loss_fn(pred, y, model.prior)
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
             losses.append(loss.item())
             bar.set(loss=float(np.mean(losses[-20:])))
+        if dist.world_size > 1:
+            losses = [float(np.mean(dist.gather(float(np.mean(losses)))))]
+        if not dist.is_main:
+            continue
         metrics = evaluate_maps(predict_maps(model, val.frames), val)
         row = {"epoch": epoch + 1, "loss": float(np.mean(losses)), **{f"val/{k}": v for k, v in metrics.items()}}
         with open(log_path, "a") as f:
@@ -217,6 +234,9 @@ def train_saliency(train_clips: list[Clip], val_clips: list[Clip], out: Path, co
             best_cc, best = cc, metrics
             save_saliency_weights(model, out / "best.pt", meta=meta)
         _save_state(state_path, model, optimiser, epoch + 1, rng, best_cc)
+    dist.barrier()
+    if not dist.is_main:
+        return {}
     if best is None:  # resumed a finished run: report what best.pt holds
         model_best = build_saliency_model(config.model, input_shape)
         load_saliency_weights(model_best, out / "best.pt")
