@@ -27,7 +27,7 @@ def fake_runner(monkeypatch):
     mod.__spec__ = importlib.machinery.ModuleSpec(cli.RUNNER, loader=None)
     mod.calls = []
 
-    def explain_video(video_path, run=None, interval=None, annotations=None, precision="auto"):
+    def explain_video(video_path, run=None, interval=None, annotations=None, precision="auto", device="cpu"):
         mod.calls.append((video_path, run, interval, annotations, precision))
         yield from make_records(12, hazard=True)
 

@@ -66,9 +66,10 @@ def format_summary(s: dict) -> str:
 @click.option("--precision", type=click.Choice(PRECISIONS), default="auto", show_default=True,
               help="What the saliency model runs in: auto = bf16 where the CPU (AMX / AVX512-BF16) or GPU has it, "
                    "else fp32.")
+@click.option("--device", default="cpu", show_default=True, help="cpu or cuda[:N].")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
 def explain(video: Path, rrd: Path | None, run: Path | None, interval: int | None, annotations: Path | None,
-            spawn: bool, connect: str | None, threshold: float, precision: str, as_json: bool) -> None:
+            spawn: bool, connect: str | None, threshold: float, precision: str, device: str, as_json: bool) -> None:
     """Run the agent over VIDEO and record its attention maps, fixations and accident score.
 
     Open the recording with `rerun OUT.rrd` (or `drivex app VIDEO` for the interactive what-if app).
@@ -88,7 +89,8 @@ def explain(video: Path, rrd: Path | None, run: Path | None, interval: int | Non
 
     from viewers.rerun_log import ExplanationLogger
 
-    records = runner.explain_video(video, run=run, interval=interval, annotations=annotations, precision=precision)
+    records = runner.explain_video(video, run=run, interval=interval, annotations=annotations, precision=precision,
+                                   device=device)
     with ExplanationLogger(rrd, spawn=spawn, connect=connect, ground_truth=ground_truth, threshold=threshold,
                            recording_name=video.stem) as logger:
         for rec in records:

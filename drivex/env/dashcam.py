@@ -155,7 +155,9 @@ class DashcamEnv:
             if gt is not None:
                 fix[b, : len(f)] = torch.from_numpy(gt).float() / self.input_wh.cpu()
         return EpisodeData(
-            frames=frames, bottom_up=BottomUp(sal, vol), lengths=torch.tensor(lengths, device=self.device),
+            # on a GPU the episode's uint8 frames go over once here, not once per step
+            frames=frames.to(self.device), bottom_up=BottomUp(sal, vol),
+            lengths=torch.tensor(lengths, device=self.device),
             is_accident=torch.tensor([c.label == 1 for c in clips], device=self.device),
             toa_s=torch.tensor([c.toa_s for c in clips], dtype=torch.float32, device=self.device),
             step_fps=torch.tensor([c.step_fps for c in clips], dtype=torch.float32, device=self.device),
@@ -232,7 +234,7 @@ class DashcamEnv:
 
     def _next_observation(self, rows: torch.Tensor, t: int, fix_xy: torch.Tensor, score: torch.Tensor) -> Observation:
         """s_{t+1} for the clips in ``rows``; the others keep their current observation."""
-        frames = self.normalise(self.episode.frames[rows.cpu(), t])
+        frames = self.normalise(self.episode.frames[rows.to(self.episode.frames.device), t])
         top_down = self.observer.top_down(frames, fix_xy[rows])
         new = self.observer.observe(self._bottom_up_at(t, rows), top_down, score[rows])
         merged = []

@@ -34,13 +34,15 @@ BUNDLED_RUN = Path(drivex.__file__).parent / "assets" / "default_run"
 CHUNK = 16
 
 
-def resolve_run(run: str | Path | None, precision: str | None = "auto") -> LoadedRun:
+def resolve_run(run: str | Path | None, precision: str | None = "auto", device: str = "cpu") -> LoadedRun:
     """The given run, or the bundled default model, inference-only, G in ``precision`` (see drivex.precision)."""
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise DrivexError(f"--device {device}: no CUDA GPU is available here")
     if run is not None:
-        return load_run(run, precision=precision)
+        return load_run(run, precision=precision, device=device)
     if not (BUNDLED_RUN / "agent_best.pt").exists():
         raise DrivexError("this installation has no bundled model; pass --run RUN (from `drivex train`)")
-    return load_run(BUNDLED_RUN, precision=precision)
+    return load_run(BUNDLED_RUN, precision=precision, device=device)
 
 
 def default_interval(loaded: LoadedRun, video_fps: float) -> int:
@@ -134,13 +136,14 @@ class VideoExplainer:
 
 
 def explain_video(video: str | Path, run: str | Path | None = None, interval: int | None = None,
-                  annotations: str | Path | None = None, precision: str | None = "auto") -> VideoExplainer:
+                  annotations: str | Path | None = None, precision: str | None = "auto",
+                  device: str = "cpu") -> VideoExplainer:
     """Records of every ``interval``-th frame of ``video`` under ``run`` (default: the bundled model).
 
     The explainer is returned (iterate over it once); after the first record its ``first_frame_age_s``
     tells how long the process took to get to the first decoded frame."""
     ann = load_clip_annotations(annotations) if annotations is not None else None
-    return VideoExplainer(resolve_run(run, precision), Path(video), interval, ann)
+    return VideoExplainer(resolve_run(run, precision, device), Path(video), interval, ann)
 
 
 def load_ground_truth(video: str | Path, annotations: str | Path) -> GroundTruth:
