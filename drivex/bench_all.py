@@ -90,6 +90,7 @@ def run_explain(video: Path, out_dir: Path, extra: list[str] = ()) -> dict:
                             env=dict(os.environ, RERUN_ANALYTICS="0"))
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - start
+    cpu = usage.ru_utime + usage.ru_stime
     out, err = proc.stdout.read().decode(), proc.stderr.read().decode()
     proc.stdout.close()
     proc.stderr.close()
@@ -97,7 +98,7 @@ def run_explain(video: Path, out_dir: Path, extra: list[str] = ()) -> dict:
         last = err.strip().splitlines()[-1] if err.strip() else "no message"
         raise DrivexError(f"bench: `drivex explain {video.name} {' '.join(extra)}` failed: {last}")
     summary = json.loads(out)
-    return {"steps": summary["steps"], "wall_s": wall, "first_frame_s": summary.get("first_frame_s"),
+    return {"steps": summary["steps"], "wall_s": wall, "cpu_s": cpu, "first_frame_s": summary.get("first_frame_s"),
             "max_rss_mb": usage.ru_maxrss / 1024, "rrd_mb": rrd.stat().st_size / 1e6}
 
 
@@ -262,8 +263,18 @@ SECTIONS: dict[str, Callable[..., dict]] = {
 
 
 def bench_all(quick: bool = False, sections: tuple[str, ...] = tuple(SECTIONS),
-              log: Callable[[str], None] | None = None) -> dict:
-    """Every section's figures, the hardware before and the load after, and the seconds each took."""
+              log: Callable[[str], None] | None = None, threads: int | None = None) -> dict:
+    """Every section's figures, the hardware before and the load after, and the seconds each took.
+
+    ``threads`` sets torch's intra-op threads here and in every explain process (OMP_NUM_THREADS). On a
+    machine shared with other jobs, fewer threads than cores avoids OpenMP threads spinning at barriers
+    while their partner is descheduled, which on 2 busy cores made explain 5x slower at 2 threads than at 1.
+    """
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)
+        os.environ["OMP_NUM_THREADS"] = str(threads)
     result: dict = {"quick": quick, "hardware": hardware(), "seconds": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for name in sections:

@@ -21,8 +21,10 @@ def bench() -> None:
 @click.option("--quick", is_flag=True, help="Shorter videos and fewer repeats (under 5 minutes on 2 cores).")
 @click.option("--only", "only", multiple=True, help="Run only these sections (repeatable): explain_lite, "
               "explain_mlnet, explain_memory, env, updates, replay, synth.")
+@click.option("--threads", type=click.IntRange(min=1), default=None,
+              help="torch threads here and in each explain process (default: torch's, one per core).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the Markdown table.")
-def bench_all_cmd(quick: bool, only: tuple[str, ...], as_json: bool) -> None:
+def bench_all_cmd(quick: bool, only: tuple[str, ...], threads: int | None, as_json: bool) -> None:
     """Every figure in one run: explain speed (lite, mlnet fp32 vs bf16), start-up, memory, env steps,
     TD3 vs SAC updates, replay memory, synth frames/s, with the hardware, threads and versions."""
     from drivex.bench_all import SECTIONS, bench_all, format_table
@@ -31,7 +33,8 @@ def bench_all_cmd(quick: bool, only: tuple[str, ...], as_json: bool) -> None:
     unknown = [s for s in only if s not in SECTIONS]
     if unknown:
         raise DrivexError(f"unknown bench section {unknown[0]!r} (choose from {', '.join(SECTIONS)})")
-    r = bench_all(quick=quick, sections=only or tuple(SECTIONS), log=lambda m: click.echo(m, err=True))
+    r = bench_all(quick=quick, sections=only or tuple(SECTIONS), log=lambda m: click.echo(m, err=True),
+                  threads=threads)
     click.echo(json.dumps(r) if as_json else format_table(r))
 
 
