@@ -176,7 +176,7 @@ def bench_env_steps(tmp: Path, quick: bool) -> dict:
     return bench_env(data, model="lite", n_batches=1 if quick else 2, repeats=1 if quick else 3)
 
 
-def bench_updates(quick: bool, batch_size: int = 64, seed: int = 0) -> dict:
+def bench_updates(quick: bool, batch_size: int = 64, seed: int = 0, rounds: tuple[int, int] | None = None) -> dict:
     """ms per update of TD3 and SAC (default configs: the same networks) on one filled replay, interleaved."""
     import torch
 
@@ -195,7 +195,7 @@ def bench_updates(quick: bool, batch_size: int = 64, seed: int = 0) -> dict:
                           toa_s=torch.rand(n, generator=g) * 5, is_accident=(torch.rand(n, generator=g) < 0.5).float(),
                           next_fixation_xy=torch.rand(n, 2, generator=g)))
     learners = {name: make_learner(name) for name in ("td3", "sac")}
-    rounds, per_round = (5, 20) if quick else (10, 50)
+    rounds, per_round = rounds or ((5, 20) if quick else (10, 50))
     times: dict[str, list[float]] = {name: [] for name in learners}
     for learner in learners.values():  # warm-up
         for _ in range(4):
