@@ -212,27 +212,36 @@ def bench_updates(quick: bool, batch_size: int = 64, seed: int = 0, rounds: tupl
             "td3_over_sac": med["td3"] / med["sac"]}
 
 
-def bench_replay(capacity: int = 200_000) -> dict:
-    """Bytes of the replay's storage per transition (from its tensors), and the RSS a fill of ``capacity`` adds."""
+def _replay_fill(capacity: int, fp16: bool) -> dict:
+    """Fill a fresh replay of ``capacity`` rows in this process: RSS growth and tensor storage, MiB."""
     import torch
 
     from drivex.agents import ReplayBuffer, Transition
     from drivex.agents.buffer import field_shapes
 
+    before = _rss_mb()
+    buffer = ReplayBuffer(capacity, states_fp16=fp16)
+    chunk = min(capacity, 5_000)  # small, so the temporary rows barely add to the RSS
+    for _ in range(0, capacity, chunk):
+        buffer.add(Transition(**{name: torch.ones((chunk, *shape)) for name, shape in field_shapes().items()}))
+    storage = sum(t.element_size() * t.numel() for t in buffer.storage.values())
+    return {"rss_mb": _rss_mb() - before, "storage_mb": storage / (1 << 20)}
+
+
+def bench_replay(capacity: int = 200_000) -> dict:
+    """Replay memory per million transitions, fp32 and fp16 states: the storage of its tensors, and the
+    RSS that filling ``capacity`` rows adds to a fresh process (so no freed pages are reused)."""
     out = {}
     for fp16 in (False, True):
-        before = _rss_mb()
-        buffer = ReplayBuffer(capacity, states_fp16=fp16)
-        shapes = field_shapes()
-        chunk = 50_000
-        for _ in range(0, capacity, chunk):
-            buffer.add(Transition(**{name: torch.zeros((chunk, *shape)) for name, shape in shapes.items()}))
-        grown = _rss_mb() - before
-        storage = sum(t.element_size() * t.numel() for t in buffer.storage.values())
-        key = "fp16_states" if fp16 else "fp32_states"
-        out[key] = {"rss_mb_per_million": grown * 1e6 / capacity,
-                    "storage_mb_per_million": storage / (1 << 20) * 1e6 / capacity}
-        del buffer
+        code = (f"import json; from drivex.bench_all import _replay_fill; "
+                f"print(json.dumps(_replay_fill({capacity}, {fp16})))")
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise DrivexError(f"bench: replay fill failed: {proc.stderr.strip()[-300:]}")
+        r = json.loads(proc.stdout)
+        out["fp16_states" if fp16 else "fp32_states"] = {
+            "rss_mb_per_million": r["rss_mb"] * 1e6 / capacity,
+            "storage_mb_per_million": r["storage_mb"] * 1e6 / capacity}
     return out
 
 
@@ -326,7 +335,7 @@ def format_table(r: dict) -> str:
                  ("TD3 update / SAC update", _f(u["td3_over_sac"]), "<= 0.6")]
     if "replay" in r:
         p = r["replay"]
-        rows.append(("replay MiB per million transitions, fp32 / fp16 states (RSS growth; storage)",
+        rows.append(("replay MiB per million transitions, fp32 / fp16 states: RSS growth (tensor storage)",
                      f"{_f(p['fp32_states']['rss_mb_per_million'], '.0f')} / "
                      f"{_f(p['fp16_states']['rss_mb_per_million'], '.0f')} "
                      f"({_f(p['fp32_states']['storage_mb_per_million'], '.0f')} / "
