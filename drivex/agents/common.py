@@ -18,8 +18,9 @@ from drivex.rewards import has_fixation
 @torch.no_grad()
 def polyak_update(target: nn.Module, online: nn.Module, tau: float) -> None:
     """theta' <- tau * theta + (1 - tau) * theta' for every parameter; buffers (BN statistics) are copied."""
-    for target_param, param in zip(target.parameters(), online.parameters(), strict=True):
-        target_param.lerp_(param, tau)
+    target_params, params = list(target.parameters()), list(online.parameters())
+    assert len(target_params) == len(params), f"{len(target_params)} target vs {len(params)} online parameters"
+    torch._foreach_lerp_(target_params, params, tau)  # one fused call: the per-tensor loop cost more than the maths
     for target_buffer, buffer in zip(target.buffers(), online.buffers(), strict=True):
         target_buffer.copy_(buffer)
 

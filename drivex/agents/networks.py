@@ -208,6 +208,17 @@ class TwinCritic(nn.Module):
         x = torch.cat([self.state_encoder(state, detach=detach_encoder), action], dim=-1)
         return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
 
+    def q1_pair(self, state: Tensor, action_a: Tensor, action_b: Tensor,
+                detach_encoder: bool = True) -> tuple[Tensor, Tensor]:
+        """Q1(s, a) and Q1(s, b), (B,) each: the state encoded once and one Q1 pass over both (2B) rows.
+
+        What TD3's two policy heads each maximise; it costs one encoder and one Q1 pass instead of two
+        full twin-critic calls.
+        """
+        z = self.state_encoder(state, detach=detach_encoder)
+        q = self.q1(torch.cat([torch.cat([z, action_a], dim=-1), torch.cat([z, action_b], dim=-1)])).squeeze(-1)
+        return q[: state.shape[0]], q[state.shape[0]:]
+
 
 class SquashedSample(NamedTuple):
     """A tanh-squashed Gaussian sample: ``action`` (B, A) in (-1, 1), ``log_prob`` (B,)."""
