@@ -110,3 +110,13 @@ def test_cache_hits_give_identical_observations_and_never_stale(clips, observer,
     a, b = run_episode(env2, clips, seed=3)[0], run_episode(fresh, clips, seed=3)[0]
     assert not torch.equal(a[0], first[0])
     np.testing.assert_allclose(a[0].numpy(), b[0].numpy(), atol=2e-2)   # fp16 storage vs fp32
+
+
+def test_cache_keeps_reduced_precision_apart(clips, observer):
+    cache = BottomUpCache()
+    DashcamEnv(clips, observer, bottom_up_cache=cache).reset(options={"clips": clips[:1]})
+    fp32_key = cache.model_key
+    torch.manual_seed(0)  # the same weights as `observer`, run in bf16
+    bf16 = AttentionObserver(build_saliency_model("lite", INPUT), INPUT, precision="bf16")
+    DashcamEnv(clips, bf16, bottom_up_cache=cache).reset(options={"clips": clips[:1]})
+    assert cache.model_key != fp32_key and "bf16" in cache.model_key and "bf16" not in fp32_key
