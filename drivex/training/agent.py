@@ -244,8 +244,11 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         rng.bit_generator.state = json.loads(state["rng"])
         torch.set_rng_state(state["torch_rng"])
         start_epoch, best_ap, best_row = state["epoch"], state["best_ap"], state["best_row"]
-        _truncate_log(out / METRICS, start_epoch)
-    else:
+        if len(set(ctx.gather(start_epoch))) > 1:  # killed between two ranks' saves of one epoch
+            raise DrivexError(f"{out}: the ranks' resume files are from different epochs; start afresh with --force")
+        if ctx.is_main:
+            _truncate_log(out / METRICS, start_epoch)
+    elif ctx.is_main:
         (out / METRICS).unlink(missing_ok=True)
 
     epochs = recipe.train.epochs
