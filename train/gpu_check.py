@@ -19,24 +19,25 @@ from pathlib import Path
 import torch
 
 
-def _sync() -> None:
-    torch.cuda.synchronize()
+def _sync(device: str) -> None:
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
 
 
-def explain_steps_per_s(run: Path, video: Path, precision: str, warmup_steps: int = 16) -> float:
+def explain_steps_per_s(run: Path, video: Path, precision: str, warmup_steps: int = 16, device: str = "cuda") -> float:
     from drivex.explain.runner import VideoExplainer
     from drivex.runs import load_run
 
-    agent = load_run(run, device="cuda", precision=precision)
+    agent = load_run(run, device=device, precision=precision)
     times = []
     for _ in VideoExplainer(agent, video):
-        _sync()
+        _sync(device)
         times.append(time.perf_counter())
     steady = times[warmup_steps:]
     return (len(steady) - 1) / (steady[-1] - steady[0])
 
 
-def env_steps_per_s(data: Path, precision: str, batch_size: int = 5) -> float:
+def env_steps_per_s(data: Path, precision: str, batch_size: int = 5, device: str = "cuda") -> float:
     from drivex.attention.saliency import build_saliency_model
     from drivex.data.datasets import open_dataset
     from drivex.env.dashcam import DashcamEnv, EnvConfig
@@ -44,9 +45,9 @@ def env_steps_per_s(data: Path, precision: str, batch_size: int = 5) -> float:
 
     torch.manual_seed(0)
     model = build_saliency_model("mlnet", (480, 640))
-    observer = AttentionObserver(model, model.input_shape, precision=precision).to("cuda")
+    observer = AttentionObserver(model, model.input_shape, precision=precision).to(device)
     clips = list(open_dataset(data, "training"))[:batch_size * 2]
-    env = DashcamEnv(clips, observer, EnvConfig(batch_size=batch_size), device="cuda")
+    env = DashcamEnv(clips, observer, EnvConfig(batch_size=batch_size), device=device)
     gen = torch.Generator().manual_seed(0)
     result = 0.0
     for _ in range(2):  # the first pass warms up
@@ -55,9 +56,9 @@ def env_steps_per_s(data: Path, precision: str, batch_size: int = 5) -> float:
             batch = clips[lo:lo + batch_size]
             env.reset(options={"clips": batch})
             for _ in range(max(c.num_steps for c in batch)):
-                env.step((torch.rand(len(batch), 3, generator=gen) * 2 - 1).cuda())
+                env.step((torch.rand(len(batch), 3, generator=gen) * 2 - 1).to(device))
                 steps += 1
-        _sync()
+        _sync(device)
         result = steps / (time.perf_counter() - start)
     return result
 
