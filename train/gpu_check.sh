@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Issue 13's GPU check, on one GPU, in under 8 minutes:
 #   1. mlnet 480x640 explain and environment steps/s in fp32 eager vs bf16 / fp16 autocast + channels-last
-#   2. a short td3_mlnet training run (1 epoch, 10 clips, G random: this times the loop, it trains nothing useful)
+#   2. a short td3_mlnet training run (1 epoch, 8 clips, G random: this times the loop, it trains nothing useful)
+#      (validated on the testing split: the 12-clip benchmark's validation split has a single, non-accident clip)
 # Usage: bash train/gpu_check.sh [WORK_DIR]      (prints the figures; WORK_DIR keeps the files)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,7 +29,7 @@ PY
 t0=$(date +%s)
 timeout 240 python -m drivex train --config train/td3_mlnet.yaml --data "$WORK/bench" --out "$WORK/td3_mlnet" --force \
   --set saliency.weights="$WORK/mlnet_random.pt" --set train.epochs=1 --set train.max_train_clips=10 \
-  --set train.max_val_clips=4 --set env.cache=memory --set train.precision=auto --quiet
-echo "td3_mlnet: 1 epoch on 10 clips (+4 validation) in $(( $(date +%s) - t0 )) s"
+  --set train.val_split=testing --set env.cache=memory --set train.precision=auto --quiet
+echo "td3_mlnet: 1 epoch on the 8 training clips (+3 testing clips validated) in $(( $(date +%s) - t0 )) s"
 tail -n 1 "$WORK/td3_mlnet/metrics.jsonl"
 echo "gpu_check total: $(( $(date +%s) - start )) s"
