@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,6 +55,8 @@ def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out:
     out.mkdir(parents=True, exist_ok=True)
     save_results(out / "results.npz", pred.results)
     evaluation = evaluate(pred.results, pred.step_fps)
+    if pred.hazard_ratio is not None:
+        evaluation = dataclasses.replace(evaluation, attention={"hazard_ratio": pred.hazard_ratio})
     sections = (hazard_section(pred.hazard_ratio), *extra_sections)
     faithfulness = None
     if faithfulness_clips:

@@ -41,8 +41,8 @@ def results_npz(tmp_path):
 def test_eval_prints_both_protocols_with_baselines(results_npz):
     res = run("eval", "--results", results_npz, "--fps", FPS)
     assert res.returncode == 0, res.stderr
-    for text in ("DRIVE protocol", "Classic protocol", "mTTA@0.5", "TTA@R80", "v-AUC", "random",
-                 "all positive", "all negative"):
+    for text in ("DRIVE protocol", "Classic protocol", "Strict protocol", "recall before contact", "mTTA@0.5",
+                 "TTA@R80", "v-AUC", "random", "all positive", "all negative"):
         assert text in res.stdout
 
 
@@ -50,10 +50,13 @@ def test_eval_json_schema(results_npz):
     res = run("eval", "--results", results_npz, "--fps", FPS, "--json")
     assert res.returncode == 0, res.stderr
     data = json.loads(res.stdout)
-    assert set(data) == {"drive", "classic"}
+    assert set(data) == {"drive", "classic", "strict"}
     assert set(data["drive"]) == {"mtta_at_05", "ap", "precision_at_05", "recall_at_05", "v_auc", "f_auc",
-                                  "fixation_distance"}
+                                  "fixation_distance", "fixation_distance_480x640"}
     assert set(data["classic"]) == {"ap", "mtta", "tta_r80", "precision_at_05", "recall_at_05", "tta_at_05"}
+    assert set(data["strict"]) == {"far_bound", "threshold", "far", "recall", "mtta"}
+    # DRIVE's results.npz has no input size: its fixations are at DRIVE's own 480x640
+    assert data["drive"]["fixation_distance_480x640"] == data["drive"]["fixation_distance"]
     only = json.loads(run("eval", "--results", results_npz, "--fps", FPS, "--json", "--protocol", "drive").stdout)
     assert set(only) == {"drive"} and only["drive"] == data["drive"]
 

@@ -1,4 +1,4 @@
-"""The drive and classic protocols of SPEC §7 on hand-computed cases."""
+"""The drive, classic and strict protocols of SPEC §7 on hand-computed cases."""
 
 import math
 
@@ -12,6 +12,7 @@ from drivex.metrics.accident import (
     count_at,
     drive_protocol,
     frames_of_accident,
+    strict_protocol,
     sweep_thresholds,
 )
 
@@ -141,3 +142,52 @@ def test_fixation_distance_averages_clips_with_a_fixation():
     scores = np.zeros((3, 2), dtype=np.float32)
     d = drive_protocol(scores, np.array([1, 0, 0]), np.array([0.0, -1.0, -1.0]), FPS, pred, gt)
     assert d.fixation_distance == pytest.approx((5 + 10) / 2)
+
+
+def test_fixation_distance_at_drives_input_scales_each_axis():
+    pred = np.zeros((1, 1, 2), dtype=np.float32)
+    gt = np.array([[[3, 4]]], dtype=np.float32)
+    d = drive_protocol(np.zeros((1, 1), np.float32), np.array([1]), np.array([0.0]), FPS, pred, gt,
+                       input_hw=(240, 320))
+    assert d.fixation_distance == pytest.approx(5.0) and d.fixation_distance_480x640 == pytest.approx(10.0)
+    wide = drive_protocol(np.zeros((1, 1), np.float32), np.array([1]), np.array([0.0]), FPS, pred, gt,
+                          input_hw=(480, 320))  # x doubled, y kept
+    assert wide.fixation_distance_480x640 == pytest.approx(math.hypot(6, 4))
+
+
+def strict_case():
+    """4 accident clips (toa 3 s at 1 step/s: segment = steps 0-2) and 10 negatives."""
+    acc = [[0.1, 0.9, 0.2, 1.0, 1.0],  # peak 0.9 before contact, first >= 0.9 at step 1
+           [0.6, 0.7, 0.8, 1.0, 1.0],  # peak 0.8
+           [0.0, 0.0, 0.3, 1.0, 1.0],  # peak 0.3
+           [0.0, 0.0, 0.0, 0.0, 0.0]]  # never
+    neg = [[0.0] * 5 for _ in range(8)] + [[0.0, 0.85, 0, 0, 0], [0.0, 0.5, 0, 0, 0]]
+    scores = np.array(acc + neg, np.float32)
+    labels = np.array([1] * 4 + [0] * 10)
+    toa = np.array([3.0] * 4 + [-1.0] * 10)
+    return scores, labels, toa
+
+
+def test_strict_threshold_is_the_lowest_that_bounds_false_alarms():
+    scores, labels, toa = strict_case()
+    s = strict_protocol(scores, labels, toa, FPS)
+    # candidate peaks: 0, 0.3, 0.5, 0.8, 0.85, 0.9, inf; at 0.5 two of ten negatives alarm (20 %),
+    # at float32(0.8) only the 0.85 one does (10 % <= 10 %)
+    assert s.threshold == pytest.approx(0.8) and s.far == pytest.approx(0.1) and s.far_bound == 0.1
+    assert s.recall == pytest.approx(2 / 4)  # the 0.9 and 0.8 clips
+    assert s.mtta == pytest.approx(((3 - 1) + (3 - 2)) / 2)
+    # the contact steps (1.0 from step 3 on) never count: they are after toa
+    assert strict_protocol(scores, labels, toa, FPS, far_bound=0.0).threshold == pytest.approx(0.9)
+
+
+def test_strict_edge_cases():
+    scores, labels, toa = strict_case()
+    # every negative alarms at every finite candidate: the threshold is +inf, nothing is recalled
+    loud = scores.copy()
+    loud[4:] = 1.0
+    s = strict_protocol(loud, labels, toa, FPS)
+    assert s.threshold == math.inf and s.recall == 0.0 and s.mtta == 0.0 and s.far == 0.0
+    assert s.to_dict()["threshold"] is None  # +inf is null in JSON
+    # no negative clip: the smallest candidate, every accident clip with a segment is recalled
+    only = strict_protocol(scores[:4], labels[:4], toa[:4], FPS)
+    assert only.threshold == 0.0 and only.recall == 1.0 and only.far == 0.0

@@ -37,6 +37,10 @@ AP_THRESHOLDS = _ap_thresholds()
 OPERATING_THRESHOLD = 0.5
 """Threshold of mTTA@0.5, P@0.5, R@0.5 and TTA@0.5."""
 RECALL_TARGET = 0.8
+#: DRIVE's model input (H, W), in which DRIVE and the thesis report fixation distances.
+DRIVE_INPUT_HW = (480, 640)
+#: The strict protocol's bound on the share of non-accident clips that may ever alarm.
+FAR_BOUND = 0.1
 """Recall at which the classic protocol reports TTA@R80."""
 
 
@@ -186,6 +190,8 @@ class DriveMetrics(_MetricsDict):
     """ROC-AUC over steps from max(toa, 0) on; NaN when only one class is present."""
     fixation_distance: float
     """Mean over clips of the mean Euclidean error on steps with a true fixation (px); NaN if none."""
+    fixation_distance_480x640: float
+    """The same distance with the error scaled to DRIVE's 480x640 input (as DRIVE and the thesis report it)."""
     curve: PRCurve = field(repr=False)
 
 
@@ -201,17 +207,22 @@ def earliness(scores: np.ndarray, labels: np.ndarray, toa_s: np.ndarray, fps: fl
     return float(sum(leads) / len(leads)) if leads else 0.0
 
 
-def fixation_distance(pred_fixations: np.ndarray, gt_fixations: np.ndarray) -> float:
+def fixation_distance(pred_fixations: np.ndarray, gt_fixations: np.ndarray,
+                      scale_xy: tuple[float, float] | None = None) -> float:
     """Mean over clips of the mean Euclidean distance on steps whose true x > 0; NaN if no clip has one.
 
     Shapes: (N, T, 2) both. Distances are computed in the stored dtype and averaged in float32, as
-    DRIVE's script does, so printed values agree to its last digit.
+    DRIVE's script does, so printed values agree to its last digit. ``scale_xy`` multiplies the x and
+    y errors first (to express them at another input size).
     """
     per_clip = []
     for pred, gt in zip(pred_fixations, gt_fixations, strict=True):
         has_fixation = gt[:, 0] > 0
         if has_fixation.any():
-            step_error = np.sqrt(np.sum(np.square(pred[has_fixation] - gt[has_fixation]), axis=1))
+            error = pred[has_fixation] - gt[has_fixation]
+            if scale_xy is not None:
+                error = error * np.asarray(scale_xy, dtype=error.dtype)
+            step_error = np.sqrt(np.sum(np.square(error), axis=1))
             per_clip.append(np.mean(step_error, axis=0))
     return float(np.mean(np.asarray(per_clip, dtype=np.float32))) if per_clip else math.nan
 
@@ -252,11 +263,12 @@ def frame_auc(scores: np.ndarray, labels: np.ndarray, toa_s: np.ndarray, fps: fl
 
 def drive_protocol(scores: np.ndarray, labels: np.ndarray, toa_s: np.ndarray, fps: float,
                    pred_fixations: np.ndarray | None = None, gt_fixations: np.ndarray | None = None,
-                   clip_scores: np.ndarray | None = None) -> DriveMetrics:
+                   clip_scores: np.ndarray | None = None, input_hw: tuple[int, int] | None = None) -> DriveMetrics:
     """DRIVE's final-test metrics.
 
     Shapes: ``scores`` (N, T), ``labels`` (N,), ``toa_s`` (N,), fixations (N, T, 2) or None.
     ``clip_scores`` (N,) replaces the per-clip v-AUC scores (DRIVE's random baseline draws them).
+    ``input_hw`` is the input (H, W) the fixations are in (default DRIVE's 480x640).
     """
     rows = _as_rows(scores)
     is_accident = np.asarray(labels) > 0
@@ -274,8 +286,18 @@ def drive_protocol(scores: np.ndarray, labels: np.ndarray, toa_s: np.ndarray, fp
         v_auc=roc_auc(labels, per_clip),
         f_auc=frame_auc(rows, labels, toa_s, fps),
         fixation_distance=fixation_distance(pred_fixations, gt_fixations) if has_fixations else math.nan,
+        fixation_distance_480x640=(fixation_distance(pred_fixations, gt_fixations, drive_input_scale(input_hw))
+                                   if has_fixations else math.nan),
         curve=curve,
     )
+
+
+def drive_input_scale(input_hw: tuple[int, int] | None) -> tuple[float, float]:
+    """(x, y) factors from an input of ``input_hw`` (H, W) to DRIVE's 480x640 (1, 1 when None)."""
+    if input_hw is None:
+        return 1.0, 1.0
+    h, w = input_hw
+    return DRIVE_INPUT_HW[1] / w, DRIVE_INPUT_HW[0] / h
 
 
 # ---------------------------------------------------------------------------------------- classic ---
@@ -317,4 +339,53 @@ def classic_protocol(scores: np.ndarray, labels: np.ndarray, toa_s: np.ndarray, 
         recall_at_05=at_05.recall,
         tta_at_05=at_05.lead_steps / fps,
         curve=curve,
+    )
+
+
+# ----------------------------------------------------------------------------------------- strict ---
+
+
+@dataclass(frozen=True)
+class StrictMetrics(_MetricsDict):
+    """drivex's strict protocol: anticipation counted only at a threshold where false alarms are bounded.
+
+    Early alarms that also ring on harmless clips inflate TTA; here the threshold is the lowest at which
+    at most ``far_bound`` of the non-accident clips ever alarm, and recall and TTA are read there.
+    """
+
+    far_bound: float
+    threshold: float
+    """The lowest clip-maximum (or +inf) at which the false-alarm share is at most ``far_bound``."""
+    far: float
+    """Share of non-accident clips whose maximum score reaches ``threshold``."""
+    recall: float
+    """Share of accident clips that alarm (score >= threshold) before contact."""
+    mtta: float
+    """Mean over the recalled clips of toa - first alarm time, seconds (0 when none is recalled)."""
+
+
+def strict_protocol(scores: np.ndarray, labels: np.ndarray, toa_s: np.ndarray, fps: float,
+                    far_bound: float = FAR_BOUND) -> StrictMetrics:
+    """SPEC §7 ``strict``: segments ``pred[i, :foa_i]`` (accident clips) and all steps (others).
+
+    Shapes: ``scores`` (N, T), ``labels`` (N,), ``toa_s`` (N,) seconds.
+    """
+    rows = _as_rows(scores)
+    is_accident = np.asarray(labels) > 0
+    toa = np.asarray(toa_s, dtype=np.float64)
+    foa = frames_of_accident(toa, fps)
+    segments = [row[: int(f)] if acc else row for row, acc, f in zip(rows, is_accident, foa, strict=True)]
+    peaks = np.array([seg.max() if seg.size else -np.inf for seg in segments])
+    negatives = peaks[~is_accident]
+    candidates = [*np.unique(peaks[np.isfinite(peaks)]), math.inf]
+    threshold = candidates[0]
+    if negatives.size:
+        threshold = next(th for th in candidates if np.mean(negatives >= th) <= far_bound)
+    far = float(np.mean(negatives >= threshold)) if negatives.size else 0.0
+    recalled = [i for i in np.flatnonzero(is_accident) if peaks[i] >= threshold]
+    leads = [toa[i] - np.flatnonzero(segments[i] >= threshold)[0] / fps for i in recalled]
+    return StrictMetrics(
+        far_bound=float(far_bound), threshold=float(threshold), far=far,
+        recall=len(recalled) / max(1, int(is_accident.sum())),
+        mtta=float(np.mean(leads)) if leads else 0.0,
     )

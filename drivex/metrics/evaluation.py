@@ -1,36 +1,50 @@
 """Score saved predictions with the chosen protocols, with DRIVE's baselines beside them.
 
 The JSON form (:meth:`Evaluation.metrics_dict`) is the schema of ``drivex eval --json`` and of
-``metrics.json``: ``{"drive": {...}, "classic": {...}}`` with only the protocols asked for.
+``metrics.json``: ``{"drive": {...}, "classic": {...}, "strict": {...}}`` with only the protocols asked
+for, and ``"attention": {"hazard_ratio": ...}`` when the run's attention on the hazard was measured.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from drivex.errors import DrivexError
-from drivex.metrics.accident import ClassicMetrics, DriveMetrics, classic_protocol, drive_protocol
+from drivex.metrics.accident import (
+    ClassicMetrics,
+    DriveMetrics,
+    StrictMetrics,
+    classic_protocol,
+    drive_protocol,
+    strict_protocol,
+)
 from drivex.metrics.baselines import BASELINES, DEFAULT_SEED, baseline_results
 from drivex.metrics.results import EvalResults
 
-ProtocolMetrics = DriveMetrics | ClassicMetrics
+ProtocolMetrics = DriveMetrics | ClassicMetrics | StrictMetrics
 
 
 def _drive(results: EvalResults, fps: float, clip_scores: np.ndarray | None) -> DriveMetrics:
     return drive_protocol(results.scores, results.labels, results.toa_s, fps,
-                          results.pred_fixations, results.gt_fixations, clip_scores=clip_scores)
+                          results.pred_fixations, results.gt_fixations, clip_scores=clip_scores,
+                          input_hw=results.input_hw)
 
 
 def _classic(results: EvalResults, fps: float, clip_scores: np.ndarray | None) -> ClassicMetrics:
     return classic_protocol(results.scores, results.labels, results.toa_s, fps)
 
 
+def _strict(results: EvalResults, fps: float, clip_scores: np.ndarray | None) -> StrictMetrics:
+    return strict_protocol(results.scores, results.labels, results.toa_s, fps)
+
+
 PROTOCOLS: dict[str, Callable[[EvalResults, float, np.ndarray | None], ProtocolMetrics]] = {
     "drive": _drive,
     "classic": _classic,
+    "strict": _strict,
 }
 """Protocol name -> scorer ``(results, fps, clip_scores)``; the order is the order of reports."""
 
@@ -42,6 +56,8 @@ class Evaluation:
     fps: float
     model: dict[str, ProtocolMetrics]
     baselines: dict[str, dict[str, ProtocolMetrics]]
+    attention: Mapping[str, float | None] = field(default_factory=dict)
+    """Measured attention figures of the model, e.g. ``{"hazard_ratio": 3.1}`` (empty when not measured)."""
 
     @property
     def protocols(self) -> tuple[str, ...]:
@@ -49,7 +65,10 @@ class Evaluation:
 
     def metrics_dict(self) -> dict[str, dict[str, float | None]]:
         """The model's metrics in the ``--json`` / ``metrics.json`` schema."""
-        return {name: m.to_dict() for name, m in self.model.items()}
+        out = {name: m.to_dict() for name, m in self.model.items()}
+        if self.attention:
+            out["attention"] = dict(self.attention)
+        return out
 
     def baselines_dict(self) -> dict[str, dict[str, dict[str, float | None]]]:
         return {b: {name: m.to_dict() for name, m in per.items()} for b, per in self.baselines.items()}

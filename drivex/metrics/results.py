@@ -27,7 +27,8 @@ class EvalResults:
 
     Shapes: ``scores`` (N, T) as stored (DRIVE keeps float32); ``labels`` (N,) int in {0, 1};
     ``toa_s`` (N,) float64 seconds; ``pred_fixations`` / ``gt_fixations`` (N, T, 2) (x, y) or None
-    (DAD has no fixations); ``vids`` (N, ...) clip identifiers or None.
+    (DAD has no fixations); ``vids`` (N, ...) clip identifiers or None; ``input_hw`` the model input
+    (H, W) the fixations are in (drivex stores it; DRIVE's files lack it and mean its 480x640).
     """
 
     scores: np.ndarray
@@ -36,6 +37,7 @@ class EvalResults:
     pred_fixations: np.ndarray | None = None
     gt_fixations: np.ndarray | None = None
     vids: np.ndarray | None = None
+    input_hw: tuple[int, int] | None = None
 
     @property
     def n_clips(self) -> int:
@@ -56,7 +58,8 @@ class EvalResults:
 
     def with_predictions(self, scores: np.ndarray, pred_fixations: np.ndarray | None) -> EvalResults:
         """The same clips and ground truth with other predictions (used by the baselines)."""
-        return EvalResults(scores, self.labels, self.toa_s, pred_fixations, self.gt_fixations, self.vids)
+        return EvalResults(scores, self.labels, self.toa_s, pred_fixations, self.gt_fixations, self.vids,
+                           self.input_hw)
 
 
 def validate(results: EvalResults, source: str | Path | None = None) -> EvalResults:
@@ -107,6 +110,7 @@ def load_results(path: str | Path) -> EvalResults:
         pred_fixations=arrays.get("pred_fixations"),
         gt_fixations=arrays.get("gt_fixations"),
         vids=vids,
+        input_hw=_optional_input_hw(arrays.get("input_hw"), path),
     )
     return validate(results, path)
 
@@ -117,6 +121,8 @@ def save_results(path: str | Path, results: EvalResults) -> None:
     if results.has_fixations:
         arrays.update(pred_fixations=results.pred_fixations, gt_fixations=results.gt_fixations)
     arrays["vids"] = results.vids if results.vids is not None else np.arange(results.n_clips)
+    if results.input_hw is not None:
+        arrays["input_hw"] = np.asarray(results.input_hw, dtype=np.int64)
     with atomic_path(path, suffix=".npz") as tmp:
         np.savez(tmp, **arrays)
 
@@ -129,6 +135,14 @@ def _optional_vids(npz: np.lib.npyio.NpzFile) -> np.ndarray | None:
         return npz["vids"]
     except ValueError:
         return None
+
+
+def _optional_input_hw(arr: np.ndarray | None, path: Path) -> tuple[int, int] | None:
+    if arr is None:
+        return None
+    if arr.shape != (2,) or not np.issubdtype(arr.dtype, np.integer) or (arr <= 0).any():
+        raise DataError(f"input_hw must be two positive integers (H, W), got {arr.tolist()}", path)
+    return int(arr[0]), int(arr[1])
 
 
 def _as_labels(arr: np.ndarray, path: Path) -> np.ndarray:

@@ -62,6 +62,8 @@ def _draw_figures(out: Path, results: EvalResults, evaluation: Evaluation,
                   faithfulness: plots.FaithfulnessCurves | None) -> dict[str, Path]:
     figures: dict[str, Path] = {}
     for protocol, metrics in evaluation.model.items():
+        if not hasattr(metrics, "curve"):  # the strict protocol reads one threshold, it has no PR curve
+            continue
         curves = {"model": metrics.curve, **{b: per[protocol].curve for b, per in evaluation.baselines.items()}}
         figures[f"pr_{protocol}"] = plots.plot_pr_curves(
             curves, out / f"pr_curve_{protocol}.png", f"Precision-recall, {protocol} protocol")

@@ -34,6 +34,7 @@ METRICS: dict[str, dict[str, MetricFormat]] = {
         "v_auc": MetricFormat("v-AUC", 1, 4),
         "f_auc": MetricFormat("f-AUC", 1, 4),
         "fixation_distance": MetricFormat("fixation distance (px)", 1, 2),
+        "fixation_distance_480x640": MetricFormat("fixation distance at 480x640 (px)", 1, 2),
     },
     "classic": {
         "ap": MetricFormat("AP (%)", 100, 2),
@@ -43,12 +44,25 @@ METRICS: dict[str, dict[str, MetricFormat]] = {
         "recall_at_05": MetricFormat("R@0.5 (%)", 100, 2),
         "tta_at_05": MetricFormat("TTA@0.5 (s)"),
     },
+    "strict": {
+        "far_bound": MetricFormat("false-alarm bound (%)", 100, 0),
+        "threshold": MetricFormat("threshold", 1, 4),
+        "far": MetricFormat("false-alarm clips (%)", 100, 2),
+        "recall": MetricFormat("recall before contact (%)", 100, 2),
+        "mtta": MetricFormat("mTTA (s)"),
+    },
+    "attention": {
+        "hazard_ratio": MetricFormat("attention on the hazard (x chance)", 1, 2),
+    },
 }
 """Protocol -> metric key (the JSON schema) -> display format, in table order."""
 
 PROTOCOL_TITLES = {
     "drive": "DRIVE protocol (DRIVE's final test; the thesis' Table 5.1)",
     "classic": "Classic protocol (DSA / UString / DRIVE evaluation_accident: steps before the accident)",
+    "strict": "Strict protocol (drivex: recall and TTA at the lowest threshold where at most 10 % of the "
+              "non-accident clips ever alarm)",
+    "attention": "Attention",
 }
 
 BASELINE_TITLES = {"random": "random", "all_positive": "all positive", "all_negative": "all negative"}
