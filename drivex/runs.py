@@ -22,6 +22,7 @@ import yaml
 from drivex.agents import Learner, make_learner
 from drivex.attention.fusion import FusionConfig
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights
+from drivex.attention.state import StateSpec
 from drivex.config_io import from_dict, to_dict
 from drivex.env.observer import AttentionObserver
 from drivex.errors import DrivexError, WeightsError
@@ -29,6 +30,8 @@ from drivex.io.atomic import atomic_path
 from drivex.training.recipe import Recipe
 
 RECIPE, SALIENCY, BEST, LAST = "recipe.yaml", "saliency.pt", "agent_best.pt", "agent_last.pt"
+#: Channels of G's feature volume V (MLNet and lite alike).
+VOLUME_CHANNELS = 64
 
 
 def save_recipe(path: Path, recipe: Recipe) -> None:
@@ -37,14 +40,20 @@ def save_recipe(path: Path, recipe: Recipe) -> None:
 
 
 def learner_config_for(recipe: Recipe, image_hw: tuple[int, int], input_hw: tuple[int, int]):
-    """The chosen learner's config with the data geometry and the recipe's seed filled in."""
+    """The chosen learner's config with the data geometry, the state's size and the recipe's seed filled in."""
     cfg = recipe.learner_config
     aux = dataclasses.replace(cfg.aux, image_hw=tuple(image_hw), input_hw=tuple(input_hw))
-    return dataclasses.replace(cfg, aux=aux, seed=recipe.seed)
+    network = dataclasses.replace(cfg.network, dim_state=StateSpec(recipe.state).dim(VOLUME_CHANNELS))
+    return dataclasses.replace(cfg, aux=aux, network=network, seed=recipe.seed)
 
 
 def fusion_config(recipe: Recipe) -> FusionConfig:
     return FusionConfig(mode=recipe.env.fusion, rho=recipe.env.rho, margin=recipe.env.margin)
+
+
+def make_observer(recipe: Recipe, model: torch.nn.Module) -> AttentionObserver:
+    """G inside the observer the recipe asks for: its fusion rule and its state (``drive`` or ``drivex``)."""
+    return AttentionObserver(model, model.input_shape, fusion_config(recipe), state=recipe.state)
 
 
 @dataclass
@@ -94,7 +103,7 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu") -> Loade
         raise DrivexError(f"{folder}: the run has no saliency model ({SALIENCY}); for an imported DRIVE run, "
                           "import it again with --mlnet mlnet_25.pth")
     load_saliency_weights(model, folder / SALIENCY)
-    observer = AttentionObserver(model, model.input_shape, fusion_config(recipe)).to(device)
+    observer = make_observer(recipe, model).to(device)
     try:
         state = torch.load(ckpt, map_location=device, weights_only=True)
     except Exception as e:

@@ -229,6 +229,27 @@ def test_gradient_masking_keeps_each_aux_loss_in_its_head(name):
     assert not same(stepped[0.0][1], stepped[50.0][1])
 
 
+def test_td3_normalised_q_term_does_not_depend_on_the_return_scale():
+    """TD3+BC's lambda / mean|Q1|: scaling the critic's output scales Q1 and its mean alike, so the heads'
+    gradients stay the same; without normalisation they scale with it."""
+    batch = tiny_batch()
+    base = tiny("td3", aux=AuxLossConfig(beta_accident=0.0, beta_fixation=0.0))
+    grads = {}
+    for normalise in (False, True):
+        for scale in (1.0, 10.0):
+            td3 = copy.deepcopy(base)
+            td3.config = replace(td3.config, actor_q_normalise=normalise)
+            with torch.no_grad():  # Q -> scale * Q: the critics' last layers times scale
+                for q in (td3.networks.critic.q1, td3.networks.critic.q2):
+                    q[-1].weight.mul_(scale)
+                    q[-1].bias.mul_(scale)
+            td3._update_actors(batch)
+            heads = td3.accident_optimiser.param_groups[0]["params"]
+            grads[normalise, scale] = torch.cat([p.grad.flatten() for p in heads])
+    assert torch.allclose(grads[True, 1.0], grads[True, 10.0], rtol=1e-4, atol=1e-7)
+    assert torch.allclose(grads[False, 10.0], 10.0 * grads[False, 1.0], rtol=1e-4, atol=1e-7)
+
+
 def test_exploration_noise_is_annealed():
     td3 = tiny("td3", explore_noise_std=0.1, explore_noise_std_final=0.0)
     assert td3.explore_noise_std == pytest.approx(0.1)

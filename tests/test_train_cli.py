@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 import torch
 import yaml
@@ -66,7 +67,15 @@ def test_eval_run_writes_report_and_results(trained, tiny_data, tmp_path):
     res = drivex("eval", trained, "--data", tiny_data, "--out", tmp_path / "ev", "--json")
     assert res.returncode == 0, res.stderr
     metrics = json.loads(res.stdout)
-    assert set(metrics) == {"drive", "classic"} and "f_auc" in metrics["drive"] and "tta_r80" in metrics["classic"]
+    assert set(metrics) == {"drive", "classic", "strict"}
+    assert "f_auc" in metrics["drive"] and "tta_r80" in metrics["classic"] and "recall" in metrics["strict"]
+    # the run's input is 96x160: at DRIVE's 480x640 the x errors count 4 times, the y errors 5 times
+    results = np.load(tmp_path / "ev" / "results.npz")
+    pred, gt = results["pred_fixations"], results["gt_fixations"]
+    assert results["input_hw"].tolist() == [96, 160]
+    per_clip = [np.mean(np.hypot(*((p[g[:, 0] > 0] - g[g[:, 0] > 0]) * [4, 5]).T))
+                for p, g in zip(pred, gt, strict=True) if (g[:, 0] > 0).any()]
+    assert metrics["drive"]["fixation_distance_480x640"] == pytest.approx(np.mean(per_clip), rel=1e-4)
     for name in ("results.npz", "metrics.json", "report.md"):
         assert (tmp_path / "ev" / name).exists()
     assert json.loads((tmp_path / "ev" / "metrics.json").read_text()) == metrics
@@ -257,3 +266,24 @@ def test_held_out_validation_is_the_same_at_every_interval(tiny_data, tmp_path):
     limited = load_recipe(None, ["seed=5", "train.max_val_clips=1", "train.max_train_clips=2"])
     train, val, _ = training_and_validation(root, limited, 5)
     assert len(val) == 1 and len(train) == 2
+
+
+def test_drivex_state_trains_and_explains_as_it_was_evaluated(tiny_data, trained, tmp_path):
+    """``state: drivex`` end to end: the env's rollout (eval) and the streaming explainer build the same
+    observations (flow, gaze, position), so a clip's scores agree step by step."""
+    from drivex.data.datasets import open_dataset
+    from drivex.explain.runner import VideoExplainer
+
+    out = tmp_path / "td3x"
+    res = drivex("train", "--data", tiny_data, "--out", out, "--set", "train.epochs=1", "--set", "state=drivex",
+                 "--set", f"saliency.weights={trained / 'saliency.pt'}", *TINY, "--quiet")
+    assert res.returncode == 0, res.stderr
+    run = load_run(out)
+    assert run.observer.state_spec.name == "drivex" and run.learner.config.network.dim_state == 179
+    res = drivex("eval", out, "--data", tiny_data, "--out", tmp_path / "ev")
+    assert res.returncode == 0, res.stderr
+    scores = np.load(tmp_path / "ev" / "results.npz")["pred_scores"]
+    clip = next(iter(open_dataset(tiny_data, "testing", interval=5)))
+    explained = [r.score for r in VideoExplainer(run, clip.video.path, interval=5)]
+    assert len(explained) >= clip.num_steps
+    np.testing.assert_allclose(explained[:clip.num_steps], scores[0, :clip.num_steps], atol=2e-4)

@@ -92,6 +92,12 @@ class TD3Config:
     """Adam weight decay of each policy head."""
     policy_delay: int = 2
     """K: the actors and all targets are updated every K-th update."""
+    actor_q_weight: float = 1.0
+    """Weight of the RL term -Q1 in each policy's loss (1: the thesis)."""
+    actor_q_normalise: bool = False
+    """Divide the RL term by the batch's mean |Q1| (detached), as TD3+BC (Fujimoto & Gu, 2021) does, so
+    the RL term and the auxiliary losses keep a fixed ratio whatever the scale of the returns (off: the
+    thesis, where returns of ~10-20 let -Q1 drown the supervised losses)."""
     explore_noise_std: float = 0.1
     """sigma_explore at the start of training."""
     explore_noise_std_final: float = 0.0

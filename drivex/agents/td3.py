@@ -5,8 +5,9 @@ One :meth:`TD3.update` per sampled batch:
                y  = r + gamma (1 - d) min(Q1'(s', a'), Q2'(s', a'))
                L_Q = MSE(Q1(s, a), y) + MSE(Q2(s, a), y)
   2. every K-th update, each head with its own optimiser ("gradient masking"):
-               L_A = -Q1(s, [pi_A(s), sg(pi_F(s))]) + beta_A * exp_loss
-               L_F = -Q1(s, [sg(pi_A(s)), pi_F(s)]) + beta_F * fixation_loss
+               L_A = -lambda Q1(s, [pi_A(s), sg(pi_F(s))]) + beta_A * exp_loss
+               L_F = -lambda Q1(s, [sg(pi_A(s)), pi_F(s)]) + beta_F * fixation_loss
+               (lambda = 1 in the thesis; drivex's recipes may normalise it by mean |Q1|, as TD3+BC)
                then Polyak: theta' <- tau theta + (1 - tau) theta' (critic and both policies)
   3. RAE reconstruction on s.
 sg = stop-gradient. The policies see a detached latent, so the shared encoder layers learn from L_Q
@@ -84,12 +85,20 @@ class TD3(NoisyDeterministicActing, LearnerBase):
         q1_fix, _ = critic(batch.state, torch.cat([a_acc.detach(), a_fix], dim=-1), detach_encoder=True)
         aux_acc = accident_exp_loss(a_acc, batch.time_s, batch.toa_s, batch.is_accident)
         aux_fix = fixation_loss(a_fix, batch.next_fixation_xy, cfg.aux)
-        loss_acc = -q1_acc.mean() + cfg.aux.beta_accident * aux_acc
-        loss_fix = -q1_fix.mean() + cfg.aux.beta_fixation * aux_fix
+        q_weight = self.actor_q_scale(q1_acc)
+        loss_acc = -q_weight * q1_acc.mean() + cfg.aux.beta_accident * aux_acc
+        loss_fix = -q_weight * q1_fix.mean() + cfg.aux.beta_fixation * aux_fix
         self.step_heads(loss_acc, loss_fix)
         return {"losses/actor": -q1_acc.mean().item(), "losses/policy_accident": loss_acc.item(),
                 "losses/policy_fixation": loss_fix.item(), "losses/accident_aux": aux_acc.item(),
-                "losses/fixation_aux": aux_fix.item()}
+                "losses/fixation_aux": aux_fix.item(), "charts/actor_q_weight": float(q_weight)}
+
+    def actor_q_scale(self, q: Tensor) -> Tensor | float:
+        """lambda in the policies' -lambda Q1: ``actor_q_weight``, over mean |Q1| (detached) when normalised."""
+        cfg = self.config
+        if not cfg.actor_q_normalise:
+            return cfg.actor_q_weight
+        return cfg.actor_q_weight / q.detach().abs().mean().clamp(min=1e-6)
 
     def update(self, batch: Transition) -> dict[str, float]:
         """One TD3 update on a sampled batch; returns the logged scalars."""

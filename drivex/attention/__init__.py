@@ -9,10 +9,11 @@ from drivex.attention.saliency import (
     save_saliency_weights,
     weights_fingerprint,
 )
-from drivex.attention.state import attention_state, state_dim
+from drivex.attention.state import StateSpec, attention_state, state_dim
 
 __all__ = [
     "SALIENCY_MODELS",
+    "StateSpec",
     "Fovea",
     "FoveaConfig",
     "FusionConfig",

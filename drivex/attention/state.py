@@ -1,23 +1,45 @@
-"""The agent's observation vector built from a saliency map and a feature volume (SPEC §3).
+"""The agent's observation vector (SPEC §3), DRIVE's and drivex's.
 
-``s = cat(L2norm(GMP(S * V)), L2norm(GAP(S * V)))``: the saliency map gates the features, then each
-channel is summarised by its spatial maximum and mean; each half is L2-normalised on its own so the
-peak and the average count equally.
+``state: drive`` is DRIVE's exactly: ``s = cat(L2norm(GMP(S * V)), L2norm(GAP(S * V)))``. The saliency
+map gates the features, then each channel is summarised by its spatial maximum and mean; each half is
+L2-normalised on its own so the peak and the average count equally. Pooling over space throws away
+*where* things are and *how they move*, which is what anticipation and looking at the hazard need.
+
+``state: drivex`` keeps DRIVE's vector and adds named parts (each can be dropped for an ablation by
+naming the parts: ``pooled+where+gaze``):
+
+- ``pooled``  (2C) DRIVE's state.
+- ``where``   (16) where the fused saliency mass is: its soft-argmax (x, y) and spread, and its share on
+  a coarse 3x4 grid (times 12, so a uniform map gives ones).
+- ``motion``  (31) how things move and loom, from optical flow between the previous and this step: the
+  flow's divergence (expansion rate) and speed on the 3x4 grid, the saliency-weighted divergence, flow
+  and speed, and where the salient expansion is (its soft-argmax and log mass).
+- ``gaze``    (4) the fixation the top-down pass used (x, y in [-1, 1]), whether there was one, and the
+  previous accident score (the fusion weight's source).
+
+Positions are in [-1, 1] over the whole model input (x right, y down).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import torch
 import torch.nn.functional as F
 
+from drivex.attention.motion import divergence
 
-def state_dim(channels: int = 64) -> int:
-    """Length of the state vector for a ``channels``-deep feature volume (128 for DRIVE)."""
-    return 2 * channels
+GRID = (3, 4)
+_CELLS = GRID[0] * GRID[1]
+#: What ``state: drivex`` is made of.
+DRIVEX_PARTS = ("pooled", "where", "motion", "gaze")
+# Flow is in widths per step (a few hundredths for traffic); scaled so typical values are about 1.
+_FLOW_SCALE = 10.0
 
 
 def attention_state(saliency: torch.Tensor, volume: torch.Tensor) -> torch.Tensor:
-    """``saliency`` (B, 1, H, W) normalised map, ``volume`` (B, C, H, W) -> state (B, 2C)."""
+    """``saliency`` (B, 1, H, W) normalised map, ``volume`` (B, C, H, W) -> DRIVE's state (B, 2C)."""
     assert saliency.dim() == 4 and saliency.shape[1] == 1, f"saliency {tuple(saliency.shape)}"
     assert volume.shape[0] == saliency.shape[0] and volume.shape[2:] == saliency.shape[2:], (
         f"volume {tuple(volume.shape)} does not match saliency {tuple(saliency.shape)}")
@@ -25,3 +47,127 @@ def attention_state(saliency: torch.Tensor, volume: torch.Tensor) -> torch.Tenso
     peak = F.normalize(gated.amax(dim=(2, 3)), p=2, dim=1)
     mean = F.normalize(gated.mean(dim=(2, 3)), p=2, dim=1)
     return torch.cat([peak, mean], dim=1)
+
+
+@dataclass(frozen=True)
+class StateInputs:
+    """What a state part may read, for B clips at one step."""
+
+    saliency: torch.Tensor
+    """(B, 1, h, w) fused map S, normalised."""
+    volume: torch.Tensor
+    """(B, C, h, w) feature volume V (bottom-up)."""
+    flow: torch.Tensor | None = None
+    """(B, 2, h, w) optical flow from the previous step, widths per step (zeros at the first step)."""
+    fixation: torch.Tensor | None = None
+    """(B, 2) the fixation the top-down pass used, normalised by the input (W, H); None at the first step."""
+    prev_score: torch.Tensor | None = None
+    """(B,) the previous accident score; None at the first step."""
+
+
+def _grid_coords(h: int, w: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    ys = torch.linspace(-1.0, 1.0, h, device=device).view(1, 1, h, 1)
+    xs = torch.linspace(-1.0, 1.0, w, device=device).view(1, 1, 1, w)
+    return xs, ys
+
+
+def _distribution(weights: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, 1, h, w) non-negative weights -> (probabilities, total mass (B,))."""
+    mass = weights.sum(dim=(1, 2, 3))
+    return weights / mass.clamp(min=1e-8).view(-1, 1, 1, 1), mass
+
+
+def _soft_argmax(p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Mean x, y and std x, y of a (B, 1, h, w) distribution over [-1, 1]^2, each (B,)."""
+    xs, ys = _grid_coords(p.shape[2], p.shape[3], p.device)
+    mx, my = (p * xs).sum(dim=(1, 2, 3)), (p * ys).sum(dim=(1, 2, 3))
+    sx = ((p * (xs - mx.view(-1, 1, 1, 1)) ** 2).sum(dim=(1, 2, 3))).clamp(min=0).sqrt()
+    sy = ((p * (ys - my.view(-1, 1, 1, 1)) ** 2).sum(dim=(1, 2, 3))).clamp(min=0).sqrt()
+    return mx, my, sx, sy
+
+
+def _grid(x: torch.Tensor) -> torch.Tensor:
+    """(B, 1, h, w) -> (B, 12) means over the 3x4 grid."""
+    return F.adaptive_avg_pool2d(x, GRID).flatten(1)
+
+
+def _pooled(inp: StateInputs) -> torch.Tensor:
+    return attention_state(inp.saliency, inp.volume)
+
+
+def _where(inp: StateInputs) -> torch.Tensor:
+    p, _ = _distribution(inp.saliency.clamp(min=0))
+    mx, my, sx, sy = _soft_argmax(p)
+    share = _grid(p) * p.shape[2] * p.shape[3]  # mean 1 for a uniform map
+    return torch.cat([torch.stack([mx, my, sx, sy], dim=1), share], dim=1)
+
+
+def _motion(inp: StateInputs) -> torch.Tensor:
+    s = inp.saliency
+    flow = inp.flow if inp.flow is not None else torch.zeros((s.shape[0], 2, *s.shape[2:]), device=s.device)
+    div = divergence(flow)
+    speed = flow.norm(dim=1, keepdim=True)
+    p, _ = _distribution(s.clamp(min=0))
+    weighted = torch.stack([(p * div).sum(dim=(1, 2, 3)), (p * flow[:, :1]).sum(dim=(1, 2, 3)),
+                            (p * flow[:, 1:]).sum(dim=(1, 2, 3)), (p * speed).sum(dim=(1, 2, 3))], dim=1)
+    looming, mass = _distribution(div.clamp(min=0) * s.clamp(min=0))
+    lx, ly, _, _ = _soft_argmax(looming)
+    mean_mass = mass / (s.shape[2] * s.shape[3])
+    where_looming = torch.stack([lx, ly, torch.log1p(100.0 * mean_mass)], dim=1)
+    return torch.cat([_grid(div), _grid(speed) * _FLOW_SCALE, weighted * _FLOW_SCALE, where_looming], dim=1)
+
+
+def _gaze(inp: StateInputs) -> torch.Tensor:
+    b, device = inp.saliency.shape[0], inp.saliency.device
+    if inp.fixation is None:
+        xy, has = torch.zeros((b, 2), device=device), torch.zeros((b, 1), device=device)
+    else:
+        xy, has = inp.fixation.to(device).float() * 2.0 - 1.0, torch.ones((b, 1), device=device)
+    score = torch.zeros((b, 1), device=device) if inp.prev_score is None else inp.prev_score.view(b, 1).float()
+    return torch.cat([xy, has, score.to(device)], dim=1)
+
+
+_PART_FNS: dict[str, Callable[[StateInputs], torch.Tensor]] = {
+    "pooled": _pooled, "where": _where, "motion": _motion, "gaze": _gaze}
+_PART_DIMS: dict[str, Callable[[int], int]] = {
+    "pooled": lambda c: 2 * c, "where": lambda c: 4 + _CELLS, "motion": lambda c: 2 * _CELLS + 4 + 3,
+    "gaze": lambda c: 4}
+_NAMED = {"drive": ("pooled",), "drivex": DRIVEX_PARTS}
+
+
+@dataclass(frozen=True)
+class StateSpec:
+    """A named observation: ``drive`` (SPEC §3 exactly), ``drivex``, or parts joined by ``+``."""
+
+    name: str = "drive"
+
+    def __post_init__(self) -> None:
+        self.parts  # noqa: B018 -- validates the name
+
+    @property
+    def parts(self) -> tuple[str, ...]:
+        if self.name in _NAMED:
+            return _NAMED[self.name]
+        parts = tuple(p.strip() for p in self.name.split("+"))
+        unknown = [p for p in parts if p not in _PART_FNS]
+        if unknown or not parts:
+            raise ValueError(f"unknown state {self.name!r}: use drive, drivex or parts joined by '+' from "
+                             f"{', '.join(_PART_FNS)}")
+        return tuple(p for p in DRIVEX_PARTS if p in parts)  # canonical order
+
+    @property
+    def needs_motion(self) -> bool:
+        return "motion" in self.parts
+
+    def dim(self, channels: int = 64) -> int:
+        """Length of the state vector for a ``channels``-deep feature volume."""
+        return sum(_PART_DIMS[p](channels) for p in self.parts)
+
+    def __call__(self, inputs: StateInputs) -> torch.Tensor:
+        """The state (B, dim) of one step."""
+        return torch.cat([_PART_FNS[p](inputs) for p in self.parts], dim=1)
+
+
+def state_dim(channels: int = 64, state: str = "drive") -> int:
+    """Length of the state vector (128 for DRIVE's state with 64 channels)."""
+    return StateSpec(state).dim(channels)

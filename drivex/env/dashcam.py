@@ -57,6 +57,8 @@ class EpisodeData(NamedTuple):
     """(B,) steps per second."""
     fixations: torch.Tensor
     """(B, T, 2) ground-truth fixations in input space normalised by (W, H); (0, 0) = none."""
+    flow: torch.Tensor | None = None
+    """(B, T, 2, h, w) optical flow into each step (zeros at step 0), when the state uses motion."""
 
 
 class StepInfo(dict):
@@ -85,6 +87,8 @@ class DashcamEnv:
         self._letterboxes: dict[tuple[int, int], Letterbox] = {}  # by video (width, height)
         self.episode: EpisodeData | None = None
         self.batch_clips: list[Clip] = []
+        # Flow depends on the frames only: computed once per clip (fp16, a few MB per hundred clips).
+        self._flows: dict[tuple, torch.Tensor] = {}
 
     # -- data --------------------------------------------------------------------------------------
     def letterbox(self, clip: Clip) -> Letterbox:
@@ -140,9 +144,12 @@ class DashcamEnv:
         t_max, (h, w) = max(lengths), self.input_shape
         frames = torch.zeros((len(clips), t_max, h, w, 3), dtype=torch.uint8)
         sal, vol, fix = None, None, torch.zeros((len(clips), t_max, 2))
+        flow = torch.zeros((len(clips), t_max, 2, *self.observer.map_hw())) if self.observer.needs_motion else None
         for b, clip in enumerate(clips):
             f = torch.from_numpy(self._load_frames(clip))
             frames[b, : len(f)] = f
+            if flow is not None:
+                flow[b, : len(f)] = self._flow(clip, f.numpy())
             bu = self._bottom_up(clip, f)
             if sal is None:
                 sal = torch.zeros((len(clips), t_max) + tuple(bu.saliency.shape[1:]), device=self.device)
@@ -156,14 +163,26 @@ class DashcamEnv:
             is_accident=torch.tensor([c.label == 1 for c in clips], device=self.device),
             toa_s=torch.tensor([c.toa_s for c in clips], dtype=torch.float32, device=self.device),
             step_fps=torch.tensor([c.step_fps for c in clips], dtype=torch.float32, device=self.device),
-            fixations=fix.to(self.device),
+            fixations=fix.to(self.device), flow=None if flow is None else flow.to(self.device),
         )
+
+    def _flow(self, clip: Clip, frames: np.ndarray) -> torch.Tensor:
+        key = (str(clip.video.path), tuple(clip.frame_indices))
+        if key not in self._flows:
+            self._flows[key] = self.observer.sequence_motion(frames).half()
+        return self._flows[key].float()
+
+    def _flow_at(self, t: int, rows: torch.Tensor | None = None) -> torch.Tensor | None:
+        flow = self.episode.flow
+        if flow is None:
+            return None
+        return flow[:, t] if rows is None else flow[rows, t]
 
     # -- Gymnasium-style API -------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[torch.Tensor, StepInfo]:
         """Start a batch of episodes: ``options["clips"]`` or B clips drawn at random.
 
-        Returns the first state (B, 2C) and the info of step 0 (S = S_bu: no fixation yet).
+        Returns the first state (B, D) and the info of step 0 (S = S_bu: no fixation yet).
         """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
@@ -176,7 +195,7 @@ class DashcamEnv:
         self.episode = self._episode(clips)
         self.t = 0
         bu = self._bottom_up_at(0)
-        self.obs = self.observer.observe(bu, None, None)
+        self.obs = self.observer.observe(bu, None, None, flow=self._flow_at(0))
         return self.obs.state, self._info(self.obs, active=self.episode.lengths > 0)
 
     def _bottom_up_at(self, t: int, rows: torch.Tensor | None = None) -> BottomUp:
@@ -187,7 +206,7 @@ class DashcamEnv:
     def step(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, StepInfo]:
         """Apply ``actions`` (B, 3) in [-1, 1] at step t.
 
-        Returns ``(state_{t+1} (B, 2C), reward (B,), terminated (B,), truncated (B,), info)``; ``info`` has
+        Returns ``(state_{t+1} (B, D), reward (B,), terminated (B,), truncated (B,), info)``; ``info`` has
         the decoded action (``score`` (B,), ``fixation_xy`` (B, 2) input pixels, ``fixation_norm``), the
         reward terms, what the learner stores (``time_s``, ``toa_s``, ``is_accident``,
         ``next_fixation_norm`` (B, 2)), ``active`` (B,) (the clip had step t), and the maps of the
@@ -231,7 +250,8 @@ class DashcamEnv:
         """s_{t+1} for the clips in ``rows``; the others keep their current observation."""
         frames = self.normalise(self.episode.frames[rows.cpu(), t])
         top_down = self.observer.top_down(frames, fix_xy[rows])
-        new = self.observer.observe(self._bottom_up_at(t, rows), top_down, score[rows])
+        new = self.observer.observe(self._bottom_up_at(t, rows), top_down, score[rows], fixation_xy=fix_xy[rows],
+                                    flow=self._flow_at(t, rows))
         merged = []
         for old_field, new_field in zip(self.obs, new, strict=True):
             out = old_field.clone()

@@ -1,8 +1,11 @@
-"""What the agent sees: bottom-up and top-down saliency, their fusion, and the 128-d state (SPEC §3).
+"""What the agent sees: bottom-up and top-down saliency, their fusion, and the state (SPEC §3).
 
-:class:`AttentionObserver` composes the saliency model G, the fovea F and the fusion rule; it holds no
-episode state. The feature volume V always comes from the bottom-up pass, so a bottom-up result can be
-cached and each step then costs one foveation and one forward pass of G.
+:class:`AttentionObserver` composes the saliency model G, the fovea F, the fusion rule and the state
+(DRIVE's 128-d ``drive`` or drivex's ``drivex`` with position and motion, see
+:mod:`drivex.attention.state`); it holds no episode state. The feature volume V always comes from the
+bottom-up pass, so a bottom-up result can be cached and each step then costs one foveation and one
+forward pass of G. Optical flow, when the state uses it, depends on the frames only, like the
+bottom-up pass.
 """
 
 from __future__ import annotations
@@ -15,7 +18,8 @@ from torch import nn
 
 from drivex.attention.fovea import Fovea, FoveaConfig
 from drivex.attention.fusion import FusionConfig, fuse, fusion_weight, minmax_normalise
-from drivex.attention.state import attention_state
+from drivex.attention.motion import flow_maps, sequence_flow
+from drivex.attention.state import StateInputs, StateSpec
 from drivex.data.preprocess import DRIVE_MEAN, DRIVE_STD
 
 
@@ -39,7 +43,7 @@ class Observation(NamedTuple):
     """One observation of B clips."""
 
     state: torch.Tensor
-    """(B, 2C) = cat(L2norm(GMP(S * V)), L2norm(GAP(S * V)))."""
+    """(B, D): DRIVE's cat(L2norm(GMP(S * V)), L2norm(GAP(S * V))) (D = 2C), or the observer's state."""
     bottom_up: torch.Tensor
     """(B, 1, h, w) S_bu, normalised."""
     top_down: torch.Tensor
@@ -57,12 +61,23 @@ class AttentionObserver(nn.Module):
     """
 
     def __init__(self, saliency_model: nn.Module, input_shape: tuple[int, int],
-                 fusion: FusionConfig | None = None, fovea: FoveaConfig | None = None):
+                 fusion: FusionConfig | None = None, fovea: FoveaConfig | None = None,
+                 state: StateSpec | str = "drive"):
         super().__init__()
         self.model = saliency_model.eval().requires_grad_(False)
         self.input_shape = (int(input_shape[0]), int(input_shape[1]))
         self.fovea = Fovea(self.input_shape, fovea)
         self.fusion = fusion or FusionConfig()
+        self.state_spec = state if isinstance(state, StateSpec) else StateSpec(state)
+
+    @property
+    def needs_motion(self) -> bool:
+        """Whether the state reads optical flow (callers then pass ``flow`` to :meth:`observe`)."""
+        return self.state_spec.needs_motion
+
+    def map_hw(self) -> tuple[int, int]:
+        """(h, w) of G's maps for this input shape (1/8 of it)."""
+        return self.input_shape[0] // 8, self.input_shape[1] // 8
 
     def train(self, mode: bool = True) -> AttentionObserver:
         # G stays in eval mode (dropout off, batch-norm statistics fixed) whatever the agent does.
@@ -82,15 +97,40 @@ class AttentionObserver(nn.Module):
         saliency, _ = self.model(self.fovea(frames, fixation_xy))
         return minmax_normalise(saliency)
 
+    def motion(self, prev_frames: np.ndarray | None, frames: np.ndarray) -> torch.Tensor | None:
+        """Optical flow (B, 2, h, w) on G's map grid from ``prev_frames`` to ``frames``, letterboxed (B, H, W, 3)
+        uint8; zeros when there is no previous frame, None when the state does not use motion."""
+        if not self.needs_motion:
+            return None
+        return flow_maps(prev_frames, frames, self.map_hw()).to(self.device)
+
+    def sequence_motion(self, frames_uint8: np.ndarray) -> torch.Tensor | None:
+        """Flow into every step of one clip's letterboxed frames (T, H, W, 3) uint8 -> (T, 2, h, w) on the
+        CPU; None when the state does not use motion."""
+        return sequence_flow(frames_uint8, self.map_hw()) if self.needs_motion else None
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.model.parameters()).device
+
     @torch.no_grad()
     def observe(self, bottom_up: BottomUp, top_down: torch.Tensor | None, prev_score: torch.Tensor | None,
-                ) -> Observation:
-        """Fuse and summarise. ``top_down=None`` (first step: no fixation yet) means S = S_bu."""
+                fixation_xy: torch.Tensor | None = None, flow: torch.Tensor | None = None) -> Observation:
+        """Fuse and summarise. ``top_down=None`` (first step: no fixation yet) means S = S_bu.
+
+        ``fixation_xy`` (B, 2) input pixels is where the top-down pass looked and ``flow`` (B, 2, h, w) the
+        motion into this step; DRIVE's state reads neither.
+        """
         s_bu = bottom_up.saliency
         if top_down is None or prev_score is None:
             weight = torch.zeros(s_bu.shape[0], device=s_bu.device)
-            top_down = s_bu
+            top_down, prev_score, fixation_xy = s_bu, None, None
         else:
             weight = fusion_weight(self.fusion, prev_score.to(s_bu.device))
         fused = fuse(s_bu, top_down, weight)
-        return Observation(attention_state(fused, bottom_up.volume), s_bu, top_down, fused, weight)
+        fixation = None
+        if fixation_xy is not None:
+            h, w = self.input_shape
+            fixation = fixation_xy.to(s_bu.device).float() / torch.tensor([w, h], device=s_bu.device)
+        inputs = StateInputs(fused, bottom_up.volume, flow, fixation, prev_score)
+        return Observation(self.state_spec(inputs), s_bu, top_down, fused, weight)

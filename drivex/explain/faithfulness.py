@@ -49,6 +49,7 @@ import torch
 import torch.nn.functional as F
 
 from drivex.agents import zero_lstm_state
+from drivex.attention.motion import input_to_uint8
 from drivex.data.clip import Clip
 from drivex.data.preprocess import Letterbox
 from drivex.env.observer import model_input
@@ -178,7 +179,7 @@ def rollout(agent: LoadedRun, letterbox: Letterbox, frames: torch.Tensor, keep: 
     y0, x0 = letterbox.offset_y, letterbox.offset_x
     y1, x1 = y0 + letterbox.new_h, x0 + letterbox.new_w
     lstm = zero_lstm_state(batch, learner.config.network.hidden, device)
-    prev_fix = prev_score = None
+    prev_fix = prev_score = prev_frame = None
     scores, fused = [], []
     for t in range(frames.shape[0]):
         x = frames[t:t + 1].expand(batch, -1, -1, -1)
@@ -189,7 +190,10 @@ def rollout(agent: LoadedRun, letterbox: Letterbox, frames: torch.Tensor, keep: 
             x[:, :, y0:y1, x0:x1] *= mask
         bu = observer.bottom_up(x)
         td = None if prev_fix is None else observer.top_down(x, prev_fix)
-        obs = observer.observe(bu, td, prev_score)
+        # motion is read from the masked frames too: what is deleted cannot move either
+        frame = input_to_uint8(x) if observer.needs_motion else None
+        obs = observer.observe(bu, td, prev_score, fixation_xy=prev_fix, flow=observer.motion(prev_frame, frame))
+        prev_frame = frame
         action, lstm = learner.act(obs.state, lstm, explore=False)
         score = ((action[:, 0] + 1) / 2).clamp(0, 1)
         points = letterbox.action_to_point(action[:, 1:].double().cpu().numpy())

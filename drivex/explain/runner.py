@@ -92,7 +92,7 @@ class VideoExplainer:
         observer, learner, lb = self.agent.observer, self.agent.learner, self.letterbox
         device = next(observer.model.parameters()).device
         lstm = zero_lstm_state(1, learner.config.network.hidden, device)
-        prev_fix, prev_score, step = None, None, 0
+        prev_fix, prev_score, prev_frame, step = None, None, None, 0
         for chunk in self._chunks():
             padded = np.stack([lb.pad_image(f.rgb) for f in chunk])
             x = model_input(padded, device)
@@ -100,7 +100,9 @@ class VideoExplainer:
             for j, frame in enumerate(chunk):
                 bu_j = BottomUp(bu.saliency[j:j + 1], bu.volume[j:j + 1])
                 td = None if prev_fix is None else observer.top_down(x[j:j + 1], prev_fix)
-                obs = observer.observe(bu_j, td, prev_score)
+                flow = observer.motion(prev_frame, padded[j:j + 1])
+                obs = observer.observe(bu_j, td, prev_score, fixation_xy=prev_fix, flow=flow)
+                prev_frame = padded[j:j + 1]
                 action, lstm = learner.act(obs.state, lstm, explore=False)
                 score = float(((action[0, 0] + 1) / 2).clamp(0, 1))
                 fix_in = lb.action_to_point(action[0, 1:].cpu().numpy())
@@ -175,8 +177,10 @@ class ExplainSession:
         point = self.letterbox.to_input(np.asarray(fixation_video_xy, dtype=np.float64))
         x = model_input(nxt.frame_input[None], device)
         bu = observer.bottom_up(x)
-        td = observer.top_down(x, torch.as_tensor(point, dtype=torch.float32, device=device)[None])
-        obs = observer.observe(bu, td, torch.tensor([ctx.score], device=device))
+        fixation = torch.as_tensor(point, dtype=torch.float32, device=device)[None]
+        td = observer.top_down(x, fixation)
+        flow = observer.motion(ctx.frame_input[None], nxt.frame_input[None])
+        obs = observer.observe(bu, td, torch.tensor([ctx.score], device=device), fixation_xy=fixation, flow=flow)
         action, _ = learner.act(obs.state, ctx.lstm_after, explore=False)
         maps = self._crop(torch.cat([obs.top_down, obs.fused]))
         return WhatIf(maps[0], maps[1], float(((action[0, 0] + 1) / 2).clamp(0, 1)), float(obs.fusion_weight[0]))

@@ -33,7 +33,7 @@ from drivex.env.observer import AttentionObserver
 from drivex.errors import DrivexError
 from drivex.io.atomic import atomic_path
 from drivex.metrics.evaluation import score
-from drivex.runs import BEST, LAST, SALIENCY, fusion_config, learner_config_for, save_agent, save_recipe
+from drivex.runs import BEST, LAST, SALIENCY, learner_config_for, make_observer, save_agent, save_recipe
 from drivex.training.progress import Progress
 from drivex.training.recipe import Recipe
 from drivex.training.rollout import Predictions, predict, train_episode
@@ -184,7 +184,7 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     save_recipe(out / "recipe.yaml", recipe)
 
     model = _saliency_model(recipe, data, out, progress)
-    observer = AttentionObserver(model, model.input_shape, fusion_config(recipe)).to(recipe.train.device)
+    observer = make_observer(recipe, model).to(recipe.train.device)
     has_fix = kind == "dada" and any(c.fixations is not None for c in train)
     env = make_env(recipe, train, observer, out, has_fix)
     val_env = make_env(recipe, val, observer, out, has_fix)
@@ -193,7 +193,9 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     learner = make_learner(recipe.learner, learner_config_for(recipe, image_hw, model.input_shape),
                            recipe.train.device)
     r = recipe.replay
-    buffer = ReplayBuffer(r.capacity, device=recipe.train.device, states_fp16=r.states_fp16, seed=recipe.seed)
+    net = learner.config.network
+    buffer = ReplayBuffer(r.capacity, dim_state=net.dim_state, dim_lstm=net.hidden, device=recipe.train.device,
+                          states_fp16=r.states_fp16, seed=recipe.seed)
     rng = np.random.default_rng(recipe.seed)
     start_epoch, best_ap, best_row = 0, -math.inf, {}
 

@@ -2,6 +2,7 @@
 
     learner: td3            # td3 | sac | sl
     seed: 0
+    state: drivex           # drive (SPEC §3, DRIVE's 128-d) | drivex (with position and motion) | parts a+b
     saliency: {model: lite, weights: null, pretrain_epochs: 6}
     env: {batch_size: 5, interval: 5, fusion: dynamic}
     reward: {lambda_fn: 1.0}
@@ -17,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from drivex.agents.config import ReplayConfig, SACConfig, SLConfig, TD3Config
+from drivex.attention.state import StateSpec
 from drivex.config_io import ConfigError, apply_overrides, from_dict, load_yaml
 from drivex.rewards import RewardConfig
 
@@ -102,6 +104,10 @@ class Recipe:
     """``td3`` (default), ``sac`` (DRIVE) or ``sl`` (supervised-only baseline)."""
     seed: int = 0
     """Seed of the environment, replay and learner: the same seed gives the same run on CPU."""
+    state: str = "drive"
+    """The agent's observation: ``drive`` (DRIVE's 128-d pooled state, SPEC §3, for reproducing DRIVE and
+    the thesis), ``drivex`` (DRIVE's plus where the saliency is, optical-flow motion and looming, and the
+    gaze; see :mod:`drivex.attention.state`) or parts joined by ``+`` (``pooled+where+motion+gaze``)."""
     saliency: SaliencySection = field(default_factory=SaliencySection)
     env: EnvSection = field(default_factory=EnvSection)
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -114,6 +120,7 @@ class Recipe:
     def __post_init__(self) -> None:
         if self.learner not in LEARNER_SECTIONS:
             raise ValueError(f"learner must be one of {', '.join(LEARNER_SECTIONS)}, got {self.learner!r}")
+        StateSpec(self.state)  # an unknown state name is an error here, naming it
 
     @property
     def learner_config(self) -> TD3Config | SACConfig | SLConfig:

@@ -125,6 +125,6 @@ def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size
     toas = np.array([c.toa_s for c in clips], np.float64)
     results = EvalResults(scores=scores, labels=np.array([c.label for c in clips], np.int64), toa_s=toas,
                           pred_fixations=pred_fix, gt_fixations=gt_fix,
-                          vids=np.array([c.clip_id for c in clips]))
+                          vids=np.array([c.clip_id for c in clips]), input_hw=tuple(env.input_shape))
     step_fps = float(np.median([c.step_fps for c in clips]))
     return Predictions(results, step_fps, float(np.mean(ratios)) if ratios else None)

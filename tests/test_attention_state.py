@@ -1,0 +1,130 @@
+"""drivex's observation beside DRIVE's: the named parts, their meaning on analytic inputs, optical flow."""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from drivex.attention.motion import (
+    FLOW_WIDTH,
+    divergence,
+    flow_maps,
+    grey_small,
+    input_to_uint8,
+    sequence_flow,
+)
+from drivex.attention.state import DRIVEX_PARTS, StateInputs, StateSpec, attention_state, state_dim
+from drivex.env.observer import model_input
+
+
+def inputs(b=2, h=12, w=16, seed=0, **kw):
+    g = torch.Generator().manual_seed(seed)
+    return StateInputs(torch.rand(b, 1, h, w, generator=g), torch.randn(b, 64, h, w, generator=g), **kw)
+
+
+def test_drive_state_is_drives_exactly():
+    inp = inputs()
+    assert torch.equal(StateSpec("drive")(inp), attention_state(inp.saliency, inp.volume))
+    assert state_dim() == StateSpec("drive").dim() == 128
+
+
+def test_drivex_parts_dims_and_names():
+    spec = StateSpec("drivex")
+    assert spec.parts == DRIVEX_PARTS and spec.needs_motion
+    assert spec(inputs()).shape == (2, spec.dim()) == (2, 128 + 16 + 31 + 4)
+    # parts may be named in any order; they are laid out in the canonical one
+    assert StateSpec("gaze+pooled").parts == ("pooled", "gaze") and not StateSpec("gaze+pooled").needs_motion
+    for name in ("pooled+where", "where+motion+gaze", "motion"):
+        spec = StateSpec(name)
+        assert spec(inputs()).shape == (2, spec.dim())
+    with pytest.raises(ValueError, match="unknown state 'pooled\\+colour'"):
+        StateSpec("pooled+colour")
+
+
+def test_where_finds_the_saliency_mass():
+    s = torch.zeros(1, 1, 12, 16)
+    s[0, 0, 1, 15] = 1.0  # top right corner cell
+    out = StateSpec("where")(StateInputs(s, torch.zeros(1, 64, 12, 16)))[0]
+    mx, my, sx, sy = out[:4].tolist()
+    assert mx == pytest.approx(1.0) and my == pytest.approx(-1 + 2 / 11) and sx == sy == pytest.approx(0, abs=1e-3)
+    share = out[4:].view(3, 4)
+    assert share[0, 3] == pytest.approx(12.0) and share.sum() == pytest.approx(12.0)
+    uniform = StateSpec("where")(StateInputs(torch.ones(1, 1, 12, 16), torch.zeros(1, 64, 12, 16)))[0]
+    assert uniform[:2].tolist() == pytest.approx([0, 0], abs=1e-6) and uniform[4:].tolist() == pytest.approx([1] * 12)
+
+
+def test_gaze_part():
+    none = StateSpec("gaze")(inputs())
+    assert none.tolist() == [[0, 0, 0, 0]] * 2
+    seen = StateSpec("gaze")(inputs(fixation=torch.tensor([[0.5, 0.25], [1.0, 0.0]]),
+                                    prev_score=torch.tensor([0.2, 0.9])))
+    torch.testing.assert_close(seen, torch.tensor([[0, -0.5, 1, 0.2], [1, -1, 1, 0.9]]))
+
+
+def test_divergence_of_a_radial_flow():
+    h, w = 12, 16
+    # cell centres, in widths (a cell of the map is 1/w of the width wide and high)
+    xs = ((torch.arange(w) + 0.5) / w - 0.5).view(1, w).expand(h, w)
+    ys = ((torch.arange(h) + 0.5) / w - 0.5 * h / w).view(h, 1).expand(h, w)
+    k = 0.1  # every point moves away from the centre by 10 % of its offset: area grows by 1.1^2
+    flow = torch.stack([k * xs, k * ys])[None]
+    assert divergence(flow)[0, 0].mean().item() == pytest.approx(2 * k, rel=0.05)
+    shift = torch.zeros(1, 2, h, w)
+    shift[:, 0] = 0.05
+    assert divergence(shift).abs().max().item() == 0.0
+
+
+def textured(h=96, w=128, seed=0):
+    rng = np.random.default_rng(seed)
+    noise = cv2.GaussianBlur(rng.random((h, w)).astype(np.float32), (0, 0), 2.0)
+    noise = (noise - noise.min()) / (noise.max() - noise.min())
+    return np.repeat((noise * 255).astype(np.uint8)[..., None], 3, axis=2)
+
+
+def test_optical_flow_measures_a_shift_in_widths_per_step():
+    frame = textured()
+    shifted = np.roll(frame, 6, axis=1)  # 6 px right of 128 = 0.047 widths
+    flow = flow_maps(frame[None], shifted[None], (12, 16))
+    inner = flow[0, :, 3:-3, 3:-3]
+    assert inner[0].median().item() == pytest.approx(6 / 128, rel=0.15)
+    assert abs(inner[1].median().item()) < 0.005
+    assert flow_maps(None, frame[None], (12, 16)).abs().max().item() == 0.0
+
+
+def test_optical_flow_sees_an_object_loom():
+    frame = textured(seed=1)
+    h, w = frame.shape[:2]
+    zoom = cv2.resize(frame, None, fx=1.15, fy=1.15)
+    y0, x0 = (zoom.shape[0] - h) // 2, (zoom.shape[1] - w) // 2
+    closer = np.ascontiguousarray(zoom[y0:y0 + h, x0:x0 + w])
+    div = divergence(flow_maps(frame[None], closer[None], (12, 16)))[0, 0, 3:-3, 3:-3]
+    assert div.mean().item() == pytest.approx(1.15 ** 2 - 1, rel=0.35)
+    away = divergence(flow_maps(closer[None], frame[None], (12, 16)))[0, 0, 3:-3, 3:-3]
+    assert away.mean().item() < -0.1
+
+
+def test_sequence_flow_equals_pairwise_and_the_standardised_path_is_exact():
+    frames = np.stack([np.roll(textured(seed=2), k, axis=1) for k in range(0, 12, 4)])
+    seq = sequence_flow(frames, (12, 16))
+    assert seq[0].abs().max() == 0
+    for t in (1, 2):
+        torch.testing.assert_close(seq[t], flow_maps(frames[t - 1:t], frames[t:t + 1], (12, 16))[0])
+    assert np.array_equal(input_to_uint8(model_input(frames)), frames)
+    assert grey_small(frames).shape == (3, 72, FLOW_WIDTH)
+
+
+def test_motion_part_reads_salient_looming():
+    flow = torch.zeros(1, 2, 12, 16)
+    xs = ((torch.arange(16) + 0.5) / 16).view(1, 16).expand(12, 16)
+    flow[0, 0, :, 8:] = 0.1 * (xs[:, 8:] - xs[:, 8:].mean())  # the right half expands horizontally
+    s = torch.zeros(1, 1, 12, 16)
+    s[..., 8:] = 1.0
+    out = StateSpec("motion")(StateInputs(s, torch.zeros(1, 64, 12, 16), flow=flow))[0]
+    grid_div = out[:12].view(3, 4)
+    assert grid_div[:, 2:].mean() > 0.05 and grid_div[:, :1].abs().max() < 1e-6
+    salient_div, where_x, mass = out[24], out[28], out[30]
+    assert salient_div > 0.05 and where_x > 0.3 and mass > 0 and math.isfinite(float(out.sum()))
+    still = StateSpec("motion")(StateInputs(s, torch.zeros(1, 64, 12, 16)))[0]
+    assert still.abs().max() == 0.0
