@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from drivex.data.datasets import open_dataset
-from drivex.metrics.accident import classic_protocol, drive_protocol
+from drivex.metrics.accident import classic_protocol, drive_protocol, strict_protocol
 from drivex.metrics.oracle import (
     ABORTED,
     AMBIGUOUS,
@@ -87,6 +87,18 @@ def test_search_scores_with_the_real_protocols() -> None:
         assert scored.values == expected
     # Contact alone, everything else exactly 0: DRIVE's AP is perfect.
     assert report.best_alone[0].values[0] == pytest.approx(1.0)
+
+
+def test_strict_targets_are_scored_by_the_strict_protocol() -> None:
+    phases, labels, toa = _toy()
+    targets = (Target("strict", "recall", 0.6), Target("drive", "ap", 0.85))
+    report = search(phases, labels, toa, FPS, targets, levels=(0.0, 0.3, 0.7))
+    for scored in (*report.best_alone, report.most_met):
+        scores = np.asarray(scored.scoring, dtype=np.float32)[np.stack(phases)]
+        assert scored.values[0] == strict_protocol(scores, labels, toa, FPS).recall
+    # committed steps above the ambiguous and aborted ones: every accident alarms before contact
+    assert report.best_alone[0].values[0] == 1.0
+    assert parse_target("strict.recall=0.6") == Target("strict", "recall", 0.6)
 
 
 def test_conflicting_targets_are_reported() -> None:

@@ -19,9 +19,9 @@ DEFAULT_FIXATION_TARGET_PX = 60.0
 @click.option("--interval", type=click.IntRange(min=1), default=None,
               help="Frames per agent step (default: the dataset's, 5 for DADA layout).")
 @click.option("--target", "targets", multiple=True, metavar="PROTOCOL.METRIC=VALUE",
-              help="A target to test, e.g. drive.ap=0.85 (repeatable; default: the training issue's five "
-                   "score targets drive.ap=0.85, drive.f_auc=0.9, drive.mtta_at_05=1.5, classic.ap=0.75, "
-                   "classic.tta_r80=1).")
+              help="A target to test, e.g. drive.ap=0.85 (repeatable; default: the anticipation issue's five "
+                   "score targets drive.ap=0.85, drive.f_auc=0.9, drive.recall_at_05=0.8, drive.mtta_at_05=0.5, "
+                   "strict.recall=0.6).")
 @click.option("--input-shape", nargs=2, type=click.IntRange(min=8), default=(480, 640), show_default=True,
               metavar="H W", help="Model input the fixation distances are measured in (DRIVE's is 480 640).")
 @click.option("--fixation-target", type=click.FloatRange(min=0), default=None,
@@ -37,7 +37,7 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
     Each step of a clip is in one phase (quiet, ambiguous, committed, contact, aborted) read from the
     benchmark's annotations. Steps of a phase look alike to an agent, e.g. the start of a near miss
     and of an accident, so the oracle scores each phase with one constant. It searches every such
-    scoring with the real drive and classic protocols and reports, per target, the best value alone
+    scoring with the real drive, classic and strict protocols and reports, per target, the best value alone
     and with all the other targets met, and which pairs of targets no scoring meets together.
 
     It also scores informed fixation predictors the way the drive protocol scores an agent: the
@@ -45,7 +45,7 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
     fixation, in pixels of --input-shape.
 
     \b
-    drivex oracle BENCH                      # the training issue's targets, testing split
+    drivex oracle BENCH                      # the anticipation issue's targets, testing split
     drivex oracle BENCH --target drive.ap=0.85 --target drive.mtta_at_05=1.5 --json
     """
     from drivex.data.datasets import open_dataset

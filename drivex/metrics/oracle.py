@@ -30,7 +30,7 @@ import numpy as np
 
 from drivex.data.clip import Clip
 from drivex.errors import DataError
-from drivex.metrics.accident import classic_protocol, drive_protocol
+from drivex.metrics.accident import classic_protocol, drive_protocol, strict_protocol
 
 PHASES = ("quiet", "ambiguous", "committed", "contact", "aborted")
 QUIET, AMBIGUOUS, COMMITTED, CONTACT, ABORTED = range(len(PHASES))
@@ -59,14 +59,15 @@ class Target:
 DEFAULT_TARGETS = (
     Target("drive", "ap", 0.85),
     Target("drive", "f_auc", 0.90),
-    Target("drive", "mtta_at_05", 1.5),
-    Target("classic", "ap", 0.75),
-    Target("classic", "tta_r80", 1.0),
+    Target("drive", "recall_at_05", 0.80),
+    Target("drive", "mtta_at_05", 0.5),
+    Target("strict", "recall", 0.6),
 )
-"""The score targets of drivex's training issue (fixation and attention targets do not depend on scores)."""
+"""The score targets of drivex's anticipation issue (fixation and attention targets do not depend on scores)."""
 
 METRICS = {"drive": ("ap", "f_auc", "v_auc", "mtta_at_05", "precision_at_05", "recall_at_05"),
-           "classic": ("ap", "mtta", "tta_r80", "precision_at_05", "recall_at_05", "tta_at_05")}
+           "classic": ("ap", "mtta", "tta_r80", "precision_at_05", "recall_at_05", "tta_at_05"),
+           "strict": ("recall", "mtta", "far")}
 
 
 def parse_target(text: str) -> Target:
@@ -186,6 +187,8 @@ def target_values(scores: np.ndarray, labels: np.ndarray, toa_s: np.ndarray, fps
         metrics["drive"] = drive_protocol(scores, labels, toa_s, fps).to_dict()
     if any(t.protocol == "classic" for t in targets):
         metrics["classic"] = classic_protocol(scores, labels, toa_s, fps).to_dict()
+    if any(t.protocol == "strict" for t in targets):
+        metrics["strict"] = strict_protocol(scores, labels, toa_s, fps).to_dict()
     return tuple(float("nan") if metrics[t.protocol][t.metric] is None else float(metrics[t.protocol][t.metric])
                  for t in targets)
 
