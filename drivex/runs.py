@@ -6,6 +6,7 @@
     RUN/state_last.pt      everything needed to resume exactly (learner, replay, RNGs, epoch)
     RUN/metrics.jsonl      one JSON line per epoch
     RUN/train.rrd          training curves (Rerun)
+    RUN/domain.npz         what G's features looked like in training, for the domain-shift score
 
 A checkpoint file ``agent_*.pt`` may be given instead of a folder: its run is the folder it is in.
 """
@@ -26,6 +27,7 @@ from drivex.attention.state import StateSpec
 from drivex.config_io import from_dict, to_dict
 from drivex.env.observer import AttentionObserver
 from drivex.errors import DrivexError, WeightsError
+from drivex.explain.domain import DOMAIN, DomainModel, load_domain
 from drivex.io.atomic import atomic_path
 from drivex.training.recipe import Recipe
 
@@ -66,6 +68,8 @@ class LoadedRun:
     learner: Learner
     checkpoint: Path
     meta: dict
+    domain: DomainModel | None = None
+    """What G's features looked like in training (RUN/domain.npz), for the domain-shift score; None if absent."""
 
     @property
     def step_fps(self) -> float:
@@ -116,7 +120,7 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu") -> Loade
         learner.load_state_dict(state["learner"])
     except (KeyError, RuntimeError) as e:
         raise WeightsError(f"{ckpt.name}: does not fit a {recipe.learner} learner ({str(e).splitlines()[0]})") from None
-    return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta))
+    return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta), load_domain(folder / DOMAIN))
 
 
 def save_agent(path: Path, learner: Learner, meta: dict) -> None:

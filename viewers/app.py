@@ -22,7 +22,7 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-from drivex.explain.records import ExplanationRecord
+from drivex.explain.records import DOMAIN_SHIFT_WARN, ExplanationRecord
 from viewers.colormap import (
     GROUND_TRUTH_COLOR,
     PREDICTED_COLOR,
@@ -190,11 +190,20 @@ def _fmt_xy(xy) -> str:
     return "—" if xy is None else f"({xy[0]:.0f}, {xy[1]:.0f})"
 
 
+def _domain_row(rec: ExplanationRecord) -> list[tuple[str, str]]:
+    """The domain-shift row (1 = the held-out 99th percentile), flagged when far outside training."""
+    if rec.domain_shift is None:
+        return []
+    flag = " **unlike training**" if rec.domain_shift > DOMAIN_SHIFT_WARN else ""
+    return [("domain shift", f"{rec.domain_shift:.2f}{flag}")]
+
+
 def numbers_markdown(rec: ExplanationRecord, threshold: float) -> str:
     """Per-frame numbers as a small Markdown table."""
     alarm = " **ALARM**" if rec.score >= threshold else ""
     rows = [("step / frame", f"{rec.step} / {rec.frame_index}"), ("time", f"{rec.time_s:.2f} s"),
-            ("accident score", f"{rec.score:.3f}{alarm}"), ("fusion weight", f"{rec.fusion_weight:.3f}"),
+            ("accident score", f"{rec.score:.3f}{alarm}"), *_domain_row(rec),
+            ("fusion weight", f"{rec.fusion_weight:.3f}"),
             ("agent fixation", _fmt_xy(rec.fixation_video_xy)),
             ("human fixation", _fmt_xy(rec.gt_fixation_video_xy))]
     rows += [(k, f"{v:.3g}") for k, v in rec.extra.items()]

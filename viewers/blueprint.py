@@ -19,6 +19,7 @@ PREDICTED = "video/fixation/predicted"
 GROUND_TRUTH = "video/fixation/ground_truth"
 HAZARD = "video/hazard"
 SCORE = "score"
+DOMAIN = "domain"
 EVENTS = "events"
 
 
@@ -28,7 +29,8 @@ def map_path(name: str) -> str:
 
 
 def explanation_blueprint() -> rrb.Blueprint:
-    """Frame with the fused overlay and fixations on top, the three maps in a row, the score below.
+    """Frame with the fused overlay and fixations on top, the three maps in a row, the score below with
+    the domain shift beside it.
 
     The single-map views show their map opaque (a per-view override of the logged opacity 0.5) with the
     fixations on it, so each map is readable alone.
@@ -53,8 +55,14 @@ def explanation_blueprint() -> rrb.Blueprint:
         axis_y=rrb.ScalarAxis(range=(0.0, 1.0)),
         plot_legend=rrb.PlotLegend(corner="LeftTop"),
     )
+    domain = rrb.TimeSeriesView(
+        name="Domain shift (1 = held-out 99th percentile)",
+        origin=f"/{DOMAIN}",
+        plot_legend=rrb.PlotLegend(corner="LeftTop"),
+    )
     return rrb.Blueprint(
-        rrb.Vertical(main, rrb.Horizontal(*singles), score, row_shares=[3, 1.6, 1.4]),
+        rrb.Vertical(main, rrb.Horizontal(*singles), rrb.Horizontal(score, domain, column_shares=[3, 1]),
+                     row_shares=[3, 1.6, 1.4]),
         rrb.TimePanel(timeline="frame", state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.BlueprintPanel(state="collapsed"),

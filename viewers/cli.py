@@ -16,6 +16,7 @@ from types import ModuleType
 import click
 
 from drivex.errors import DrivexError
+from drivex.explain.records import DOMAIN_SHIFT_WARN
 
 RUNNER = "drivex.explain.runner"
 
@@ -30,7 +31,7 @@ def _fmt_s(x: float | None) -> str:
 
 
 def format_summary(s: dict) -> str:
-    """Three human-readable lines: first alarm, max score, TTA."""
+    """Human-readable lines: first alarm, max score, TTA (and the domain shift when the run measures it)."""
     alarm = "none" if s["first_alarm_s"] is None else f"{s['first_alarm_s']:.2f} s (step {s['first_alarm_step']})"
     best = "n/a" if s["max_score"] is None else f"{s['max_score']:.3f} at {s['max_score_s']:.2f} s"
     if s["toa_s"] is None:
@@ -39,9 +40,13 @@ def format_summary(s: dict) -> str:
         tta = "n/a (no alarm)"
     else:
         tta = f"{s['tta_s']:.2f} s (accident at {s['toa_s']:.2f} s)"
+    shift, domain = s.get("domain_shift"), ""
+    if shift is not None:
+        far = "; far outside training" if shift > DOMAIN_SHIFT_WARN else ""
+        domain = f"\ndomain shift: {shift:.2f} (1 = the 99th percentile of held-out training-like frames{far})"
     return (f"first alarm (score >= {s['threshold']:g}): {alarm}\n"
             f"max score: {best}\n"
-            f"time to accident: {tta}")
+            f"time to accident: {tta}{domain}")
 
 
 @click.command("explain")
@@ -91,6 +96,10 @@ def explain(video: Path, rrd: Path | None, run: Path | None, interval: int | Non
     s = logger.summary()
     if s["steps"] == 0:
         raise DrivexError(f"{video}: no frames were explained")
+    if s["domain_shift"] is not None and s["domain_shift"] > DOMAIN_SHIFT_WARN:
+        click.echo(f"drivex: warning: {video.name} is far outside what the model was trained on (mean domain "
+                   f"shift {s['domain_shift']:.1f}, above {DOMAIN_SHIFT_WARN:g}); its scores deserve little "
+                   "trust", err=True)
     if as_json:
         click.echo(json.dumps({"video": str(video), "rrd": None if rrd is None else str(rrd), **s}))
     else:

@@ -14,6 +14,8 @@ step. Entity layout (see :mod:`viewers.blueprint`)::
     score/threshold                      constant alarm threshold (there is no vertical-line primitive)
     score/accident_time                  one diamond at the ground-truth time of accident
     score/first_alarm                    one triangle at the first score >= threshold
+    domain/shift                         how unlike the run's training inputs the frame is (runs with a domain model)
+    domain/warn                          the level above which a clip counts as far outside training
     events                               text log of those two events
 
 Timelines ``frame`` (source-video frame index) and ``time`` (seconds) are set once per step.
@@ -31,7 +33,7 @@ from types import TracebackType
 import numpy as np
 import rerun as rr
 
-from drivex.explain.records import ExplanationRecord, GroundTruth
+from drivex.explain.records import DOMAIN_SHIFT_WARN, ExplanationRecord, GroundTruth
 from drivex.io.atomic import atomic_path
 from viewers import blueprint as bp
 from viewers.colormap import GROUND_TRUTH_COLOR, HAZARD_COLOR, PREDICTED_COLOR, colorize, encode_jpeg
@@ -46,6 +48,7 @@ SCORE_COLOR = (230, 60, 60)
 THRESHOLD_COLOR = (150, 150, 150)
 ACCIDENT_COLOR = (255, 170, 0)
 ALARM_COLOR = (80, 160, 255)
+DOMAIN_COLOR = (170, 110, 230)
 
 
 def grpc_url(addr: str) -> str:
@@ -119,6 +122,7 @@ class ExplanationLogger:
         self.path = None if rrd_path is None else Path(rrd_path)
         self._times: list[float] = []
         self._scores: list[float] = []
+        self._shifts: list[float] = []
         self._frame_size: tuple[int, int] | None = None
         self._map_size: tuple[int, int] | None = None
         self._gt_shown = self._hazard_shown = False
@@ -155,6 +159,9 @@ class ExplanationLogger:
                                                          markers="Diamond", marker_sizes=8.0), static=True)
         log(f"{bp.SCORE}/first_alarm", rr.SeriesPoints(names="first alarm", colors=ALARM_COLOR, markers="Up",
                                                        marker_sizes=8.0), static=True)
+        log(f"{bp.DOMAIN}/shift", rr.SeriesLines(names="domain shift", colors=DOMAIN_COLOR, widths=2.0), static=True)
+        log(f"{bp.DOMAIN}/warn", rr.SeriesLines(names=f"unlike training above {DOMAIN_SHIFT_WARN:g}",
+                                                colors=THRESHOLD_COLOR, widths=1.0), static=True)
 
     def _log_geometry(self, frame_hw: tuple[int, int], map_hw: tuple[int, int]) -> None:
         """Static scale that stretches each (h, w) map over the (H, W) frame, logged on the first step."""
@@ -224,12 +231,19 @@ class ExplanationLogger:
             self._toa_logged = True
         self._times.append(float(r.time_s))
         self._scores.append(score)
+        if r.domain_shift is not None:
+            rec.log(f"{bp.DOMAIN}/shift", rr.Scalars(float(r.domain_shift)))
+            rec.log(f"{bp.DOMAIN}/warn", rr.Scalars(DOMAIN_SHIFT_WARN))
+            self._shifts.append(float(r.domain_shift))
 
     # -- end -----------------------------------------------------------------------------------------
 
     def summary(self) -> dict:
-        """:func:`summarize_scores` of the steps logged so far."""
-        return summarize_scores(self._times, self._scores, self.threshold, self.toa_s)
+        """:func:`summarize_scores` of the steps logged so far, with their mean ``domain_shift`` (None
+        when the run has no domain model)."""
+        out = summarize_scores(self._times, self._scores, self.threshold, self.toa_s)
+        out["domain_shift"] = float(np.mean(self._shifts)) if self._shifts else None
+        return out
 
     def close(self, _exc: BaseException | None = None) -> None:
         """Flush and disconnect; the ``.rrd`` file appears under its name only now (and only without error).

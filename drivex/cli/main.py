@@ -32,6 +32,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "oracle": ("drivex.cli.oracle:oracle", "Phase oracle: the best any scores could reach on a synthetic benchmark."),
     "faithfulness": ("drivex.cli.faithfulness:faithfulness", "Deletion/insertion faithfulness of the attention."),
     "bench": ("drivex.cli.bench:bench", "Benchmarks that print measured speed figures."),
+    "domain-fit": ("drivex.cli.domain:domain_fit", "Fit a run's domain model (how unlike training a video is)."),
 }
 
 

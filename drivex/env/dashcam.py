@@ -135,11 +135,19 @@ class DashcamEnv:
                                for v in stored]).to(self.device, torch.float32)
         return BottomUp(stacked[:, :1], stacked[:, 1:])
 
-    def _episode(self, clips: list[Clip]) -> EpisodeData:
+    def bottom_up_of(self, clip: Clip) -> BottomUp:
+        """S_bu (T, 1, h, w) and V (T, C, h, w) of every step of one clip, through the caches."""
+        self._bind_cache()
+        return self._bottom_up(clip, torch.from_numpy(self._load_frames(clip)))
+
+    def _bind_cache(self) -> None:
         if self.bottom_up_cache is not None:
             from drivex.attention.saliency import weights_fingerprint
 
             self.bottom_up_cache.bind(weights_fingerprint(self.observer.model), self.input_shape)
+
+    def _episode(self, clips: list[Clip]) -> EpisodeData:
+        self._bind_cache()
         lengths = [c.num_steps for c in clips]
         t_max, (h, w) = max(lengths), self.input_shape
         frames = torch.zeros((len(clips), t_max, h, w, 3), dtype=torch.uint8)

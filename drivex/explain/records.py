@@ -11,6 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+#: A clip whose mean domain shift exceeds this is far outside what its model was trained on.
+DOMAIN_SHIFT_WARN = 1.5
+
 
 @dataclass(frozen=True)
 class GroundTruth:
@@ -53,5 +56,8 @@ class ExplanationRecord:
     """Human fixation at this frame in video pixels, None when absent (not (0, 0))."""
     hazard_box: tuple[float, float, float, float] | None = None
     """(x1, y1, x2, y2) video pixels of the object that causes the accident, synthetic data only."""
+    domain_shift: float | None = None
+    """How unlike the run's training inputs this frame looks to G (1 = the 99th percentile of held-out
+    training-like frames; see :mod:`drivex.explain.domain`); None when the run has no domain model."""
     extra: dict[str, float] = field(default_factory=dict)
     """Further per-step numbers worth showing (e.g. critic value)."""

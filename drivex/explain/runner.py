@@ -20,6 +20,7 @@ from drivex.agents import LSTMState, zero_lstm_state
 from drivex.data.preprocess import Letterbox
 from drivex.env.observer import BottomUp, model_input
 from drivex.errors import DrivexError
+from drivex.explain.domain import domain_features
 from drivex.explain.ground_truth import ClipAnnotations, load_clip_annotations
 from drivex.explain.records import ExplanationRecord, GroundTruth
 from drivex.io.video import VideoReader, probe
@@ -97,6 +98,8 @@ class VideoExplainer:
             padded = np.stack([lb.pad_image(f.rgb) for f in chunk])
             x = model_input(padded, device)
             bu = observer.bottom_up(x)
+            domain = self.agent.domain
+            shifts = None if domain is None else domain.score(domain_features(bu.volume))
             for j, frame in enumerate(chunk):
                 bu_j = BottomUp(bu.saliency[j:j + 1], bu.volume[j:j + 1])
                 td = None if prev_fix is None else observer.top_down(x[j:j + 1], prev_fix)
@@ -115,7 +118,8 @@ class VideoExplainer:
                     fixation_input_xy=(float(fix_in[0]), float(fix_in[1])),
                     fixation_video_xy=(float(fix_video[0]), float(fix_video[1])), score=score,
                     gt_fixation_video_xy=None if ann is None else ann.fixation_at(frame.index),
-                    hazard_box=None if ann is None else ann.box_at(frame.index))
+                    hazard_box=None if ann is None else ann.box_at(frame.index),
+                    domain_shift=None if shifts is None else float(shifts[j]))
                 if self.on_step is not None:
                     self.on_step(step, StepContext(padded[j], lstm, score))
                 prev_fix = torch.as_tensor(fix_in, dtype=torch.float32, device=device)[None]

@@ -259,7 +259,17 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
             sink.log_scalars(epoch + 1, {k: v for k, v in row.items() if isinstance(v, int | float) and k != "epoch"})
     if not (out / BEST).exists():
         shutil.copyfile(out / LAST, out / BEST)
+    write_domain_model(out, env, train, val_env, val)
     return best_row
+
+
+def write_domain_model(out: Path, env: DashcamEnv, train: Sequence[Clip], held_env: DashcamEnv,
+                       held: Sequence[Clip]) -> None:
+    """RUN/domain.npz: what G's features looked like in training, calibrated on the held-out clips, so
+    `drivex explain` can say how far a video is from them (:mod:`drivex.explain.domain`)."""
+    from drivex.explain.domain import DOMAIN, clip_features, fit_domain
+
+    fit_domain(clip_features(env, train), clip_features(held_env, held)).save(out / DOMAIN)
 
 
 def _truncate_log(path: Path, epochs_done: int) -> None:

@@ -1,0 +1,108 @@
+"""Domain shift: how unlike the training inputs a frame looks to the model, said out loud.
+
+A run remembers what G's bottom-up features looked like on its training clips: their mean and a
+shrunk (Ledoit-Wolf) covariance, in ``RUN/domain.npz``. Every explained step is then scored by its
+Mahalanobis distance from them, divided by the distance that 99 % of the steps of *held-out* clips of
+the training data stay under (the calibration):
+
+    domain_shift = mahalanobis(features) / q99(held-out distances)
+
+So about 1 % of held-out training-like steps score above 1; a clip whose steps score well above 1 on
+average is outside what the model was trained on, and its scores deserve little trust. The features are
+the spatial mean and maximum of each channel of G's feature volume V (2 x 64 numbers), which carry what
+the scene looks like to G, not where the agent looked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from drivex.errors import WeightsError
+from drivex.explain.records import DOMAIN_SHIFT_WARN  # noqa: F401  (re-exported: the warning level)
+from drivex.io.atomic import atomic_path
+
+DOMAIN = "domain.npz"
+#: Held-out quantile the distances are divided by.
+CALIBRATION_QUANTILE = 0.99
+
+
+def domain_features(volume: torch.Tensor) -> np.ndarray:
+    """G's feature volume (B, C, h, w) -> (B, 2C) float64: per-channel spatial mean and max."""
+    v = volume.float()
+    return torch.cat([v.mean(dim=(2, 3)), v.amax(dim=(2, 3))], dim=1).cpu().double().numpy()
+
+
+@dataclass(frozen=True)
+class DomainModel:
+    """Mean and precision of the training features, and the held-out calibration."""
+
+    mean: np.ndarray
+    """(D,) mean feature of the training steps."""
+    precision: np.ndarray
+    """(D, D) inverse of the shrunk covariance."""
+    scale: float
+    """Held-out distance at :data:`CALIBRATION_QUANTILE`: distances are divided by it."""
+    held_out_quantiles: np.ndarray
+    """(3,) domain shift of held-out steps at the 50th, 95th and 99th percentile (the last is 1)."""
+    n_train: int
+    n_held_out: int
+
+    def distance(self, features: np.ndarray) -> np.ndarray:
+        """(N, D) -> (N,) Mahalanobis distances."""
+        d = np.asarray(features, dtype=np.float64) - self.mean
+        return np.sqrt(np.maximum(np.einsum("nd,de,ne->n", d, self.precision, d), 0.0))
+
+    def score(self, features: np.ndarray) -> np.ndarray:
+        """(N, D) -> (N,) domain shift (1 = the held-out 99th percentile)."""
+        return self.distance(features) / self.scale
+
+    def save(self, path: str | Path) -> None:
+        with atomic_path(Path(path), suffix=".npz") as tmp:
+            np.savez(tmp, mean=self.mean, precision=self.precision, scale=np.float64(self.scale),
+                     held_out_quantiles=self.held_out_quantiles, n_train=self.n_train, n_held_out=self.n_held_out)
+
+
+def fit_domain(train: np.ndarray, held_out: np.ndarray) -> DomainModel:
+    """Fit on training features (N, D) and calibrate on held-out ones (M, D)."""
+    from sklearn.covariance import LedoitWolf
+
+    train, held_out = np.asarray(train, np.float64), np.asarray(held_out, np.float64)
+    if len(train) < 2 or len(held_out) < 1:
+        raise ValueError(f"domain model needs >= 2 training and >= 1 held-out steps, got {len(train)}, "
+                         f"{len(held_out)}")
+    lw = LedoitWolf().fit(train)
+    model = DomainModel(lw.location_, lw.precision_, 1.0, np.ones(3), len(train), len(held_out))
+    distances = model.distance(held_out)
+    scale = float(np.quantile(distances, CALIBRATION_QUANTILE))
+    scale = scale if scale > 0 else 1.0
+    quantiles = np.quantile(distances, (0.5, 0.95, CALIBRATION_QUANTILE)) / scale
+    return DomainModel(lw.location_, lw.precision_, scale, quantiles, len(train), len(held_out))
+
+
+def load_domain(path: str | Path) -> DomainModel | None:
+    """The run's domain model, or None when it has none (runs from before drivex 0.2, imported DRIVE runs)."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            model = DomainModel(npz["mean"], npz["precision"], float(npz["scale"]), npz["held_out_quantiles"],
+                                int(npz["n_train"]), int(npz["n_held_out"]))
+    except (KeyError, ValueError, OSError, EOFError) as e:
+        raise WeightsError(f"{path}: not a drivex domain model ({type(e).__name__})") from None
+    d = model.mean.shape[0]
+    if model.precision.shape != (d, d) or not (np.isfinite(model.precision).all() and np.isfinite(model.mean).all()
+                                               and np.isfinite(model.scale) and model.scale > 0):
+        raise WeightsError(f"{path}: domain model has wrong shapes or non-finite values")
+    return model
+
+
+def clip_features(env, clips: Iterable, every: int = 1) -> np.ndarray:
+    """Domain features of every ``every``-th step of ``clips``, through ``env``'s frame and bottom-up caches."""
+    rows = [domain_features(env.bottom_up_of(clip).volume[::every]) for clip in clips]
+    return np.concatenate(rows) if rows else np.zeros((0, 0))

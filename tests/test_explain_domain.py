@@ -1,0 +1,51 @@
+"""The domain-shift score: fitted on training features, calibrated on held-out ones, saved with the run."""
+
+import numpy as np
+import pytest
+import torch
+
+from drivex.errors import WeightsError
+from drivex.explain.domain import domain_features, fit_domain, load_domain
+
+
+def gaussian(n, d=8, shift=0.0, seed=0):
+    rng = np.random.default_rng(seed)
+    scales = np.linspace(0.5, 3.0, d)
+    return rng.normal(size=(n, d)) * scales + shift
+
+
+def test_calibration_puts_the_held_out_99th_percentile_at_one():
+    model = fit_domain(gaussian(4000), gaussian(2000, seed=1))
+    q50, q95, q99 = model.held_out_quantiles
+    assert q99 == pytest.approx(1.0) and q50 < q95 < q99
+    fresh = model.score(gaussian(20000, seed=2))
+    assert np.mean(fresh > 1.0) == pytest.approx(0.01, abs=0.005)  # the same distribution: 1 % above 1
+    far = model.score(gaussian(500, shift=6.0, seed=3))
+    assert np.median(far) > 2.0  # another distribution is far above
+    # Mahalanobis: a step along a low-variance axis counts more than the same step along a wide one
+    narrow, wide = np.zeros((1, 8)), np.zeros((1, 8))
+    narrow[0, 0], wide[0, -1] = 2.0, 2.0
+    assert model.score(narrow + model.mean)[0] > 3 * model.score(wide + model.mean)[0]
+
+
+def test_save_load_round_trip_and_bad_files(tmp_path):
+    model = fit_domain(gaussian(500), gaussian(200, seed=1))
+    model.save(tmp_path / "domain.npz")
+    loaded = load_domain(tmp_path / "domain.npz")
+    x = gaussian(10, seed=4)
+    np.testing.assert_allclose(loaded.score(x), model.score(x))
+    assert load_domain(tmp_path / "missing.npz") is None
+    np.savez(tmp_path / "bad.npz", mean=np.zeros(3))
+    with pytest.raises(WeightsError, match="not a drivex domain model"):
+        load_domain(tmp_path / "bad.npz")
+    np.savez(tmp_path / "nan.npz", mean=np.zeros(2), precision=np.full((2, 2), np.nan), scale=1.0,
+             held_out_quantiles=np.ones(3), n_train=2, n_held_out=1)
+    with pytest.raises(WeightsError, match="non-finite"):
+        load_domain(tmp_path / "nan.npz")
+
+
+def test_features_are_channel_means_and_maxima():
+    v = torch.zeros(2, 3, 4, 5)
+    v[0, 1, 2, 3] = 10.0
+    f = domain_features(v)
+    assert f.shape == (2, 6) and f[0].tolist() == [0, 0.5, 0, 0, 10, 0] and not f[1].any()
