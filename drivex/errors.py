@@ -30,5 +30,9 @@ class VideoError(DrivexError):
     """A video file is missing, unreadable, empty or truncated."""
 
 
+class TruncatedVideoWarning(UserWarning):
+    """A video stops decoding before the frame count its header promises; the frames before are used."""
+
+
 class WeightsError(DrivexError):
     """A weight or checkpoint file does not fit the model it is loaded into."""

@@ -10,6 +10,11 @@ sys.path.insert(0, str(TESTS))
 
 FIXTURES = TESTS / "fixtures" / "drive_compat"
 REAL_CLIP = TESTS / "data" / "solidWhiteRight.mp4"
+#: Real dashcam clips kept beside the repository (``../shared/data/real``, also in CI); see its SOURCES.md.
+SHARED_REAL = TESTS.parent.parent / "shared" / "data" / "real"
+#: Two of them are damaged at the end: (file, frames the header promises, frames that decode).
+DAMAGED_REAL = [("highway_test_small1_header_91_decodes_88.mp4", 91, 88),
+                ("highway_test_small2_header_116_decodes_100.mp4", 116, 100)]
 
 
 @pytest.fixture(scope="session")

@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import REAL_CLIP
+from conftest import DAMAGED_REAL, REAL_CLIP, SHARED_REAL
 
 from drivex.explain.runner import BUNDLED_RUN
 
@@ -38,6 +38,35 @@ def test_bundled_model_explains_the_real_clip(tmp_path):
 
 
 @pytest.mark.slow
+def _explain_quietly(video, out):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("OPENCV_")}
+    return subprocess.run([sys.executable, "-m", "drivex.cli.main", "explain", str(video), "--rrd", str(out),
+                           "--json", "--interval", "1"],
+                          capture_output=True, text=True, env=dict(env, RERUN_ANALYTICS="0"), timeout=900)
+
+
+@pytest.mark.skipif(not SHARED_REAL.is_dir(), reason="../shared/data/real is not beside the repository")
+def test_explain_on_a_damaged_real_clip_warns_once(tmp_path):
+    name, promised, decodes = DAMAGED_REAL[0]
+    res = _explain_quietly(SHARED_REAL / name, tmp_path / "d.rrd")
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["steps"] == decodes
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1, res.stderr  # no traceback, no second warning
+    assert lines[0].startswith("drivex: warning: ") and f"only {decodes} of the {promised} frames" in lines[0]
+
+
+def test_explain_on_a_chopped_clip_keeps_ffmpeg_quiet(tmp_path):
+    cut = tmp_path / "cut.mp4"  # H.264 cut mid-packet: FFmpeg logs "Invalid NAL unit size" unless silenced
+    data = REAL_CLIP.read_bytes()
+    cut.write_bytes(data[: len(data) // 5])
+    res = _explain_quietly(cut, tmp_path / "c.rrd")
+    assert res.returncode == 0, res.stderr
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("drivex: warning: ") and "of the 221 frames" in lines[0], \
+        res.stderr
+
+
 def test_demo_runs_end_to_end(tmp_path):
     res = drivex("demo", tmp_path / "demo", "--clips", "12")
     assert res.returncode == 0, res.stderr

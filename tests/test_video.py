@@ -1,9 +1,12 @@
+import warnings
+
+import cv2
 import numpy as np
 import pytest
-from conftest import REAL_CLIP
+from conftest import DAMAGED_REAL, REAL_CLIP, SHARED_REAL
 from dada_fixture import write_video
 
-from drivex.errors import VideoError
+from drivex.errors import TruncatedVideoWarning, VideoError
 from drivex.io.video import VideoReader, probe, read_frames
 
 
@@ -68,3 +71,71 @@ def test_out_of_range_start(tmp_path):
         VideoReader(REAL_CLIP, start=500)
     with pytest.raises(VideoError, match="outside"):
         VideoReader(REAL_CLIP, start=10, stop=5)
+
+
+def _chopped(src, dst, keep: float):
+    data = src.read_bytes()
+    dst.write_bytes(data[: int(len(data) * keep)])
+    return dst
+
+
+def _read_partial(path, **kw):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        frames = list(VideoReader(path, partial_ok=True, **kw))
+    return frames, [w for w in caught if issubclass(w.category, TruncatedVideoWarning)]
+
+
+@pytest.mark.skipif(not SHARED_REAL.is_dir(), reason="../shared/data/real is not beside the repository")
+@pytest.mark.parametrize("name, promised, decodes", DAMAGED_REAL)
+def test_damaged_real_clip_is_read_up_to_its_last_good_frame(name, promised, decodes):
+    path = SHARED_REAL / name
+    assert probe(path).frame_count == promised
+    with pytest.raises(VideoError, match=f"cannot decode frame {decodes} of {promised}"):
+        list(VideoReader(path))
+    for interval in (1, 4):
+        frames, warned = _read_partial(path, interval=interval)
+        assert [f.index for f in frames] == list(range(0, decodes, interval))
+        assert len(warned) == 1
+        assert f"only {decodes} of the {promised} frames" in str(warned[0].message)
+
+
+def test_chopped_mjpg_keeps_its_good_frames_and_counts_them_exactly(tmp_path):
+    whole = tmp_path / "whole.avi"
+    write_video(whole, 40)
+    cut = _chopped(whole, tmp_path / "cut.avi", 0.6)
+    frames, warned = _read_partial(cut)
+    good = len(frames)
+    assert 0 < good < 40 and len(warned) == 1
+    assert f"only {good} of the 40 frames" in str(warned[0].message)
+    for f in frames:  # the frames before the damage are the right ones, not garbage
+        assert abs(int(f.rgb.mean()) - 8 * f.index % 256) <= 2, f.index
+    # Stepping over frames seeks in MJPG; the count is still the exact number of frames that decode.
+    seeked, warned = _read_partial(cut, start=1, interval=7)
+    assert [f.index for f in seeked] == list(range(1, good, 7)) and len(warned) == 1
+    assert f"only {good} of the 40 frames" in str(warned[0].message)
+
+
+def test_chopped_mp4_stops_cleanly_and_ffmpeg_stays_quiet(tmp_path, capfd):
+    cut = _chopped(REAL_CLIP, tmp_path / "cut.mp4", 1 / 3)  # moov atom at the front: the index survives
+    frames, warned = _read_partial(cut, interval=5)
+    assert frames and frames[-1].index < 220 and len(warned) == 1
+    # The moov atom at the end (as OpenCV writes mp4): nothing to read, one clean error.
+    src = tmp_path / "tail_index.mp4"
+    writer = cv2.VideoWriter(str(src), cv2.VideoWriter_fourcc(*"mp4v"), 10, (64, 48))
+    for k in range(20):
+        writer.write(np.full((48, 64, 3), 10 * k, np.uint8))
+    writer.release()
+    with pytest.raises(VideoError, match="cannot decode"):
+        probe(_chopped(src, tmp_path / "no_index.mp4", 0.7))
+    err = capfd.readouterr().err
+    assert "@ 0x" not in err and "moov" not in err and "NAL" not in err, err
+
+
+def test_partial_reading_still_raises_when_nothing_decodes(tmp_path):
+    whole = tmp_path / "whole.avi"
+    write_video(whole, 40)
+    cut = _chopped(whole, tmp_path / "cut.avi", 0.6)
+    good = len(_read_partial(cut)[0])
+    with pytest.raises(VideoError, match=f"cannot decode frame {good}"):
+        list(VideoReader(cut, start=good, partial_ok=True))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+import warnings
 
 import click
 
@@ -73,10 +74,17 @@ def cli() -> None:
     """
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
+    """A warning as one line on stderr, like errors (not Python's file:line and source line)."""
+    click.echo(f"drivex: warning: {message}", err=True)
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Run the CLI; user errors become one line on stderr and exit status 2."""
+    """Run the CLI; user errors become one line on stderr and exit status 2, warnings one line each."""
     try:
-        rv = cli.main(args=argv, prog_name="drivex", standalone_mode=False)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            rv = cli.main(args=argv, prog_name="drivex", standalone_mode=False)
     except click.exceptions.Abort:
         click.echo("drivex: aborted", err=True)
         sys.exit(130)

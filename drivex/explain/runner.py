@@ -79,7 +79,8 @@ class VideoExplainer:
 
     def _chunks(self) -> Iterator[list]:
         chunk = []
-        for frame in VideoReader(self.video, interval=self.interval):
+        # A damaged end (power cut at a crash) is explained up to its last good frame, with one warning.
+        for frame in VideoReader(self.video, interval=self.interval, partial_ok=True):
             chunk.append(frame)
             if len(chunk) == self.chunk:
                 yield chunk

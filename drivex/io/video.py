@@ -3,20 +3,29 @@
 :class:`VideoReader` yields RGB frames one at a time with their index and time, never holding the
 video in memory. It can start at a frame and step by an interval; skipped frames are only *grabbed*
 (no colour conversion, no copy), and intra-only codecs (MJPG, as in DADA-2000's AVIs) are seeked.
+
+FFmpeg's own log lines (``[h264 @ 0x...] Invalid NAL unit size``, ``moov atom not found``) are silenced:
+every such failure is reported as one :class:`VideoError` or :class:`TruncatedVideoWarning` instead.
 """
 
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
-import cv2
-import numpy as np
+# OpenCV reads this once, when its FFmpeg backend first opens a file, and hands it to av_log_set_level:
+# -8 is AV_LOG_QUIET. OPENCV_LOG_LEVEL and cv2.setLogLevel do not reach FFmpeg's log. A value the user
+# set (to debug a file) wins.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
-from drivex.errors import VideoError
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from drivex.errors import TruncatedVideoWarning, VideoError  # noqa: E402
 
 #: Codecs whose every frame is a key frame, so seeking is exact and cheap.
 _INTRA_ONLY_FOURCCS = {"MJPG", "mjpg", "MJPEG", "jpeg", "PNG ", "png ", "FFV1"}
@@ -106,10 +115,14 @@ class VideoReader:
     (10, 0.333, (330, 792, 3))
 
     A file that ends before its container's frame count (truncated) raises :class:`VideoError`
-    when iteration reaches the missing frame, naming the file and the frame.
+    when iteration reaches the missing frame, naming the file and the frame. With ``partial_ok`` it
+    ends the iteration there instead, with one :class:`TruncatedVideoWarning` saying how many frames
+    decoded (dashcams lose the end of a file when power is cut); a file whose first wanted frame does
+    not decode still raises.
     """
 
-    def __init__(self, path: str | Path, start: int = 0, interval: int = 1, stop: int | None = None):
+    def __init__(self, path: str | Path, start: int = 0, interval: int = 1, stop: int | None = None,
+                 partial_ok: bool = False):
         self.info = probe(path)
         self.path = self.info.path
         if interval < 1:
@@ -119,7 +132,7 @@ class VideoReader:
             raise VideoError(f"{self.path}: start frame {start} is outside the video's frames 0..{last}")
         if stop is not None and not start <= stop <= last:
             raise VideoError(f"{self.path}: last frame {stop} is outside the video's frames {start}..{last}")
-        self.start, self.interval = start, interval
+        self.start, self.interval, self.partial_ok = start, interval, partial_ok
         self.stop = last if stop is None else stop
 
     @property
@@ -131,14 +144,41 @@ class VideoReader:
         return len(self.indices)
 
     def __iter__(self) -> Iterator[Frame]:
-        return _decode(self.info, self.indices)
+        frames = _decode(self.info, self.indices)
+        if not self.partial_ok:
+            return frames
+        return _until_truncated(self.info, frames)
+
+
+def _until_truncated(info: VideoInfo, frames: Iterator[Frame]) -> Iterator[Frame]:
+    """``frames`` up to the first that does not decode, then one warning (or the error if none decoded)."""
+    yielded = False
+    try:
+        for frame in frames:
+            yielded = True
+            yield frame
+    except _Truncated as e:
+        if not yielded:
+            raise
+        warnings.warn(TruncatedVideoWarning(
+            f"{info.path}: only {e.index} of the {info.frame_count} frames its header promises decode "
+            f"(the end of the file is damaged); using frames up to {e.index - 1}"), stacklevel=2)
+
+
+class _Truncated(VideoError):
+    """The frame at ``index`` (and so every later one) does not decode."""
+
+    def __init__(self, info: VideoInfo, index: int):
+        super().__init__(
+            f"{info.path}: video is truncated or corrupt: cannot decode frame {index} of {info.frame_count}")
+        self.index = index
 
 
 def _decode(info: VideoInfo, indices: range | list[int]) -> Iterator[Frame]:
     """Decode the frames at increasing ``indices``; skipped frames are seeked or only grabbed."""
     cap = _open(info.path)
     seekable = info.fourcc in _INTRA_ONLY_FOURCCS
-    pos = 0
+    pos = decoded = 0  # next frame the capture gives; frames known to decode
     try:
         for index in indices:
             if seekable and index - pos > 1:
@@ -146,21 +186,23 @@ def _decode(info: VideoInfo, indices: range | list[int]) -> Iterator[Frame]:
                 pos = index
             while pos < index:  # grab without converting: a cheap skip for inter-coded video
                 if not cap.grab():
-                    raise _truncated(info, pos)
+                    raise _Truncated(info, pos)
                 pos += 1
             ok, bgr = cap.read()
             if not ok or bgr is None:
-                raise _truncated(info, index)
-            pos = index + 1
+                raise _Truncated(info, _first_bad(cap, decoded, index) if seekable else index)
+            pos = decoded = index + 1
             yield Frame(index, index / info.fps, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
     finally:
         cap.release()
 
 
-def _truncated(info: VideoInfo, index: int) -> VideoError:
-    return VideoError(
-        f"{info.path}: video is truncated or corrupt: cannot decode frame {index} of {info.frame_count}"
-    )
+def _first_bad(cap: cv2.VideoCapture, decoded: int, failed: int) -> int:
+    """The first frame in ``decoded..failed`` that does not decode, after a seek jumped over them."""
+    cap.set(cv2.CAP_PROP_POS_FRAMES, decoded)
+    while decoded < failed and cap.grab():
+        decoded += 1
+    return decoded
 
 
 def read_frames(path: str | Path, indices: list[int] | range) -> Iterator[Frame]:
