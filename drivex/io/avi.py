@@ -43,6 +43,12 @@ class MjpegAviWriter:
             raise VideoError(f"{self.path}: JPEG encoding failed")
         self.frames.append(data.tobytes())
 
+    def repeat(self) -> None:
+        """Write the previous frame again (as its JPEG bytes: no second encode)."""
+        if not self.frames:
+            raise VideoError(f"{self.path}: no frame to repeat yet")
+        self.frames.append(self.frames[-1])
+
     def _header(self, largest: int) -> bytes:
         w, h = self.size
         n = len(self.frames)

@@ -148,10 +148,14 @@ def write_videos(renderer: Renderer, xy: np.ndarray, paths: ClipPaths, cfg: Synt
     painter = AttentionPainter(size)
     rgb = open_video(paths.rgb, cfg.fps, size, colour=True)
     sal = open_video(paths.salmap, cfg.fps, size, colour=False)
+    gaze_px = xy.astype(np.int64)  # the painter draws at integer pixels
     try:
         for t in range(cfg.frames):
             rgb.write(renderer.frame(t))
-            sal.write(painter.paint(xy[t]))
+            if t > 0 and np.array_equal(gaze_px[t], gaze_px[t - 1]):
+                sal.repeat()  # a fixation holds its point for 150-400 ms: same map, same bytes
+            else:
+                sal.write(painter.paint(xy[t]))
     finally:
         rgb.release()
         sal.release()

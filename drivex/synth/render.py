@@ -77,7 +77,6 @@ class Renderer:
         self.crossing = self._crossing()
         self.buildings, self.objects = self._objects()
         self.precipitation = self._precipitation(rng)
-        self.debris, self.cracks = self._aftermath(rng)
         self.hood = self._hood()
 
     # ----------------------------------------------------------------------------------------- per frame
@@ -93,8 +92,6 @@ class Renderer:
             self._draw_objects(img, group, t)
         cv2.fillPoly(img, [self.hood[0]], self.hood[1])
         self._draw_weather(img, t)
-        if self.world.toa >= 0 and t >= self.world.toa:
-            img = self._draw_crash(img, t)
         return img
 
     def _draw_objects(self, img: np.ndarray, group: list[_Object], t: int) -> None:
@@ -111,16 +108,6 @@ class Renderer:
         H = self.camera.height_px
         off = int(t * speed) % H
         cv2.add(img, layer[H - off:2 * H - off], dst=img)
-
-    def _draw_crash(self, img: np.ndarray, t: int) -> np.ndarray:
-        k = t - self.world.toa
-        if k < 3:  # impact flash
-            img = cv2.addWeighted(img, 1 - (0.6, 0.35, 0.15)[k], np.full_like(img, 255), (0.6, 0.35, 0.15)[k], 0)
-        pos, alive, colours, sizes = self.debris
-        for i in np.flatnonzero(alive[k]):
-            cv2.circle(img, (int(pos[k, i, 0]), int(pos[k, i, 1])), int(sizes[i]), colours[i], -1)
-        cv2.polylines(img, self.cracks, False, (225, 225, 225), max(1, int(self.camera.px_scale)), cv2.LINE_AA)
-        return img
 
     # ---------------------------------------------------------------------------------------- pre-render
     def _background(self) -> np.ndarray:
@@ -288,36 +275,6 @@ class Renderer:
         for (x, y), r in zip(xy, rng.integers(1, 3, n) * max(1, int(round(k))), strict=True):
             cv2.circle(layer, (int(x), int(y)), int(r), (int(170 * dim),) * 3, -1)
         return layer, H * 0.35 / self.world.fps * 3
-
-    def _aftermath(self, rng: np.random.Generator):
-        """Debris flying out of the impact point and a cracked windscreen, for crash clips."""
-        w, cam = self.world, self.camera
-        if w.toa < 0:
-            return None, []
-        T, k = w.frames - w.toa, cam.px_scale
-        haz = w.actors[w.hazard]
-        impact = cam.project(np.array([haz.x[w.toa], 0.8, max(haz.z[w.toa] - haz.size[2] / 2, 1.0)]),
-                             self.offsets[w.toa])
-        n = 40
-        v = rng.uniform([-420, -520], [420, -120], (n, 2)) * k
-        tt = (np.arange(T) / w.fps)[:, None, None]
-        pos = impact + v[None] * tt + np.array([0, 900 * k]) * tt**2 / 2  # (T, n, 2), gravity in px/s^2
-        alive = (tt[..., 0] < rng.uniform(0.4, 1.2, n)[None]) & (pos[..., 1] < cam.height_px)
-        palette = [haz.colour, (200, 200, 200), (60, 60, 60), (180, 160, 140)]
-        colours = [tuple(float(c) for c in palette[i]) for i in rng.integers(0, len(palette), n)]
-        sizes = np.maximum(1, rng.integers(1, 5, n) * k)
-        return (pos, alive, colours, sizes), self._cracks(rng)
-
-    def _cracks(self, rng: np.random.Generator) -> list[np.ndarray]:
-        W, H = self.camera.width, self.camera.height_px
-        centre = rng.uniform([0.3 * W, 0.25 * H], [0.7 * W, 0.6 * H])
-        rays = []
-        for angle in rng.uniform(0, 2 * np.pi, 9):
-            steps = rng.uniform(0.04, 0.12, 4) * W
-            angles = angle + rng.normal(0, 0.25, 4)
-            pts = centre + np.cumsum(np.stack([np.cos(angles), np.sin(angles)], 1) * steps[:, None], 0)
-            rays.append(np.round(np.vstack([centre, pts])).astype(np.int32))
-        return rays
 
     def _palette(self) -> None:
         """Fixed colours of glass, shadows and windows for this clip's light."""
