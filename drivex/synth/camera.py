@@ -42,6 +42,8 @@ class Camera:
     """Horizon row as a fraction of the image height (the camera looks slightly down)."""
     height: float = 1.35
     """Camera height above the road (m)."""
+    hood: float = 0.055
+    """How far the ego car's bonnet reaches up the image at its centre, as a fraction of the height."""
 
     @property
     def f(self) -> float:
@@ -69,6 +71,22 @@ class Camera:
         u = self.cx + self.f * p[..., 0] / z
         v = self.cy + self.f * (self.height - p[..., 1]) / z
         return np.stack([u, v], axis=-1) + np.asarray(offset)
+
+
+# Ranges of real dashcam mounts and lenses (DADA-2000 and DAD clips are wide crops of such cameras).
+HFOV_DEG = (50.0, 100.0)
+HORIZON = (0.36, 0.5)
+MOUNT_HEIGHT = (1.15, 1.6)
+HOOD = (0.0, 0.12)
+
+
+def draw_camera(size: tuple[int, int], rng: np.random.Generator, vary: bool = True) -> Camera:
+    """The dashcam of one clip: field of view, pitch (horizon row), mount height and how much bonnet it
+    sees drawn from the ranges of real dashcams; ``vary`` False gives the fixed default camera."""
+    if not vary:
+        return Camera(*size)
+    return Camera(size[0], size[1], float(rng.uniform(*HFOV_DEG)), float(rng.uniform(*HORIZON)),
+                  float(rng.uniform(*MOUNT_HEIGHT)), float(rng.uniform(*HOOD)))
 
 
 def box_corners(x: np.ndarray, z: np.ndarray, yaw: np.ndarray, size: tuple[float, float, float],

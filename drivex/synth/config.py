@@ -19,12 +19,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from drivex.errors import DrivexError
+from drivex.synth.world import SETTING_SCENARIOS
 
 # <acc> folder id -> scenario name (the table above).
 SCENARIOS: dict[int, str] = {1: "rear_end", 2: "cut_in", 3: "junction", 4: "pedestrian", 5: "oncoming"}
 SCENARIO_IDS: dict[str, int] = {name: acc for acc, name in SCENARIOS.items()}
 
 WEATHERS = ("clear", "rain", "fog", "snow")
+SCENES = ("city", "suburb", "highway")
+"""Street settings (:data:`drivex.synth.world.SETTINGS`); "mix" draws one per clip among those that host
+the clip's scenario (a highway hosts only rear-end and cut-in)."""
 LIGHTS = ("day", "dusk", "night")
 # Probabilities used by "mix": mostly clear daylight, as in real dashcam collections.
 WEATHER_MIX = {"clear": 0.45, "rain": 0.2, "fog": 0.15, "snow": 0.2}
@@ -64,6 +68,14 @@ class SynthConfig:
     """Share of non-accident clips whose hazard starts the manoeuvre and then aborts (a near miss)."""
     full_fixations: bool = False
     """Write a fixation on every frame; by default only in DADA's sparse window around the hazard."""
+    scene: str = "mix"
+    """One of city, suburb, highway, or mix (drawn per clip among the settings that host its scenario)."""
+    sensor: float = 1.0
+    """Strength of the lens and sensor effects: blur, noise, exposure drift, JPEG quality, sun glare
+    (0 = an ideal camera)."""
+    vary_camera: bool = True
+    """Draw each clip's dashcam field of view, mount height, pitch and bonnet from real dashcam ranges;
+    False keeps one fixed camera (64 degrees, 1.35 m)."""
 
     def __post_init__(self) -> None:
         checks = {
@@ -76,6 +88,8 @@ class SynthConfig:
             f"weather must be one of {', '.join(WEATHERS)}, mix": self.weather in (*WEATHERS, "mix"),
             f"light must be one of {', '.join(LIGHTS)}, mix": self.light in (*LIGHTS, "mix"),
             "density must be >= 0": self.density >= 0,
+            f"scene must be one of {', '.join(SCENES)}, mix": self.scene in (*SCENES, "mix"),
+            "sensor must be between 0 and 2": 0 <= self.sensor <= 2,
             "shake must be >= 0": self.shake >= 0,
             "accident-ratio must be in [0, 1]": 0 <= self.accident_ratio <= 1,
             "near-miss-ratio must be in [0, 1]": 0 <= self.near_miss_ratio <= 1,
@@ -83,6 +97,13 @@ class SynthConfig:
         failed = [msg for msg, ok in checks.items() if not ok]
         if failed:
             raise DrivexError("invalid synth configuration: " + "; ".join(failed))
+
+    @property
+    def scenarios(self) -> tuple[str, ...]:
+        """Scenarios the chosen scene can host (all five unless the scene is a highway)."""
+        if self.scene == "mix":
+            return tuple(SCENARIOS.values())
+        return tuple(n for n in SCENARIOS.values() if n in SETTING_SCENARIOS[self.scene])
 
     @property
     def frames(self) -> int:

@@ -12,21 +12,29 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from drivex.synth.camera import Camera, actor_boxes
+from drivex.synth.camera import actor_boxes, draw_camera
 from drivex.synth.gaze import simulate_scanpath
 from drivex.synth.render import Renderer, camera_offsets
 from drivex.synth.world import build_world
 
-# (scenario, label, near miss, weather, light, which moment: "before" onset, "during", "after" contact)
+# (scenario, label, near miss, weather, light, which moment: "before" onset, "during", "after" contact, scene)
 TILES = [
-    ("rear_end", 1, False, "clear", "day", "during"), ("cut_in", 1, False, "rain", "day", "during"),
-    ("junction", 1, False, "clear", "dusk", "during"), ("pedestrian", 1, False, "fog", "day", "during"),
-    ("oncoming", 1, False, "clear", "night", "during"), ("rear_end", 0, True, "snow", "day", "during"),
-    ("cut_in", 0, True, "clear", "night", "during"), ("pedestrian", 0, False, "rain", "dusk", "before"),
-    ("junction", 1, False, "snow", "night", "after"), ("rear_end", 1, False, "rain", "dusk", "after"),
-    ("pedestrian", 1, False, "clear", "day", "after"), ("oncoming", 1, False, "fog", "dusk", "after"),
-    ("cut_in", 1, False, "clear", "dusk", "during"), ("junction", 0, True, "clear", "day", "during"),
-    ("oncoming", 0, True, "rain", "night", "during"), ("pedestrian", 1, False, "snow", "dusk", "during"),
+    ("rear_end", 1, False, "clear", "day", "during", "highway"),
+    ("cut_in", 1, False, "rain", "day", "during", "city"),
+    ("junction", 1, False, "clear", "dusk", "during", "city"),
+    ("pedestrian", 1, False, "fog", "day", "during", "suburb"),
+    ("oncoming", 1, False, "clear", "night", "during", "suburb"),
+    ("rear_end", 0, True, "snow", "day", "during", "city"),
+    ("cut_in", 0, True, "clear", "night", "during", "highway"),
+    ("pedestrian", 0, False, "rain", "dusk", "before", "city"),
+    ("junction", 1, False, "snow", "night", "after", "suburb"),
+    ("rear_end", 1, False, "rain", "dusk", "after", "city"),
+    ("pedestrian", 1, False, "clear", "day", "after", "city"),
+    ("oncoming", 1, False, "fog", "dusk", "after", "suburb"),
+    ("cut_in", 1, False, "clear", "dusk", "during", "highway"),
+    ("junction", 0, True, "clear", "day", "during", "city"),
+    ("oncoming", 0, True, "rain", "night", "during", "city"),
+    ("pedestrian", 1, False, "clear", "day", "during", "city"),
 ]
 
 
@@ -37,14 +45,15 @@ def _moment(world, when: str) -> int:
             "after": min(toa + 6, world.frames - 1)}[when]
 
 
-def tile(index: int, spec: tuple, size: tuple[int, int] = (792, 330), overlay: bool = False) -> np.ndarray:
-    """One annotated frame for a tile spec."""
-    scenario, label, near, weather, light, when = spec
-    rng = np.random.default_rng((7, index))
-    world = build_world(scenario, label, near, 150, 30, weather, light, 1.0, 1.0, rng)
-    camera = Camera(*size)
+def tile(index: int, spec: tuple, size: tuple[int, int] = (792, 330), overlay: bool = False,
+         caption: bool = True, seed: int = 7) -> np.ndarray:
+    """One frame for a tile spec, as ``drivex synth`` renders it (camera drawn, sensor at strength 1)."""
+    scenario, label, near, weather, light, when, scene = spec
+    rng = np.random.default_rng((seed, index))
+    world = build_world(scenario, label, near, 150, 30, weather, light, 1.0, 1.0, rng, scene)
+    camera = draw_camera(size, rng)
     t = _moment(world, when)
-    img = Renderer(world, camera, rng).frame(t)
+    img = Renderer(world, camera, rng, sensor=1.0).frame(t)
     if overlay:
         boxes = actor_boxes(world, camera)
         vanishing = np.array([camera.cx, camera.cy]) + camera_offsets(world, camera)
@@ -53,9 +62,11 @@ def tile(index: int, spec: tuple, size: tuple[int, int] = (792, 330), overlay: b
         if not np.isnan(box[0]):
             cv2.rectangle(img, (int(box[0]), int(box[1])), (int(box[2]), int(box[3])), (0, 0, 255), 2)
         cv2.circle(img, tuple(int(v) for v in gaze.xy[t]), 9, (0, 255, 0), 2)
-    caption = f"{scenario} {'accident' if label else 'near miss' if near else 'no hazard'} {weather}/{light} t={t}"
-    cv2.putText(img, caption, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(img, caption, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
+    if caption:
+        text = (f"{scenario} {'accident' if label else 'near miss' if near else 'no hazard'} {weather}/{light} "
+                f"{scene} t={t}")
+        cv2.putText(img, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(img, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
     return img
 
 

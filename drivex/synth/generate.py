@@ -16,8 +16,8 @@ import cv2
 import numpy as np
 
 from drivex.errors import DrivexError
-from drivex.synth.camera import Camera, actor_boxes
-from drivex.synth.config import LIGHT_MIX, SCENARIO_IDS, SCENARIOS, SPLITS, WEATHER_MIX, SynthConfig
+from drivex.synth.camera import actor_boxes, draw_camera
+from drivex.synth.config import LIGHT_MIX, SCENARIO_IDS, SPLITS, WEATHER_MIX, SynthConfig
 from drivex.synth.gaze import AttentionPainter, simulate_scanpath
 from drivex.synth.render import Renderer, camera_offsets
 from drivex.synth.world import build_world
@@ -88,7 +88,7 @@ def plan_clips(cfg: SynthConfig) -> list[ClipPlan]:
     """Assign split, label, near miss and scenario to every clip; each split of >= 2 clips gets both labels
     when 0 < accident_ratio < 1. Scenarios are balanced per label by cycling a shuffled order."""
     rng = np.random.default_rng((cfg.seed, 0))
-    names = list(SCENARIOS.values())
+    names = list(cfg.scenarios)
     plans, counters, index = [], {n: 0 for n in names}, 0
     cycles = {label: list(rng.permutation(names)) for label in (0, 1)}
     for split, n in zip(SPLITS, split_sizes(cfg.clips, cfg.splits), strict=True):
@@ -119,13 +119,13 @@ def make_clip(cfg: SynthConfig, plan: ClipPlan, root: Path) -> ClipMeta:
     rng = np.random.default_rng((cfg.seed, 1, plan.index))
     weather, light = _draw_from(cfg.weather, WEATHER_MIX, rng), _draw_from(cfg.light, LIGHT_MIX, rng)
     world = build_world(plan.scenario, plan.label, plan.near_miss, cfg.frames, cfg.fps, weather, light,
-                        cfg.density, cfg.shake, rng)
-    camera = Camera(cfg.width, cfg.height)
+                        cfg.density, cfg.shake, rng, cfg.scene)
+    camera = draw_camera((cfg.width, cfg.height), rng, cfg.vary_camera)
     boxes = actor_boxes(world, camera)
     offsets = camera_offsets(world, camera)
     vanishing = np.array([camera.cx, camera.cy]) + offsets
     gaze = simulate_scanpath(world, boxes, vanishing, (cfg.width, cfg.height), rng)
-    renderer = Renderer(world, camera, rng)
+    renderer = Renderer(world, camera, rng, cfg.sensor)
     acc = str(SCENARIO_IDS[plan.scenario])
     paths = ClipPaths(root, plan.split, acc, plan.vid)
     write_videos(renderer, gaze.xy, paths, cfg)
@@ -137,6 +137,9 @@ def make_clip(cfg: SynthConfig, plan: ClipPlan, root: Path) -> ClipMeta:
         "near_miss": plan.near_miss, "reaction_frame": gaze.notice, "closest_frame": world.closest,
         "distinct_frame": world.distinct,
         "hazard_kind": world.actors[world.hazard].kind, "weather": weather, "light": light, "fps": cfg.fps,
+        "scene": world.road.setting,
+        "camera": {"hfov_deg": round(camera.hfov_deg, 2), "height_m": round(camera.height, 3),
+                   "horizon": round(camera.horizon, 4)},
     })
     return ClipMeta(plan.split, acc, plan.vid, plan.scenario, plan.label, plan.near_miss, cfg.frames,
                     world.onset, world.toa, weather, light)
@@ -146,7 +149,7 @@ def write_videos(renderer: Renderer, xy: np.ndarray, paths: ClipPaths, cfg: Synt
     """Render and encode the dashcam video and the attention video frame by frame."""
     size = (cfg.width, cfg.height)
     painter = AttentionPainter(size)
-    rgb = open_video(paths.rgb, cfg.fps, size, colour=True)
+    rgb = open_video(paths.rgb, cfg.fps, size, colour=True, quality=renderer.sensor.sensor.jpeg_quality)
     sal = open_video(paths.salmap, cfg.fps, size, colour=False)
     gaze_px = xy.astype(np.int64)  # the painter draws at integer pixels
     try:

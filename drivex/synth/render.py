@@ -15,19 +15,26 @@ import cv2
 import numpy as np
 
 from drivex.synth.atmosphere import Atmosphere, make_atmosphere
-from drivex.synth.camera import FACES, NEAR_Z, Camera, box_corners
+from drivex.synth.camera import FACES, NEAR_Z, UNIT_CORNERS, Camera
+from drivex.synth.sensor import SensorPipeline, make_sensor
 from drivex.synth.shapes import HEAD, SHAPES, TAIL, Part
-from drivex.synth.world import LANE_WIDTH, ClipWorld
+from drivex.synth.world import ACTOR_SIZES, LANE_WIDTH, ClipWorld
 
 FAR_Z = 140.0
 """Objects farther than this (m) are not drawn (they would be a pixel or two, and fogged)."""
 FACE_NAMES = tuple(FACES)
 FACE_INDEX = np.array([FACES[n][0] for n in FACE_NAMES])  # (5, 4) corner indices
 FACE_NORMALS = np.array([FACES[n][1] for n in FACE_NAMES], float)  # (5, 3) in box coordinates
+FRONT, BACK = FACE_NAMES.index("front"), FACE_NAMES.index("back")
+LAMPS = ("tail", "head", "lamp")
 FACE_SHADE = np.array([1.0, 1.0, 0.78, 0.78, 1.12])  # back, front, left, right, top: sun from above
 DASH_PERIOD, DASH_LENGTH = 12.0, 3.0  # metres, lane-marking rhythm
 FACE_SETS = [[f for f in range(5) if code >> f & 1] for code in range(32)]  # visibility bits -> face list
-MIN_EXTENT = {"shadow": 3, "tail": 3, "head": 3, "glass": 3}  # px: smaller details of far objects are skipped
+MIN_EXTENT = {"shadow": 3, "tail": 3, "head": 3, "glass": 3, "solid": 2}  # px: smaller details of far objects
+PARKED_FAR_Z = 70.0
+"""Parked vehicles farther than this (m) are not drawn: rows of them hide each other and cost draw calls."""
+MARK_Z = (1.5, 90.0)
+"""Road marks (seams, cracks, patches) are drawn between these distances (m)."""
 
 
 def camera_offsets(world: ClipWorld, camera: Camera) -> np.ndarray:
@@ -47,7 +54,8 @@ class _Track:
     centre: np.ndarray  # (T, 2) int pixel centre (crowns, glows)
     radius: np.ndarray  # (T,) int pixel radius of a crown / glow
     faces: list[list[int]]  # [T] indices of the visible faces
-    detail: tuple[np.ndarray, np.ndarray] | None  # (T, 4, K, 4, 2) insets on side faces, (T, 4) use mask
+    detail: tuple[np.ndarray, np.ndarray] | None  # (T, F, K, 4, 2) insets on side faces, (T, F) use mask
+    lit: bool = True  # lamps of a moving vehicle are on at night; a parked one's are off
 
     def insets(self, t: int) -> np.ndarray | None:
         """(K, 4, 2) int32 window quads on the side faces seen in frame t (None if there are none)."""
@@ -64,17 +72,22 @@ class _Object:
 
 
 class Renderer:
-    """Draws the frames of one clip. ``frame(t)`` returns a (H, W, 3) uint8 BGR image."""
+    """Draws the frames of one clip. ``frame(t)`` returns a (H, W, 3) uint8 BGR image as the clip's camera
+    records it (lens and sensor effects of strength ``sensor``, see :mod:`drivex.synth.sensor`)."""
 
-    def __init__(self, world: ClipWorld, camera: Camera, rng: np.random.Generator):
+    def __init__(self, world: ClipWorld, camera: Camera, rng: np.random.Generator, sensor: float = 0.0):
         self.world, self.camera = world, camera
         self.atm: Atmosphere = make_atmosphere(world.weather, world.light, rng)
+        self.sensor = SensorPipeline(make_sensor(world.light, world.frames, world.fps, sensor, rng),
+                                     (camera.width, camera.height_px), rng)
+        self.glare = sensor > 0 and world.light != "night" and world.weather == "clear" and rng.random() < 0.5
         self._palette()
         self.offsets = camera_offsets(world, camera)
         self.margin = int(np.abs(self.offsets).max()) + 2
-        self.background = self._background()
+        self.background = self._background(rng)
         self.dashes = self._dashes()
         self.crossing = self._crossing()
+        self.marks = self._marks(rng)
         self.buildings, self.objects = self._objects()
         self.precipitation = self._precipitation(rng)
         self.hood = self._hood()
@@ -85,14 +98,19 @@ class Renderer:
         W, H, m = self.camera.width, self.camera.height_px, self.margin
         ox, oy = self.offsets[t]
         img = self.background[m - oy:m - oy + H, m - ox:m - ox + W].copy()
+        for quads, zs, colour in self.marks:
+            near = (zs[t, :, 1] > MARK_Z[0]) & (zs[t, :, 0] < MARK_Z[1])
+            if near.any():
+                cv2.fillPoly(img, quads[t, near], colour)
         if self.crossing is not None:
             cv2.fillPoly(img, self.crossing[0][t], self.crossing[1])
         cv2.fillPoly(img, self.dashes[0][t], self.dashes[1])
         for group in (self.buildings, self.objects):
             self._draw_objects(img, group, t)
-        cv2.fillPoly(img, [self.hood[0]], self.hood[1])
+        if self.camera.hood > 0.005:
+            cv2.fillPoly(img, [self.hood[0]], self.hood[1])
         self._draw_weather(img, t)
-        return img
+        return self.sensor.apply(img, t)
 
     def _draw_objects(self, img: np.ndarray, group: list[_Object], t: int) -> None:
         live = [o for o in group if o.depth[t] < FAR_Z]
@@ -110,8 +128,10 @@ class Renderer:
         cv2.add(img, layer[H - off:2 * H - off], dst=img)
 
     # ---------------------------------------------------------------------------------------- pre-render
-    def _background(self) -> np.ndarray:
-        """Sky gradient, verge, pavements, road and solid lines, lit and fogged, with a shake margin."""
+    def _background(self, rng: np.random.Generator) -> np.ndarray:
+        """Sky, hills, verge, pavements or shoulders, road with its wear and grain, lines, barriers; lit and
+        fogged, with a shake margin. It is static in the image: the camera drives straight, so everything
+        uniform along the road (and the far scenery) looks the same in every frame."""
         cam, atm, road, m = self.camera, self.atm, self.world.road, self.margin
         W, H = cam.width + 2 * m, cam.height_px + 2 * m
         horizon = cam.cy + m
@@ -121,19 +141,95 @@ class Renderer:
         ground = rows[:, 0] > horizon
         canvas[ground] = atm.verge
         img = canvas.astype(np.uint8)
+        self._hills(img, horizon, rng)
         off = (m, m)
-        sw = 3.5  # pavement width (m)
-        self._ground_quad(img, road.left_x - sw, road.left_x, atm.pavement, off)
-        self._ground_quad(img, road.right_x, road.right_x + sw, atm.pavement, off)
-        self._ground_quad(img, road.left_x, road.right_x, atm.road, off)
+        setting = road.setting
+        side_w = {"city": 3.5, "suburb": 2.0, "highway": 3.0}[setting]  # pavement / shoulder width (m)
+        side_colour = atm.road if setting == "highway" else atm.pavement
+        if setting == "city":  # paved from kerb to house fronts
+            self._ground_quad(img, road.kerb_left - 40, road.kerb_right + 40, atm.pavement, off)
+        self._ground_quad(img, road.kerb_left - side_w, road.kerb_left, side_colour, off)
+        self._ground_quad(img, road.kerb_right, road.kerb_right + side_w, side_colour, off)
+        self._ground_quad(img, road.kerb_left, road.kerb_right, atm.road, off)
+        self._road_wear(img, off, rng)
         white, yellow = (225, 225, 225), (40, 190, 225)
         for edge in (road.left_x + 0.3, road.right_x - 0.3):
-            self._ground_quad(img, edge - 0.08, edge + 0.08, white, off)
+            self._ground_quad(img, edge - 0.08, edge + 0.08, yellow if setting == "highway" and edge < 0 else white,
+                              off)
         if road.oncoming:
             centre = road.lane_x(road.oncoming) - LANE_WIDTH / 2
             for dx in (-0.15, 0.15):
                 self._ground_quad(img, centre + dx - 0.06, centre + dx + 0.06, yellow, off)
-        return self._light_and_fog(img, horizon)
+        if setting == "highway":
+            self._barriers(img, off, side_w)
+        img = self._light_and_fog(self._grain(img, horizon, rng), horizon)
+        return self._sun_glare(img, horizon, rng) if self.glare else img
+
+    def _sun_glare(self, img: np.ndarray, horizon: float, rng: np.random.Generator) -> np.ndarray:
+        """A low sun just outside or inside the top of the view: a veil of light that washes out contrast
+        around it, and a faint ghost on the opposite side (the camera drives straight, so it stays put)."""
+        H, W = img.shape[:2]
+        sun = np.array([rng.uniform(0.05, 0.95) * W, rng.uniform(-0.15, 0.6) * horizon])
+        yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+        d2 = ((xx - sun[0]) ** 2 + (yy - sun[1]) ** 2) / (0.35 * W) ** 2
+        veil = rng.uniform(0.35, 0.75) * np.exp(-d2)[..., None]
+        ghost_at = np.array([W, H]) - sun * rng.uniform(0.8, 1.1)
+        g2 = ((xx - ghost_at[0]) ** 2 + (yy - ghost_at[1]) ** 2) / (0.04 * W) ** 2
+        veil = veil + 0.12 * np.exp(-g2)[..., None]
+        white = np.array([235.0, 245.0, 255.0], np.float32)
+        out = img.astype(np.float32) * (1 - veil) + white * veil
+        return np.clip(out, 0, 255).astype(np.uint8)
+
+    def _hills(self, img: np.ndarray, horizon: float, rng: np.random.Generator) -> None:
+        """A ridge of far hills (or a treeline) above the horizon, hazed towards the sky colour."""
+        W = img.shape[1]
+        u = np.arange(W, dtype=float)
+        k = self.camera.height_px / 330.0
+        height = np.zeros(W)
+        for amp, step in ((rng.uniform(10, 40), 160), (rng.uniform(2, 9), 40), (rng.uniform(0.5, 2.5), 8)):
+            knots = rng.uniform(0, 1, int(W / (step * self.camera.px_scale)) + 4)  # value noise, one octave
+            height += amp * np.interp(u / (step * self.camera.px_scale), np.arange(len(knots)), knots)
+        height *= k * (0.4 if self.world.road.setting == "city" else 1.0)
+        base = np.asarray(((70, 110, 90), (95, 120, 130), (60, 95, 70))[int(rng.integers(3))], float)
+        colour = tuple(float(c) for c in self.atm.tint(base, np.array(0.0), np.array(self.atm.visibility * 0.9)))
+        top = np.round(horizon - height).astype(np.int32)
+        pts = np.vstack([np.stack([u, top], 1), [[W - 1, horizon + 1], [0, horizon + 1]]]).astype(np.int32)
+        cv2.fillPoly(img, [pts], colour)
+
+    def _road_wear(self, img: np.ndarray, off, rng: np.random.Generator) -> None:
+        """Darker wheel tracks along every lane and the odd resurfaced lane: uniform along the road."""
+        road, base = self.world.road, np.asarray(self.atm.road, float)
+        for lane in range(road.lanes):
+            x = road.lane_x(lane)
+            if rng.random() < 0.2:  # a resurfaced (darker) or worn (lighter) lane
+                self._ground_quad(img, x - LANE_WIDTH / 2 + 0.1, x + LANE_WIDTH / 2 - 0.1,
+                                  tuple(base * rng.uniform(0.85, 1.12)), off)
+            for dx in (-0.8, 0.8):
+                self._ground_quad(img, x + dx - 0.3, x + dx + 0.3, tuple(base * rng.uniform(0.88, 0.95)), off)
+
+    def _barriers(self, img: np.ndarray, off, shoulder: float) -> None:
+        """Highway: a concrete barrier beyond the left shoulder, a steel guard rail beyond the right one."""
+        road, cam = self.world.road, self.camera
+        for x, y0, y1, colour in ((road.left_x - shoulder, 0.0, 0.85, (165, 168, 170)),
+                                  (road.right_x + shoulder, 0.45, 0.75, (175, 178, 182))):
+            wall = np.array([[x, y0, 1.0], [x, y1, 1.0], [x, y1, 2000.0], [x, y0, 2000.0]])
+            cv2.fillConvexPoly(img, np.round(cam.project(wall, off)).astype(np.int32), colour)
+            top = np.array([[x, y1, 1.0], [x + np.sign(x) * 0.3, y1, 1.0], [x + np.sign(x) * 0.3, y1, 2000.0],
+                            [x, y1, 2000.0]])
+            cv2.fillConvexPoly(img, np.round(cam.project(top, off)).astype(np.int32),
+                               tuple(min(255.0, 1.15 * c) for c in colour))
+
+    def _grain(self, img: np.ndarray, horizon: float, rng: np.random.Generator) -> np.ndarray:
+        """Asphalt, grass and concrete grain: fine noise plus coarse blotches, stronger near the camera."""
+        H, W = img.shape[:2]
+        fine = rng.normal(0.0, 1.0, (H, W)).astype(np.float32)
+        coarse = cv2.resize(rng.normal(0.0, 1.0, (H // 8 + 1, W // 8 + 1)).astype(np.float32), (W, H),
+                            interpolation=cv2.INTER_CUBIC)
+        near = np.clip((np.arange(H, dtype=np.float32) - horizon) / max(H - horizon, 1), 0, 1)[:, None]
+        sky = np.arange(H)[:, None] <= horizon
+        amp = np.where(sky, 0.6, 1.0 + 3.0 * near)
+        noise = fine * amp + coarse * np.where(sky, 1.5, 6.0 * near)
+        return np.clip(img.astype(np.float32) + noise[..., None], 0, 255).astype(np.uint8)
 
     def _ground_quad(self, img: np.ndarray, x0: float, x1: float, colour, off, z0: float = 1.0,
                      z1: float = 2000.0) -> None:
@@ -181,6 +277,44 @@ class Renderer:
         quads = self._ground_strips((xb - 0.07, xb + 0.07), z0, z0 + DASH_LENGTH)
         return quads, self._tinted((215, 215, 215), 25.0)
 
+    def _marks(self, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
+        """Road marks fixed in the world that flow past like the dashes: concrete seams across the lanes,
+        tar-sealed cracks, repair patches and (city) manhole covers. Per colour: (T, N, 4, 2) quads,
+        (T, N, 2) their near and far distance, the colour."""
+        road, s = self.world.road, self.world.ego_s
+        length = float(s[-1]) + MARK_Z[1]
+        dark, light = [], []
+        zw = rng.uniform(0, 6)
+        pitch = rng.uniform(4.5, 6.5) if road.setting == "highway" and rng.random() < 0.5 else 0.0
+        while pitch and zw < length:  # concrete slabs: a seam across the road every few metres
+            dark.append((road.left_x, road.right_x, zw, zw + 0.12))
+            zw += pitch
+        for _ in range(int(rng.poisson(length / 12))):  # sealed cracks, along or across the lanes
+            x, z = rng.uniform(road.left_x, road.right_x), rng.uniform(0, length)
+            if rng.random() < 0.5:
+                dark.append((x, x + 0.07, z, z + rng.uniform(1.5, 8)))
+            else:
+                dark.append((x, x + rng.uniform(0.8, 3), z, z + 0.08))
+        for _ in range(int(rng.poisson(length / 40))):  # repair patches
+            x, z = rng.uniform(road.left_x, road.right_x - 1), rng.uniform(0, length)
+            (dark if rng.random() < 0.6 else light).append((x, x + rng.uniform(0.8, 2.5), z, z + rng.uniform(0.8, 4)))
+        if road.urban:
+            for _ in range(int(rng.poisson(length / 30))):
+                x, z = road.lane_x(int(rng.integers(road.lanes))) + rng.uniform(-1, 1), rng.uniform(0, length)
+                dark.append((x - 0.3, x + 0.3, z, z + 0.6))
+        base = np.asarray(self.atm.road, float)
+        out = []
+        for quads, gain in ((dark, 0.72), (light, 1.18)):
+            if not quads:
+                continue
+            q = np.asarray(quads, float)  # (N, 4) x0, x1, zw0, zw1
+            z0 = q[None, :, 2] - s[:, None]
+            z1 = q[None, :, 3] - s[:, None]
+            polys = self._ground_strips((np.broadcast_to(q[:, 0], z0.shape), np.broadcast_to(q[:, 1], z0.shape)),
+                                        z0, z1)
+            out.append((polys, np.stack([z0, z1], -1), self._tinted(base * gain, 20.0)))
+        return out
+
     def _crossing(self) -> tuple[np.ndarray, tuple] | None:
         """A side road band (junction) or zebra stripes at the crossing's world distance."""
         road, s = self.world.road, self.world.ego_s
@@ -201,53 +335,91 @@ class Renderer:
         return tuple(float(c) for c in self.atm.tint(np.asarray(colour, float), np.array(0.0), np.array(z)))
 
     def _objects(self) -> tuple[list[_Object], list[_Object]]:
-        """Buildings (never in front of the road) form their own back layer; the rest is sorted per frame."""
+        """Buildings (never in front of the road) form their own back layer; the rest is sorted per frame.
+
+        All parts of all objects are projected in one batch (:meth:`_tracks`): a city street holds a few
+        hundred parts, and one NumPy call per part would cost more than drawing them."""
         w, T = self.world, self.world.frames
-        buildings, others = [], []
+        specs = []  # (parts, x, z, yaw, braking, lit, far, is_building)
         for p in w.props:
-            x, z = np.full(T, p.x), p.zw - w.ego_s
-            obj = self._object(SHAPES[p.kind](*p.size, p.colour), x, z, np.zeros(T), np.zeros(T, bool))
-            (buildings if p.kind == "building" else others).append(obj)
+            z = p.zw - w.ego_s
+            parked = p.kind in ACTOR_SIZES  # a parked vehicle
+            far = PARKED_FAR_Z if parked else FAR_Z
+            if z.min() > far or z.max() < NEAR_Z - p.size[2]:
+                continue  # never in view
+            shape = SHAPES["parked_car" if p.kind == "car" else p.kind]
+            specs.append((shape(*p.size, p.colour), np.full(T, p.x), z, np.full(T, p.yaw),
+                          np.zeros(T, bool), not parked, far, p.kind == "building"))
         for a in w.actors:
-            others.append(self._object(SHAPES[a.kind](*a.size, a.colour), a.x, a.z, a.yaw, a.braking))
+            specs.append((SHAPES[a.kind](*a.size, a.colour), a.x, a.z, a.yaw, a.braking, True, FAR_Z, False))
+        owner = [i for i, spec in enumerate(specs) for _ in spec[0]]
+        tracks = self._tracks([part for spec in specs for part in spec[0]],
+                              *(np.stack([specs[i][k] for i in owner]) for k in (1, 2, 3, 4)),
+                              np.array([specs[i][5] for i in owner]), np.array([specs[i][6] for i in owner]))
+        buildings, others = [], []
+        for i, (_, x, z, *_rest, is_building) in enumerate(specs):
+            obj = _Object(np.hypot(x, z), [tr for tr, o in zip(tracks, owner, strict=True) if o == i])
+            (buildings if is_building else others).append(obj)
         return buildings, others
 
-    def _object(self, parts: list[Part], x, z, yaw, braking) -> _Object:
-        tracks = [self._track(p, x, z, yaw, braking) for p in parts]
-        return _Object(np.hypot(x, z), tracks)
+    def _tracks(self, parts: list[Part], x, z, yaw, braking, lit, far) -> list[_Track]:
+        """Project N parts for all T frames: face quads, which faces are seen, colours, when each is drawn.
 
-    def _track(self, part: Part, x, z, yaw, braking) -> _Track:
-        """Project one part for all frames: face quads, which faces are seen, colours, when it is drawn."""
+        ``x, z, yaw, braking`` are (N, T) poses of each part's object, ``lit, far`` (N,) per part."""
+        if not parts:
+            return []
         cam = self.camera
-        c, s = np.cos(yaw), np.sin(yaw)
-        px = x + part.dx * c + part.dz * s
-        pz = z - part.dx * s + part.dz * c
-        corners = box_corners(px, pz, yaw, (part.width, part.y1, part.length), part.y0, part.y1)  # (T, 8, 3)
-        uv = np.round(cam.project(corners, self.offsets[:, None, :])).astype(np.int32)
-        polys = np.ascontiguousarray(uv[:, FACE_INDEX])  # (T, 5, 4, 2)
-        centres = corners[:, FACE_INDEX].mean(axis=2)  # (T, 5, 3)
-        normals = np.stack([FACE_NORMALS[:, 0, None] * c + FACE_NORMALS[:, 2, None] * s,
-                            np.broadcast_to(FACE_NORMALS[:, 1, None], (5, len(c))),
-                            -FACE_NORMALS[:, 0, None] * s + FACE_NORMALS[:, 2, None] * c], -1)  # (5, T, 3)
-        eye = np.array([0.0, cam.height, 0.0])
-        visible = np.einsum("ftk,tfk->tf", normals, centres - eye) < 0
-        colours = self._face_colours(part, px, pz, braking)
-        mid = np.stack([px, np.full_like(px, (part.y0 + part.y1) / 2), pz], -1)
-        centre = np.round(cam.project(mid, self.offsets)).astype(np.int64)
-        radius = np.round(cam.f * (part.y1 - part.y0) / 2 / np.maximum(pz, NEAR_Z)).astype(np.int64)
-        extent = np.ptp(uv[..., 1], axis=1)
-        min_extent = 1 if self.atm.headlights else MIN_EXTENT.get(part.style, 1)
-        shown = (corners[..., 2].min(axis=1) > NEAR_Z) & (pz < FAR_Z) & (extent >= min_extent)
-        shown &= (uv[..., 0].max(axis=1) >= 0) & (uv[..., 0].min(axis=1) < cam.width)
-        faces = [FACE_SETS[code] for code in (visible @ (1 << np.arange(5))).tolist()]
-        detail = DETAILS[part.style](self, polys, visible) if part.style in DETAILS else None
-        return _Track(part.style, polys, visible, colours, shown, centre, radius, faces, detail)
+        dx, dz, w, ln, y0, y1 = (np.array([getattr(p, k) for p in parts], float)[:, None]
+                                 for k in ("dx", "dz", "width", "length", "y0", "y1"))
+        c, s = np.cos(yaw), np.sin(yaw)  # (N, T)
+        px = x + dx * c + dz * s
+        pz = z - dx * s + dz * c
+        lx, lz = UNIT_CORNERS[:, 0] * w, UNIT_CORNERS[:, 2] * ln  # (N, 8)
+        ly = y0 + UNIT_CORNERS[:, 1] * (y1 - y0)
+        c3, s3 = c[..., None], s[..., None]
+        corners = np.stack([lx[:, None] * c3 + lz[:, None] * s3 + px[..., None],
+                            np.broadcast_to(ly[:, None], c3.shape[:2] + (8,)),
+                            -lx[:, None] * s3 + lz[:, None] * c3 + pz[..., None]], -1)  # (N, T, 8, 3)
+        uv = np.round(cam.project(corners, self.offsets[None, :, None, :])).astype(np.int32)
+        polys = np.ascontiguousarray(uv[:, :, FACE_INDEX])  # (N, T, 5, 4, 2)
+        centres = corners[:, :, FACE_INDEX].mean(axis=3)  # (N, T, 5, 3)
+        fn = FACE_NORMALS
+        normals = np.stack([fn[:, 0] * c3 + fn[:, 2] * s3, np.broadcast_to(fn[:, 1], c3.shape[:2] + (5,)),
+                            -fn[:, 0] * s3 + fn[:, 2] * c3], -1)  # (N, T, 5, 3)
+        visible = ((normals * (centres - np.array([0.0, cam.height, 0.0]))).sum(-1)) < 0  # (N, T, 5)
+        base = np.array([p.colour for p in parts], float)
+        colours = self.atm.tint(base[:, None, None, :] * FACE_SHADE[None, None, :, None], px[..., None],
+                                pz[..., None])  # (N, T, 5, 3)
+        for i, p in enumerate(parts):
+            if p.style in LAMPS:
+                colours[i] = self._face_colours(p, px[i], pz[i], braking[i], bool(lit[i]))
+        mid = np.stack([px, np.broadcast_to((y0 + y1) / 2, px.shape), pz], -1)
+        centre = np.round(cam.project(mid, self.offsets)).astype(np.int64)  # (N, T, 2)
+        radius = np.round(cam.f * (y1 - y0) / 2 / np.maximum(pz, NEAR_Z)).astype(np.int64)
+        extent = np.ptp(uv[..., 1], axis=2)
+        min_extent = np.array([1 if self.atm.headlights else MIN_EXTENT.get(p.style, 1) for p in parts])[:, None]
+        shown = (corners[..., 2].min(axis=2) > NEAR_Z) & (pz < far[:, None]) & (extent >= min_extent)
+        shown &= (uv[..., 0].max(axis=2) >= 0) & (uv[..., 0].min(axis=2) < cam.width)
+        codes = (visible @ (1 << np.arange(5))).tolist()
+        details: list = [None] * len(parts)
+        T = x.shape[1]
+        for style, make in DETAILS.items():
+            idx = [i for i, p in enumerate(parts) if p.style == style]
+            if idx:
+                bands, use = make(self, polys[idx].reshape(-1, 5, 4, 2), visible[idx].reshape(-1, 5))
+                bands, use = bands.reshape(len(idx), T, *bands.shape[1:]), use.reshape(len(idx), T, -1)
+                for j, i in enumerate(idx):
+                    details[i] = (bands[j], use[j])
+        return [_Track(p.style, polys[i], visible[i], colours[i], shown[i], centre[i], radius[i],
+                       [FACE_SETS[code] for code in codes[i]], details[i], bool(lit[i]))
+                for i, p in enumerate(parts)]
 
-    def _face_colours(self, part: Part, px, pz, braking) -> np.ndarray:
+    def _face_colours(self, part: Part, px, pz, braking, lit: bool = True) -> np.ndarray:
         """(T, 5, 3) lit and fogged colours per face; lamps glow at night and brake lights when braking."""
         base = np.asarray(part.colour, float)
         if part.style in ("tail", "head", "lamp"):
-            on = self.atm.headlights or part.style == "lamp" and self.world.light != "day"
+            on = lit and (self.atm.headlights or part.style == "lamp" and self.world.light != "day")
+            braking = braking & lit
             glow = {"tail": np.where(braking | on, 1.0, 0.5)[:, None] * (np.asarray(TAIL) + [40, 40, 55]),
                     "head": np.where(on, 1.0, 0.55) * np.ones((len(px), 1)) * np.asarray(HEAD),
                     "lamp": np.ones((len(px), 1)) * base * (1.0 if on else 0.6)}[part.style]
@@ -283,12 +455,13 @@ class Renderer:
         self._shadow_colour = self._tinted(np.asarray(atm.road) * 0.45, 15.0)
         lit_windows = atm.headlights or self.world.light == "dusk"
         self._window_colour = (60.0, 120.0, 150.0) if lit_windows else self._tinted((95, 75, 60), 40.0)
+        self._shop_colour = (90.0, 170.0, 210.0) if lit_windows else self._tinted((70, 58, 50), 25.0)
 
     def _hood(self) -> tuple[np.ndarray, tuple]:
         """The ego car's bonnet along the bottom edge (fixed to the camera, so it does not shake)."""
         W, H = self.camera.width, self.camera.height_px
         u = np.linspace(0, W - 1, 24)
-        top = H - 0.055 * H * (1 - ((u - W / 2) / (0.75 * W)) ** 2)
+        top = H - self.camera.hood * H * (1 - ((u - W / 2) / (0.75 * W)) ** 2)
         pts = np.vstack([np.stack([u, top], 1), [[W - 1, H - 1], [0, H - 1]]])
         shade = 0.45 * self.atm.ambient + 0.05
         return np.round(pts).astype(np.int32), tuple(float(c) * shade for c in (70, 70, 75))
@@ -314,43 +487,76 @@ def _shadow(r: Renderer, img: np.ndarray, tr: _Track, t: int) -> None:
 
 
 def _lamp(r: Renderer, img: np.ndarray, tr: _Track, t: int) -> None:
-    """Lamps get a halo at night so headlights and tail lights read from afar."""
-    if r.atm.headlights or r.world.light == "dusk" and tr.style == "lamp":
-        if tr.faces[t] or tr.style == "lamp":
-            rad = int(min(tr.radius[t] * 2.5 + 2, 60))
+    """Lamps glare at night: a wide dim bloom, a bright halo and, for headlights facing the camera, the
+    horizontal streak a windscreen and lens smear them into."""
+    if tr.lit and (r.atm.headlights or r.world.light == "dusk" and tr.style == "lamp"):
+        if tr.style == "lamp" or tr.visible[t, FRONT if tr.style == "head" else BACK]:
+            centre = (int(tr.centre[t, 0]), int(tr.centre[t, 1]))
             c = tr.colours[t, 0].tolist()
-            cv2.circle(img, (int(tr.centre[t, 0]), int(tr.centre[t, 1])), rad, [0.45 * v for v in c], -1)
+            rad = int(min(tr.radius[t] * 2.5 + 2, 60))
+            if rad < 30:
+                cv2.circle(img, centre, int(rad * 2.2), [0.18 * v for v in c], -1)
+            cv2.circle(img, centre, rad, [0.5 * v for v in c], -1)
+            if tr.style == "head" and tr.visible[t, FRONT]:
+                half = int(min(rad * 5, 200))
+                cv2.line(img, (centre[0] - half, centre[1]), (centre[0] + half, centre[1]), [0.6 * v for v in c],
+                         max(1, rad // 4))
     _solid(r, img, tr, t)
+
+
+# Leaf clumps of a crown: (du, dv, radius) in crown radii, and a shade; the clumps break the round outline.
+CLUMPS = ((0.0, 0.1, 0.85, 0.8), (-0.45, 0.2, 0.55, 0.9), (0.5, 0.15, 0.6, 0.75), (0.05, -0.45, 0.55, 1.0),
+          (-0.25, -0.2, 0.45, 1.2), (0.3, -0.25, 0.35, 1.3))
 
 
 def _crown(r: Renderer, img: np.ndarray, tr: _Track, t: int) -> None:
     (u, v), rad, col = tr.centre[t], int(tr.radius[t]), tr.colours[t, 2].tolist()
-    cv2.circle(img, (int(u), int(v)), rad, col, -1)
-    light = [min(255.0, 1.25 * c) for c in col]
-    cv2.circle(img, (int(u - 0.3 * rad), int(v - 0.3 * rad)), max(1, int(0.55 * rad)), light, -1)
+    if rad < 4:
+        cv2.circle(img, (int(u), int(v)), rad, col, -1)
+        return
+    for du, dv, k, shade in CLUMPS if rad >= 12 else CLUMPS[:3]:
+        c = [min(255.0, shade * x) for x in col]
+        cv2.circle(img, (int(u + du * rad), int(v + dv * rad)), max(1, int(k * rad)), c, -1)
 
 
 def _building(r: Renderer, img: np.ndarray, tr: _Track, t: int) -> None:
-    """Block faces, then bands of windows (one per storey) in one fillPoly call."""
+    """Block faces, then a grid of windows in one fillPoly call."""
     _solid(r, img, tr, t)
     insets = tr.insets(t)
     if insets is not None:
         cv2.fillPoly(img, insets, r._window_colour)
 
 
+def _shop(r: Renderer, img: np.ndarray, tr: _Track, t: int) -> None:
+    """Street level: shop windows below a fascia."""
+    _solid(r, img, tr, t)
+    insets = tr.insets(t)
+    if insets is not None:
+        cv2.fillPoly(img, insets, r._shop_colour)
+
+
 def _insets(polys: np.ndarray, visible: np.ndarray, lo: np.ndarray, hi: np.ndarray, margin: float,
-            min_height: float) -> tuple[np.ndarray, np.ndarray]:
-    """(T, 5, 4, 2) face quads -> (T, 4, K, 4, 2) bands [lo_k, hi_k] (fractions of the face height) inset
-    by ``margin`` at both sides, and the (T, 4) mask of side faces seen and at least ``min_height`` px tall."""
-    q = polys[:, :4].astype(np.float32)[:, :, None]  # (T, 4, 1, 4, 2): bl, br, tr, tl
-    bl, br, tr_, tl = (q[..., i, :] for i in range(4))
-    bl, br = bl + (br - bl) * margin, br + (bl - br) * margin
-    tl, tr_ = tl + (tr_ - tl) * margin, tr_ + (tl - tr_) * margin
-    lo, hi = lo[None, None, :, None], hi[None, None, :, None]
-    bands = np.stack([bl + (tl - bl) * lo, br + (tr_ - br) * lo, br + (tr_ - br) * hi, bl + (tl - bl) * hi], -2)
-    bands = np.round(bands).astype(np.int32)  # (T, 4, K, 4, 2)
-    tall = np.abs(q[:, :, 0, 3, 1] - q[:, :, 0, 0, 1]) >= min_height
-    return bands, visible[:, :4] & tall
+            min_height: float, cols: tuple[np.ndarray, np.ndarray] | None = None,
+            faces: tuple[int, ...] = (0, 1, 2, 3)) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 5, 4, 2) face quads -> (T, F, K, 4, 2) insets on the F side ``faces``: rows [lo_r, hi_r]
+    (fractions of the face height) cut into windows [cols[0]_c, cols[1]_c] (fractions of its width; one
+    window inset by ``margin`` at both sides without ``cols``), K = rows x columns; and the (T, F) mask
+    of those faces seen and at least ``min_height`` px tall."""
+    f = list(faces)
+    q = polys[:, f].astype(np.float32)  # (T, F, 4, 2): bl, br, tr, tl
+    bl, br, tr_, tl = (q[:, :, i, None] for i in range(4))  # (T, F, 1, 2)
+    c0, c1 = (np.asarray(c, np.float32)[:, None] for c in (cols or ([margin], [1 - margin])))  # (C, 1)
+    v = np.concatenate([lo, hi]).astype(np.float32)[:, None]  # (2R, 1)
+    left = bl + (tl - bl) * v  # (T, F, 2R, 2): the face's left and right edges at each row line
+    span = br + (tr_ - br) * v - left
+    R = len(lo)
+    lo_l, lo_s = left[:, :, :R, None], span[:, :, :R, None]  # (T, F, R, 1, 2)
+    hi_l, hi_s = left[:, :, R:, None], span[:, :, R:, None]
+    bands = np.stack([lo_l + lo_s * c0, lo_l + lo_s * c1, hi_l + hi_s * c1, hi_l + hi_s * c0], -2)
+    T, F = q.shape[:2]
+    bands = np.rint(bands).astype(np.int32).reshape(T, F, -1, 4, 2)  # (T, F, R * C, 4, 2)
+    tall = np.abs(q[:, :, 3, 1] - q[:, :, 0, 1]) >= min_height
+    return bands, visible[:, f] & tall
 
 
 def _glass_detail(r: Renderer, polys: np.ndarray, visible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -358,13 +564,19 @@ def _glass_detail(r: Renderer, polys: np.ndarray, visible: np.ndarray) -> tuple[
 
 
 def _window_detail(r: Renderer, polys: np.ndarray, visible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    lo = np.arange(0.12, 0.92, 0.11)
-    return _insets(polys, visible, lo, lo + 0.045, 0.04, 14)
+    lo = np.arange(0.1, 0.92, 0.14)
+    left = np.arange(0.04, 0.94, 0.19)
+    return _insets(polys, visible, lo, lo + 0.07, 0.04, 14, (left, left + 0.11), faces=(0, 2, 3))  # 1 faces away
 
 
-DETAILS = {"glass": _glass_detail, "building": _window_detail}
+def _shop_detail(r: Renderer, polys: np.ndarray, visible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    left = np.arange(0.03, 0.95, 0.24)
+    return _insets(polys, visible, np.array([0.05]), np.array([0.7]), 0.0, 6, (left, left + 0.2), faces=(0, 2, 3))
+
+
+DETAILS = {"glass": _glass_detail, "building": _window_detail, "shop": _shop_detail}
 
 
 STYLES = {"solid": _solid, "glass": _glass, "shadow": _shadow, "tail": _lamp, "head": _lamp, "lamp": _lamp,
-          "crown": _crown, "building": _building}
+          "crown": _crown, "building": _building, "shop": _shop}
 

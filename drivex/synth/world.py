@@ -34,9 +34,22 @@ late in its span; :func:`distinct_frame` dates it generously at the range's low 
 ACTOR_SIZES: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, float]]] = {
     "car": ((1.7, 1.9), (1.4, 1.6), (4.0, 4.8)),
     "truck": ((2.3, 2.5), (2.8, 3.5), (7.0, 10.0)),
-    "bike": ((0.6, 0.8), (1.5, 1.7), (1.7, 2.0)),
+    "bike": ((0.6, 0.8), (1.5, 1.7), (1.7, 2.0)),  # bicycle
+    "scooter": ((0.65, 0.8), (1.5, 1.7), (1.6, 1.9)),
+    "motorcycle": ((0.75, 0.95), (1.45, 1.65), (2.0, 2.3)),
     "pedestrian": ((0.5, 0.6), (1.6, 1.85), (0.35, 0.45)),
 }
+TWO_WHEELERS = ("bike", "scooter", "motorcycle")
+"""Bicycles, scooters and motorcycles: a rider on two wheels (scooters fill the crash footage of DAD)."""
+SETTINGS = ("city", "suburb", "highway")
+"""Street settings: cluttered city streets (shops, parked cars, crowds), suburban and rural roads
+(trees, fields, hills), and divided highways (barriers, no pedestrians, higher speeds)."""
+SETTING_SCENARIOS = {"city": ("rear_end", "cut_in", "junction", "pedestrian", "oncoming"),
+                     "suburb": ("rear_end", "cut_in", "junction", "pedestrian", "oncoming"),
+                     "highway": ("rear_end", "cut_in")}
+"""Scenarios each setting can host (a highway has no crossings and no oncoming lane)."""
+PARKING_WIDTH = 2.3
+"""Width of a parking strip between the road and the pavement (m)."""
 CAR_COLOURS = np.array([[200, 200, 205], [30, 30, 35], [40, 40, 160], [150, 60, 20], [120, 120, 125],
                         [20, 90, 30], [230, 230, 235], [40, 150, 200], [90, 40, 90]], np.float32)  # BGR
 
@@ -55,8 +68,25 @@ class Road:
     """World z of a side road (junction) or zebra crossing, if the scenario has one."""
     crossing_kind: str | None
     """"junction" or "zebra" (None without a crossing)."""
-    urban: bool
-    """Buildings along the road (True) or trees and fields (False)."""
+    setting: str = "suburb"
+    """city, suburb or highway (see :data:`SETTINGS`)."""
+    parking: bool = False
+    """Cars parked along both kerbs (a strip of :data:`PARKING_WIDTH` outside the road edges)."""
+
+    @property
+    def urban(self) -> bool:
+        """Buildings along the road (city) rather than trees and fields."""
+        return self.setting == "city"
+
+    @property
+    def kerb_left(self) -> float:
+        """Left kerb: the road edge, or the outer edge of the parking strip (m)."""
+        return self.left_x - (PARKING_WIDTH if self.parking else 0.0)
+
+    @property
+    def kerb_right(self) -> float:
+        """Right kerb (m)."""
+        return self.right_x + (PARKING_WIDTH if self.parking else 0.0)
 
     def lane_x(self, lane: int) -> float:
         """Lateral centre of a lane (m)."""
@@ -78,7 +108,7 @@ class Actor:
     """A moving road user. Arrays have shape (T,) and are in the ego camera frame."""
 
     kind: str
-    """car, truck, bike or pedestrian."""
+    """car, truck, bike, scooter, motorcycle or pedestrian."""
     size: tuple[float, float, float]
     """(width, height, length) in metres."""
     colour: tuple[float, float, float]
@@ -98,7 +128,7 @@ class Prop:
     """A static roadside object at world distance ``zw``."""
 
     kind: str
-    """pole, tree, building or sign."""
+    """pole, tree, building, sign, bush or light (traffic light)."""
     x: float
     """Lateral centre (m)."""
     zw: float
@@ -107,6 +137,8 @@ class Prop:
     """(width, height, length) in metres."""
     colour: tuple[float, float, float]
     """Main colour, BGR."""
+    yaw: float = 0.0
+    """Heading (parked vehicles: 0 = parked the ego's way, pi = facing the camera)."""
 
 
 @dataclass(frozen=True)
@@ -280,8 +312,14 @@ class HazardPath:
         return float(np.clip(1 - 1.0 / max(length, 1e-3), 0.05, 1.0))
 
 
+def _two_wheeler(rng: np.random.Generator, p: tuple[float, float, float] = (0.3, 0.45, 0.25)) -> str:
+    """bike, scooter or motorcycle with probabilities ``p``."""
+    return str(TWO_WHEELERS[rng.choice(3, p=np.asarray(p) / sum(p))])
+
+
 def _rear_end(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
-    kind = "truck" if rng.random() < 0.25 else "car"
+    u = rng.random()
+    kind = "truck" if u < 0.22 else _two_wheeler(rng, (0.1, 0.5, 0.4)) if u < 0.4 else "car"
     size = actor_size(kind, rng)
     contact = EGO_FRONT_Z + size[2] / 2
     lead_s = (timing.toa - timing.onset) / fps if timing.onset is not None else 2.0
@@ -291,7 +329,7 @@ def _rear_end(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
 
 
 def _cut_in(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
-    kind = "bike" if rng.random() < 0.2 else "car"
+    kind = _two_wheeler(rng, (0.2, 0.5, 0.3)) if rng.random() < 0.35 else "car"
     size = actor_size(kind, rng)
     side = _free_side(road, rng)
     T = len(ego_s)
@@ -301,7 +339,7 @@ def _cut_in(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
 
 
 def _junction(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
-    kind = rng.choice(["car", "car", "truck", "bike"])
+    kind = rng.choice(["car", "car", "car", "truck", "bike", "scooter", "scooter", "motorcycle"])
     size = actor_size(str(kind), rng)
     side = 1.0 if road.oncoming == 0 or rng.random() < 0.6 else -1.0
     edge = road.right_x if side > 0 else road.left_x
@@ -311,7 +349,7 @@ def _junction(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
 
 
 def _pedestrian(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
-    kind = "bike" if rng.random() < 0.25 else "pedestrian"
+    kind = _two_wheeler(rng, (0.55, 0.45, 0.0)) if rng.random() < 0.35 else "pedestrian"
     size = actor_size(kind, rng)
     side = 1.0 if rng.random() < 0.7 else -1.0
     edge = road.right_x if side > 0 else road.left_x
@@ -320,7 +358,8 @@ def _pedestrian(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
 
 
 def _oncoming(rng, road, timing, ego_s, ego_v, fps) -> HazardPath:
-    kind = "truck" if rng.random() < 0.2 else "car"
+    u = rng.random()
+    kind = "truck" if u < 0.2 else _two_wheeler(rng, (0.0, 0.5, 0.5)) if u < 0.35 else "car"
     size = actor_size(kind, rng)
     T = len(ego_s)
     speed = rng.uniform(8.0, 14.0)
@@ -344,10 +383,27 @@ HAZARDS: dict[str, Callable[..., HazardPath]] = {
 }
 
 
-def make_road(scenario: str, rng: np.random.Generator, ego_s_at_toa: float) -> Road:
-    """A road that fits the scenario: cut-in needs a same-direction neighbour, oncoming a two-way road."""
+SETTING_MIX = {"city": 0.45, "suburb": 0.3, "highway": 0.25}
+"""How often each setting is drawn by "mix" (among those that can host the scenario)."""
+EGO_SPEED = {"city": (7.0, 13.0), "suburb": (10.0, 16.0), "highway": (20.0, 29.0)}
+"""Ego cruise speed range per setting (m/s)."""
+
+
+def draw_setting(scenario: str, choice: str, rng: np.random.Generator) -> str:
+    """The clip's setting: ``choice``, or with "mix" one drawn from :data:`SETTING_MIX` that hosts the scenario."""
+    if choice != "mix":
+        return choice
+    names = [n for n in SETTINGS if scenario in SETTING_SCENARIOS[n]]
+    p = np.array([SETTING_MIX[n] for n in names])
+    return names[rng.choice(len(names), p=p / p.sum())]
+
+
+def make_road(scenario: str, rng: np.random.Generator, ego_s_at_toa: float, setting: str = "suburb") -> Road:
+    """A road that fits the scenario: cut-in needs a same-direction neighbour, oncoming a two-way road;
+    highways are one-way with 2-4 lanes, city streets often have parked cars along both kerbs."""
     lanes = int(rng.integers(2, 5))
     two_way = scenario == "oncoming" or (scenario != "cut_in" and rng.random() < 0.5)
+    two_way = two_way and setting != "highway"
     oncoming = lanes // 2 if two_way else 0
     if scenario == "cut_in":
         lanes = max(lanes, 2 + oncoming)
@@ -358,7 +414,8 @@ def make_road(scenario: str, rng: np.random.Generator, ego_s_at_toa: float) -> R
     crossing_z = None
     if crossing is not None:
         crossing_z = ego_s_at_toa + EGO_FRONT_Z + CROSSING_SLACK
-    return Road(lanes, ego_lane, oncoming, crossing_z, crossing, bool(rng.random() < 0.6))
+    parking = setting != "highway" and bool(rng.random() < (0.75 if setting == "city" else 0.3))
+    return Road(lanes, ego_lane, oncoming, crossing_z, crossing, setting, parking)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -375,9 +432,10 @@ def sample_timing(frames: int, fps: int, rng: np.random.Generator, dangerous: bo
     return Timing(onset if dangerous else None, toa, accident)
 
 
-def _ego_motion(frames: int, fps: int, toa: int, accident: bool, rng: np.random.Generator):
+def _ego_motion(frames: int, fps: int, toa: int, accident: bool, rng: np.random.Generator,
+                speed: tuple[float, float] = (9.0, 15.0)):
     """(T,) distance and speed: constant cruise, and a hard stop within ~0.4 s of a crash."""
-    v0 = rng.uniform(9.0, 15.0)
+    v0 = rng.uniform(*speed)
     t = np.arange(frames)
     v = np.full(frames, v0)
     if accident:
@@ -413,11 +471,12 @@ def _lane_traffic(rng, road: Road, ego_v: np.ndarray, fps: int, density: float, 
         rel_v = -(ego_v[0] + rng.uniform(8, 14)) if oncoming else rng.uniform(-2.0, 2.5)
         zmin = 40.0 if lane == road.ego_lane else 6.0
         placed: list[float] = []
-        for _ in range(int(rng.poisson(1.6 * density))):
+        for _ in range(int(rng.poisson((2.2 if road.setting == "highway" else 1.6) * density))):
             z0 = float(rng.uniform(zmin, 220.0 if oncoming else 110.0))
             if any(abs(z0 - p) < 14 for p in placed):
                 continue
-            kind = "truck" if rng.random() < 0.15 else ("bike" if rng.random() < 0.08 else "car")
+            u = rng.random()
+            kind = "truck" if u < 0.13 else _two_wheeler(rng, (0.15, 0.5, 0.35)) if u < 0.3 else "car"
             size = actor_size(kind, rng)
             x = np.full(frames, road.lane_x(lane) + rng.uniform(-0.3, 0.3))
             z = z0 + rel_v * t
@@ -430,13 +489,15 @@ def _lane_traffic(rng, road: Road, ego_v: np.ndarray, fps: int, density: float, 
 
 
 def _walkers(rng, road: Road, ego_s: np.ndarray, fps: int, density: float) -> list[Actor]:
-    """Pedestrians strolling along the pavements (salient, but never dangerous)."""
+    """Pedestrians strolling along the pavements (salient, but never dangerous); crowds in the city, none
+    on a highway."""
     frames = len(ego_s)
     t = np.arange(frames) / fps
     actors = []
-    for _ in range(int(rng.poisson(2.0 * density))):
+    rate = {"city": 6.0, "suburb": 1.5, "highway": 0.0}[road.setting]
+    for _ in range(int(rng.poisson(rate * density))):
         side = rng.choice([-1.0, 1.0])
-        x0 = (road.right_x if side > 0 else road.left_x) + side * rng.uniform(1.2, 3.0)
+        x0 = (road.kerb_right if side > 0 else road.kerb_left) + side * rng.uniform(0.6, 3.0)
         speed = rng.uniform(-1.5, 1.5)
         z = rng.uniform(5, ego_s[-1] + 80) + speed * t - ego_s
         yaw = np.full(frames, 0.0 if speed > 0 else np.pi)
@@ -446,37 +507,117 @@ def _walkers(rng, road: Road, ego_s: np.ndarray, fps: int, density: float) -> li
 
 
 def _props(rng, road: Road, length: float) -> list[Prop]:
-    """Poles, trees, signs and (urban) buildings along both sides, up to ``length`` metres ahead.
+    """Roadside objects of the road's setting along both sides, up to ``length`` metres ahead: buildings,
+    shops, clutter and parked vehicles in the city, trees and houses in the suburbs, trees beyond the
+    barriers of a highway.
 
     Nothing stands on a side road or within 6 m of a crossing.
     """
     props = [p for p in _roadside(rng, road, length)
              if road.crossing_z is None or abs(p.zw - road.crossing_z) > 6 + p.size[2] / 2]
+    if road.crossing_z is not None and road.setting == "city":  # traffic lights before the crossing
+        for kerb, side in ((road.kerb_left, -1.0), (road.kerb_right, 1.0)):
+            props.append(Prop("light", kerb + side * 0.6, road.crossing_z - 7.0, (0.35, 3.6, 0.3), (60, 190, 60)))
     return props
 
 
 def _roadside(rng, road: Road, length: float) -> list[Prop]:
     props: list[Prop] = []
-    for side, edge in ((-1.0, road.left_x), (1.0, road.right_x)):
-        zw = rng.uniform(-10, 10)
-        while zw < length:  # street lights at a regular pitch
-            props.append(Prop("pole", edge + side * 0.8, zw, (0.18, rng.uniform(6.5, 8.0), 0.18), (90, 90, 95)))
-            zw += rng.uniform(25, 35)
-        zw = rng.uniform(-20, 0)
-        while zw < length:
-            if road.urban:
-                w, h, l = rng.uniform(8, 14), rng.uniform(6, 24), rng.uniform(10, 24)
-                # Muted concrete / brick / render tones: a grey with a slight warm or cool cast.
-                colour = tuple(float(c) for c in np.clip(rng.uniform(85, 185) * (1 + rng.uniform(-0.12, 0.12, 3))
-                                                         * np.array([0.92, 0.97, 1.05]), 0, 255))
-                props.append(Prop("building", edge + side * (4.5 + w / 2), zw + l / 2, (w, h, l), colour))
-                zw += l + rng.uniform(1, 7)
-            else:
-                props.append(Prop("tree", edge + side * rng.uniform(3, 14), zw, (0.35, rng.uniform(5, 10), 0.35),
-                                  (40, float(rng.uniform(90, 130)), 40)))
-                zw += rng.uniform(6, 16)
-        for zs in rng.uniform(0, length, int(rng.integers(0, 3))):
-            props.append(Prop("sign", edge + side * 1.2, float(zs), (0.9, 2.6, 0.1), (170, 110, 30)))
+    for side, kerb in ((-1.0, road.kerb_left), (1.0, road.kerb_right)):
+        props += ROADSIDE[road.setting](rng, road, side, kerb, length)
+        if road.parking:
+            props += _parked(rng, road, side, length)
+    return props
+
+
+def _building_colour(rng: np.random.Generator) -> tuple[float, float, float]:
+    """Muted concrete / brick / render tones: a grey with a slight warm or cool cast (BGR)."""
+    tone = np.array([[0.92, 0.97, 1.05], [0.75, 0.85, 1.1], [1.02, 1.0, 0.98]])[rng.integers(3)]
+    return tuple(float(c) for c in np.clip(rng.uniform(80, 190) * (1 + rng.uniform(-0.1, 0.1, 3)) * tone, 0, 255))
+
+
+def _poles(rng, side: float, x: float, length: float, pitch: tuple[float, float]) -> list[Prop]:
+    props, zw = [], rng.uniform(-10, 10)
+    while zw < length:  # street lights at a regular pitch
+        props.append(Prop("pole", x, zw, (0.18, rng.uniform(6.5, 9.0), 0.18), (90, 90, 95)))
+        zw += rng.uniform(*pitch)
+    return props
+
+
+def _trees(rng, side: float, x0: float, spread: float, length: float, gap: tuple[float, float]) -> list[Prop]:
+    props, zw = [], rng.uniform(-20, 0)
+    while zw < length:
+        x = x0 + side * rng.uniform(0, spread)
+        if rng.random() < 0.35:
+            props.append(Prop("bush", x, zw, (rng.uniform(1.5, 3.5), rng.uniform(0.8, 1.8), rng.uniform(1.5, 3.5)),
+                              (float(rng.uniform(35, 60)), float(rng.uniform(80, 120)), float(rng.uniform(50, 80)))))
+        else:
+            props.append(Prop("tree", x, zw, (0.35, rng.uniform(5, 12), 0.35),
+                              (float(rng.uniform(30, 55)), float(rng.uniform(80, 130)), float(rng.uniform(40, 80)))))
+        zw += rng.uniform(*gap)
+    return props
+
+
+def _city_side(rng, road: Road, side: float, kerb: float, length: float) -> list[Prop]:
+    """Street lights, shop-lined blocks close to the pavement, signs, bins and the odd street tree."""
+    props = _poles(rng, side, kerb + side * 0.5, length, (22, 32))
+    zw = rng.uniform(-20, 0)
+    while zw < length:
+        w, h, l = rng.uniform(8, 14), rng.uniform(7, 30), rng.uniform(8, 22)
+        props.append(Prop("building", kerb + side * (rng.uniform(3.2, 4.5) + w / 2), zw + l / 2, (w, h, l),
+                          _building_colour(rng)))
+        zw += l + (rng.uniform(0.2, 2) if rng.random() < 0.8 else rng.uniform(4, 9))
+    for zs in rng.uniform(0, length, int(rng.integers(1, 5))):
+        props.append(Prop("sign", kerb + side * 0.7, float(zs), (0.7, rng.uniform(2.4, 3.2), 0.1),
+                          ((170, 110, 30), (40, 40, 190), (230, 230, 230))[int(rng.integers(3))]))
+    for zs in rng.uniform(0, length, int(rng.poisson(length / 25))):  # bins, kiosks, bollards
+        props.append(Prop("box", kerb + side * rng.uniform(0.8, 2.6), float(zs),
+                          (rng.uniform(0.4, 1.2), rng.uniform(0.6, 1.4), rng.uniform(0.4, 1.2)),
+                          tuple(float(c) for c in rng.uniform(30, 140, 3))))
+    if rng.random() < 0.5:
+        props += _trees(rng, side, kerb + side * 1.5, 0.5, length, (12, 30))
+    return props
+
+
+def _suburb_side(rng, road: Road, side: float, kerb: float, length: float) -> list[Prop]:
+    """Street lights, trees and bushes, a house now and then set back from the road, signs."""
+    props = _poles(rng, side, kerb + side * 0.8, length, (28, 40)) + _trees(rng, side, kerb + side * 3, 12, length,
+                                                                          (5, 14))
+    zw = rng.uniform(0, 40)
+    while zw < length:
+        w, h, l = rng.uniform(7, 11), rng.uniform(4.5, 8), rng.uniform(8, 12)
+        x = kerb + side * (rng.uniform(10, 22) + w / 2)
+        props.append(Prop("building", x, zw, (w, h, l), _building_colour(rng)))
+        zw += rng.uniform(25, 70)
+    for zs in rng.uniform(0, length, int(rng.integers(0, 3))):
+        props.append(Prop("sign", kerb + side * 1.2, float(zs), (0.9, 2.6, 0.1), (170, 110, 30)))
+    return props
+
+
+def _highway_side(rng, road: Road, side: float, kerb: float, length: float) -> list[Prop]:
+    """Sparse lights beyond the barrier, trees and bushes well back, a big sign or two."""
+    props = _poles(rng, side, kerb + side * 2.2, length, (45, 70)) if rng.random() < 0.5 else []
+    props += _trees(rng, side, kerb + side * 8, 25, length, (6, 20))
+    for zs in rng.uniform(0, length, int(rng.integers(0, 2))):
+        props.append(Prop("sign", kerb + side * 2.5, float(zs), (2.4, 4.0, 0.1), (60, 110, 30)))
+    return props
+
+
+ROADSIDE = {"city": _city_side, "suburb": _suburb_side, "highway": _highway_side}
+
+
+def _parked(rng, road: Road, side: float, length: float) -> list[Prop]:
+    """Cars, vans and scooters parked nose to tail in the parking strip, with gaps."""
+    x = (road.right_x if side > 0 else road.left_x) + side * PARKING_WIDTH / 2
+    yaw = np.pi if side < 0 and road.oncoming else 0.0
+    props, zw = [], rng.uniform(-5, 5)
+    while zw < min(length, 160.0):
+        u = rng.random()
+        kind = "scooter" if u < 0.15 else "truck" if u < 0.2 else "car"
+        w, h, l = actor_size(kind, rng) if kind != "truck" else (1.9, rng.uniform(1.9, 2.4), rng.uniform(4.8, 5.6))
+        offset = side * rng.uniform(-0.15, 0.25) if kind != "scooter" else side * 0.6
+        props.append(Prop(kind, x + offset, zw + l / 2, (w, h, l), vehicle_colour(rng), float(yaw)))
+        zw += l + (rng.uniform(0.6, 2.5) if rng.random() < 0.75 else rng.uniform(6, 18))
     return props
 
 
@@ -495,12 +636,17 @@ def _shake(frames: int, fps: int, v: np.ndarray, toa: int, accident: bool, amoun
 
 
 def build_world(scenario: str, label: int, near_miss: bool, frames: int, fps: int, weather: str, light: str,
-                density: float, shake: float, rng: np.random.Generator) -> ClipWorld:
-    """Simulate one clip: road, ego motion, hazard (accident, near miss or harmless), traffic and props."""
+                density: float, shake: float, rng: np.random.Generator, setting: str = "mix") -> ClipWorld:
+    """Simulate one clip: road, ego motion, hazard (accident, near miss or harmless), traffic and props.
+
+    ``setting`` is city, suburb, highway or mix (drawn among those that host the scenario)."""
     accident = label == 1
+    setting = draw_setting(scenario, setting, rng)
+    if scenario not in SETTING_SCENARIOS[setting]:
+        raise ValueError(f"a {setting} has no {scenario} scenario")
     timing = sample_timing(frames, fps, rng, dangerous=accident or near_miss, accident=accident)
-    ego_s, ego_v = _ego_motion(frames, fps, timing.toa, accident, rng)
-    road = make_road(scenario, rng, float(ego_s[timing.toa]))
+    ego_s, ego_v = _ego_motion(frames, fps, timing.toa, accident, rng, EGO_SPEED[setting])
+    road = make_road(scenario, rng, float(ego_s[timing.toa]), setting)
     path = HAZARDS[scenario](rng, road, timing, ego_s, ego_v, fps)
     f, closest, abort_s = progress_curve(frames, timing, fps, rng, path.retreat, path.clear_progress())
     colour = person_colour(rng) if path.kind in ("pedestrian", "bike") else vehicle_colour(rng)

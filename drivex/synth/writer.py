@@ -24,11 +24,13 @@ class ClipPaths:
         self.annotation = base / "annotations" / acc / f"{vid}.json"
 
 
-def open_video(path: Path, fps: int, size: tuple[int, int], colour: bool) -> MjpegAviWriter:
+def open_video(path: Path, fps: int, size: tuple[int, int], colour: bool,
+               quality: int = JPEG_QUALITY) -> MjpegAviWriter:
     """An MJPG-in-AVI writer (:mod:`drivex.io.avi`): libjpeg-turbo frames in a RIFF AVI, deterministic and
     about twice as fast as OpenCV's FFmpeg MJPG writer. Grayscale frames make the attention video, which
-    every reader decodes as three equal channels (``colour`` only documents which one is meant)."""
-    return MjpegAviWriter(path, fps, size, quality=JPEG_QUALITY)
+    every reader decodes as three equal channels (``colour`` only documents which one is meant). The
+    dashcam video takes its camera's ``quality`` (:mod:`drivex.synth.sensor`)."""
+    return MjpegAviWriter(path, fps, size, quality=quality)
 
 
 def write_coordinates(path: Path, xy: np.ndarray, recorded: np.ndarray) -> None:
