@@ -112,10 +112,12 @@ class Renderer:
         self._draw_weather(img, t)
         return self.sensor.apply(img, t)
 
-    def _draw_objects(self, img: np.ndarray, group: list[_Object], t: int) -> None:
-        live = [o for o in group if o.depth[t] < FAR_Z]
-        for obj in sorted(live, key=lambda o: -o.depth[t]):
-            for track in obj.tracks:
+    def _draw_objects(self, img: np.ndarray, group: tuple[list[_Object], np.ndarray], t: int) -> None:
+        objects, depth = group
+        d = depth[:, t]
+        live = np.flatnonzero(d < FAR_Z)
+        for i in live[np.argsort(-d[live], kind="stable")].tolist():  # painter's order, far to near
+            for track in objects[i].tracks:
                 if track.shown[t]:
                     STYLES[track.style](self, img, track, t)
 
@@ -334,7 +336,7 @@ class Renderer:
     def _tinted(self, colour, z: float) -> tuple:
         return tuple(float(c) for c in self.atm.tint(np.asarray(colour, float), np.array(0.0), np.array(z)))
 
-    def _objects(self) -> tuple[list[_Object], list[_Object]]:
+    def _objects(self) -> tuple[tuple[list[_Object], np.ndarray], tuple[list[_Object], np.ndarray]]:
         """Buildings (never in front of the road) form their own back layer; the rest is sorted per frame.
 
         All parts of all objects are projected in one batch (:meth:`_tracks`): a city street holds a few
@@ -360,7 +362,8 @@ class Renderer:
         for i, (_, x, z, *_rest, is_building) in enumerate(specs):
             obj = _Object(np.hypot(x, z), [tr for tr, o in zip(tracks, owner, strict=True) if o == i])
             (buildings if is_building else others).append(obj)
-        return buildings, others
+        return tuple((group, np.stack([o.depth for o in group]) if group else np.zeros((0, T)))
+                     for group in (buildings, others))
 
     def _tracks(self, parts: list[Part], x, z, yaw, braking, lit, far) -> list[_Track]:
         """Project N parts for all T frames: face quads, which faces are seen, colours, when each is drawn.
@@ -504,19 +507,31 @@ def _lamp(r: Renderer, img: np.ndarray, tr: _Track, t: int) -> None:
     _solid(r, img, tr, t)
 
 
-# Leaf clumps of a crown: (du, dv, radius) in crown radii, and a shade; the clumps break the round outline.
-CLUMPS = ((0.0, 0.1, 0.85, 0.8), (-0.45, 0.2, 0.55, 0.9), (0.5, 0.15, 0.6, 0.75), (0.05, -0.45, 0.55, 1.0),
-          (-0.25, -0.2, 0.45, 1.2), (0.3, -0.25, 0.35, 1.3))
+def _crown_outlines(n: int = 4, points: int = 18) -> list[np.ndarray]:
+    """Unit outlines of leaf crowns: a circle with a few lobes, so no crown is a perfect disc."""
+    rng = np.random.default_rng(1234)  # fixed shapes: the variety comes from which one a tree gets
+    a = np.linspace(0, 2 * np.pi, points, endpoint=False)
+    out = []
+    for _ in range(n):
+        r = 1 + sum(rng.uniform(0.04, 0.12) * np.cos(k * a + rng.uniform(0, 2 * np.pi)) for k in (2, 3, 5))
+        r += rng.uniform(-0.06, 0.06, points)
+        out.append(np.stack([r * np.cos(a), 0.92 * r * np.sin(a)], 1))
+    return out
+
+
+CROWNS = _crown_outlines()
 
 
 def _crown(r: Renderer, img: np.ndarray, tr: _Track, t: int) -> None:
+    """A lobed crown and a lighter clump where the sun (from above) catches it."""
     (u, v), rad, col = tr.centre[t], int(tr.radius[t]), tr.colours[t, 2].tolist()
     if rad < 4:
         cv2.circle(img, (int(u), int(v)), rad, col, -1)
         return
-    for du, dv, k, shade in CLUMPS if rad >= 12 else CLUMPS[:3]:
-        c = [min(255.0, shade * x) for x in col]
-        cv2.circle(img, (int(u + du * rad), int(v + dv * rad)), max(1, int(k * rad)), c, -1)
+    outline = CROWNS[int(tr.polys[0, 0, 0, 0]) % len(CROWNS)]  # a per-tree choice that stays put
+    cv2.fillPoly(img, [np.round(outline * rad + (u, v)).astype(np.int32)], col)
+    light = (min(255.0, 1.22 * col[0]), min(255.0, 1.22 * col[1]), min(255.0, 1.22 * col[2]))
+    cv2.circle(img, (int(u - 0.25 * rad), int(v - 0.35 * rad)), int(0.5 * rad), light, -1)
 
 
 def _building(r: Renderer, img: np.ndarray, tr: _Track, t: int) -> None:
@@ -565,13 +580,14 @@ def _glass_detail(r: Renderer, polys: np.ndarray, visible: np.ndarray) -> tuple[
 
 def _window_detail(r: Renderer, polys: np.ndarray, visible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     lo = np.arange(0.1, 0.92, 0.14)
-    left = np.arange(0.04, 0.94, 0.19)
-    return _insets(polys, visible, lo, lo + 0.07, 0.04, 14, (left, left + 0.11), faces=(0, 2, 3))  # 1 faces away
+    left = np.arange(0.05, 0.94, 0.24)
+    # Only the long sides, which face the street: a row of buildings hides its end walls.
+    return _insets(polys, visible, lo, lo + 0.07, 0.04, 20, (left, left + 0.14), faces=(2, 3))
 
 
 def _shop_detail(r: Renderer, polys: np.ndarray, visible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     left = np.arange(0.03, 0.95, 0.24)
-    return _insets(polys, visible, np.array([0.05]), np.array([0.7]), 0.0, 6, (left, left + 0.2), faces=(0, 2, 3))
+    return _insets(polys, visible, np.array([0.05]), np.array([0.7]), 0.0, 12, (left, left + 0.2), faces=(2, 3))
 
 
 DETAILS = {"glass": _glass_detail, "building": _window_detail, "shop": _shop_detail}
