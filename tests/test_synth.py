@@ -90,7 +90,7 @@ def test_force_replaces(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("args", [["--seconds", "2"], ["--size", "12"], ["--splits", "1,2"],
-                                  ["--accident-ratio", "1.5"]])
+                                  ["--accident-ratio", "1.5"], ["--sensor", "-1"]])
 def test_bad_options_are_one_line_errors(tmp_path: Path, args: list[str]) -> None:
     r = run_cli(str(tmp_path / "x"), *args)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
@@ -175,5 +175,127 @@ def test_full_fixations_option(tmp_path: Path) -> None:
 def test_help_lists_knobs() -> None:
     r = run_cli("--help")
     for knob in ("--clips", "--seconds", "--fps", "--size", "--splits", "--seed", "--weather", "--light",
-                 "--density", "--shake", "--accident-ratio", "--full-fixations", "--force"):
+                 "--density", "--shake", "--scene", "--sensor", "--fixed-camera", "--accident-ratio",
+                 "--full-fixations", "--force"):
         assert knob in r.stdout
+
+
+# ------------------------------------------------------------------------------------------ the world's content
+def _world(seed: int, scenario: str = "junction", label: int = 1, scene: str = "mix", frames: int = 120):
+    from drivex.synth.world import build_world
+
+    return build_world(scenario, label, label == 0, frames, 30, "clear", "day", 1.0, 1.0,
+                       np.random.default_rng(seed), scene)
+
+
+def test_a_crash_is_drawn_like_any_frame_no_flash_debris_or_cracks() -> None:
+    """The renderer draws nothing because a clip is an accident: the same world relabelled as harmless
+    gives the same pixels at and after contact (what remains is the hazard, the jolt and the stop)."""
+    from dataclasses import replace
+
+    from drivex.synth.camera import Camera
+    from drivex.synth.render import Renderer
+
+    world = _world(3, "rear_end")
+    calm = replace(world, label=0, toa=-1)
+    for sensor in (0.0, 1.0):
+        frames = [Renderer(w, Camera(264, 110), np.random.default_rng(9), sensor) for w in (world, calm)]
+        for t in range(world.toa - 1, min(world.toa + 8, world.frames)):
+            assert np.array_equal(frames[0].frame(t), frames[1].frame(t)), t
+    assert world.ego_v[-1] < 0.1 * world.ego_v[0]  # the ego car stops
+    assert np.abs(world.shake[world.toa + 2]).max() > np.abs(world.shake[:world.toa]).max()  # the jolt
+
+
+def test_two_wheelers_ride_in_traffic_and_as_hazards() -> None:
+    from drivex.synth.world import TWO_WHEELERS
+
+    hazards, traffic = set(), set()
+    for seed in range(12):
+        for scenario in ("cut_in", "junction", "rear_end", "oncoming", "pedestrian"):
+            world = _world(seed, scenario)
+            hazards.add(world.actors[world.hazard].kind)
+            traffic |= {a.kind for a in world.actors[1:]}
+    assert {"scooter", "motorcycle"} <= hazards and {"scooter", "motorcycle"} <= traffic
+    assert set(TWO_WHEELERS) <= hazards | traffic
+
+
+def test_scenes_hold_what_they_should() -> None:
+    city = [_world(s, "pedestrian", scene="city") for s in range(8)]
+    assert all(w.road.setting == "city" for w in city)
+    parked = [p for w in city for p in w.props if p.kind in ("car", "truck", "scooter")]
+    assert parked and sum(w.road.parking for w in city) >= 3
+    for w in city:  # parked outside the lanes, none on the crossing
+        for p in (p for p in w.props if p.kind in ("car", "truck", "scooter")):
+            assert p.x > w.road.right_x or p.x < w.road.left_x
+            assert abs(p.zw - w.road.crossing_z) > 6
+    assert sum(p.kind == "building" for w in city for p in w.props) > 10 * len(city)
+    highway = [_world(s, "cut_in", scene="highway") for s in range(6)]
+    assert all(w.road.oncoming == 0 for w in highway)
+    assert all(a.kind != "pedestrian" for w in highway for a in w.actors)
+    assert min(w.ego_v[0] for w in highway) > max(w.ego_v[0] for w in city)
+    with pytest.raises(ValueError, match="highway"):
+        _world(0, "pedestrian", scene="highway")
+
+
+def test_highway_scene_plans_only_highway_scenarios(tmp_path: Path) -> None:
+    out = tmp_path / "hw"
+    r = run_cli(str(out), *TINY, "--scene", "highway", "--clips", "6")
+    assert r.returncode == 0, r.stderr
+    anns = [json.loads(p.read_text()) for p in out.rglob("annotations/*/*.json")]
+    assert len(anns) == 6 and {a["scene"] for a in anns} == {"highway"}
+    assert {a["scenario"] for a in anns} <= {"rear_end", "cut_in"}
+
+
+def test_camera_varies_per_clip_unless_fixed(tmp_path: Path) -> None:
+    def cameras(out: Path, *extra: str) -> list[dict]:
+        assert run_cli(str(out), *TINY, "--clips", "5", *extra).returncode == 0
+        return [json.loads(p.read_text())["camera"] for p in sorted(out.rglob("annotations/*/*.json"))]
+
+    varied = cameras(tmp_path / "v")
+    assert len({c["hfov_deg"] for c in varied}) == 5 and len({c["height_m"] for c in varied}) == 5
+    assert all(50 <= c["hfov_deg"] <= 100 and 1.15 <= c["height_m"] <= 1.6 for c in varied)
+    fixed = cameras(tmp_path / "f", "--fixed-camera")
+    assert all(c == {"hfov_deg": 64.0, "height_m": 1.35, "horizon": 0.42} for c in fixed)
+
+
+def test_sensor_strength_zero_is_an_ideal_camera() -> None:
+    from drivex.synth.sensor import SensorPipeline, make_sensor
+
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, (40, 60, 3), dtype=np.uint8)
+    ideal = make_sensor("night", 10, 30, 0.0, rng)
+    assert ideal.jpeg_quality == 80 and ideal.blur == 0 and ideal.noise == 0 and np.all(ideal.gain == 1)
+    assert np.array_equal(SensorPipeline(ideal, (60, 40), rng).apply(img.copy(), 3), img)
+    sensors = [make_sensor("night", 10, 30, 1.0, np.random.default_rng(s)) for s in range(20)]
+    assert len({s.jpeg_quality for s in sensors}) > 5 and any(s.blur for s in sensors)
+    assert sum(s.noise > 0 for s in sensors) >= 10
+    assert any(abs(np.log(s.gain).mean()) > 0.05 for s in sensors)  # some clips are over- or under-exposed
+    noisy = next(s for s in sensors if s.noise > 0)
+    out = SensorPipeline(noisy, (60, 40), np.random.default_rng(1)).apply(img.copy(), 3)
+    assert out.shape == img.shape and not np.array_equal(out, img)
+
+
+def test_hazard_boxes_follow_the_drawn_hazard_with_a_varied_camera() -> None:
+    """Annotation and pixels agree whatever the camera: the hazard (painted a unique colour) lies inside
+    its annotated box, and nothing of that colour lies outside it."""
+    from dataclasses import replace
+
+    from drivex.synth.camera import actor_boxes, draw_camera
+    from drivex.synth.render import Renderer
+
+    for seed in range(3):
+        world = _world(seed, "cut_in", frames=90)
+        hazard = replace(world.actors[world.hazard], colour=(255.0, 0.0, 255.0))
+        grey = [replace(a, colour=(90.0, 90.0, 90.0)) for a in world.actors[1:]]
+        world = replace(world, actors=(hazard, *grey), props=())
+        camera = draw_camera((396, 165), np.random.default_rng(seed))
+        boxes = actor_boxes(world, camera)[world.hazard]
+        renderer = Renderer(world, camera, np.random.default_rng(0), 0.0)
+        for t in range(0, world.toa, 10):
+            img = renderer.frame(t).astype(int)
+            magenta = (img[..., 0] > 150) & (img[..., 2] > 150) & (img[..., 1] < 90)
+            if np.isnan(boxes[t, 0]) or magenta.sum() < 5:
+                continue
+            ys, xs = np.nonzero(magenta)
+            x1, y1, x2, y2 = boxes[t]
+            assert x1 - 2 <= xs.min() and xs.max() <= x2 + 2 and y1 - 2 <= ys.min() and ys.max() <= y2 + 2, t
