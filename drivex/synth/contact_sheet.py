@@ -1,7 +1,9 @@
-"""Contact sheet of the generator: 4x4 frames across scenarios, weather and light (``docs/synth_contact_sheet.jpg``).
+"""Contact sheet of the generator: 4x4 frames across scenarios, weather and light
+(``docs/synth_contact_sheet.jpg``), and synthetic frames beside real dashcam frames (``docs/synth_vs_real.jpg``).
 
-Run ``python -m drivex.synth.contact_sheet [OUT.jpg]``. The hazard box (red) and the gaze point (green)
-are drawn on the tiles of the bottom two rows.
+Run ``python -m drivex.synth.contact_sheet [OUT.jpg]`` and
+``python -m drivex.synth.contact_sheet --vs-real REAL_DIR [OUT.jpg]``. The hazard box (red) and the gaze
+point (green) are drawn on the tiles of the bottom two rows of the contact sheet.
 """
 
 from __future__ import annotations
@@ -80,5 +82,47 @@ def contact_sheet(out: Path, scale: float = 0.5) -> Path:
     return out
 
 
+# Synthetic scenes shown beside the real clips: daylight roads like theirs, then what they lack.
+VS_REAL = [
+    ("rear_end", 0, False, "clear", "day", "before", "highway"),
+    ("cut_in", 1, False, "clear", "day", "during", "highway"),
+    ("rear_end", 0, True, "clear", "day", "during", "suburb"),
+    ("cut_in", 0, False, "clear", "day", "before", "highway"),
+    ("junction", 1, False, "clear", "day", "during", "city"),
+    ("pedestrian", 1, False, "rain", "dusk", "during", "city"),
+]
+
+
+def _label(img: np.ndarray, text: str) -> np.ndarray:
+    cv2.putText(img, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(img, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    return img
+
+
+def synth_vs_real(real_dir: Path, out: Path, size: tuple[int, int] = (480, 270)) -> Path:
+    """Rows of (synthetic frame, real frame): the synthetic ones rendered at the real clips' 16:9."""
+    from drivex.io.video import VideoReader
+
+    videos = sorted(Path(real_dir).glob("*.mp4"))
+    if not videos:
+        raise FileNotFoundError(f"{real_dir}: no .mp4 clips")
+    rows = []
+    for i, spec in enumerate(VS_REAL):
+        synth = _label(tile(100 + i, spec, size=size, caption=False),
+                       f"synthetic: {spec[6]}, {spec[3]}/{spec[4]}")
+        reader = VideoReader(videos[i % len(videos)], partial_ok=True)
+        frame = next(iter(VideoReader(reader.path, start=min(30 + 20 * i, len(reader) - 1), partial_ok=True)))
+        real = cv2.resize(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR), size, interpolation=cv2.INTER_AREA)
+        rows.append(np.hstack([synth, _label(real, f"real: {reader.path.name}"[:58])]))
+    sheet = np.vstack(rows)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(out), sheet, [cv2.IMWRITE_JPEG_QUALITY, 88])
+    return out
+
+
 if __name__ == "__main__":
-    contact_sheet(Path(sys.argv[1] if len(sys.argv) > 1 else "docs/synth_contact_sheet.jpg"))
+    args = sys.argv[1:]
+    if args[:1] == ["--vs-real"]:
+        synth_vs_real(Path(args[1]), Path(args[2] if len(args) > 2 else "docs/synth_vs_real.jpg"))
+    else:
+        contact_sheet(Path(args[0] if args else "docs/synth_contact_sheet.jpg"))

@@ -192,11 +192,19 @@ class Renderer:
             knots = rng.uniform(0, 1, int(W / (step * self.camera.px_scale)) + 4)  # value noise, one octave
             height += amp * np.interp(u / (step * self.camera.px_scale), np.arange(len(knots)), knots)
         height *= k * (0.4 if self.world.road.setting == "city" else 1.0)
-        base = np.asarray(((70, 110, 90), (95, 120, 130), (60, 95, 70))[int(rng.integers(3))], float)
-        colour = tuple(float(c) for c in self.atm.tint(base, np.array(0.0), np.array(self.atm.visibility * 0.9)))
-        top = np.round(horizon - height).astype(np.int32)
-        pts = np.vstack([np.stack([u, top], 1), [[W - 1, horizon + 1], [0, horizon + 1]]]).astype(np.int32)
-        cv2.fillPoly(img, [pts], colour)
+        base = np.asarray(((80, 105, 85), (110, 115, 120), (70, 95, 75))[int(rng.integers(3))], float)
+        colour = tuple(float(c) for c in self.atm.tint(base, np.array(0.0), np.array(self.atm.visibility * 0.45)))
+        ridge = (height, colour)
+        # A far treeline in front of the hills: darker, fine bumps, less haze.
+        bumps = rng.uniform(0, 1, W // 3 + 4)
+        trees = k * rng.uniform(2, 7) * (0.4 + np.interp(u / 3, np.arange(len(bumps)), bumps))
+        trees *= np.interp(u / 90, np.arange(W // 90 + 4), rng.random(W // 90 + 4) < 0.7)  # with gaps
+        dark = np.asarray(((45, 80, 55), (40, 70, 60), (55, 85, 70))[int(rng.integers(3))], float)
+        green = tuple(float(c) for c in self.atm.tint(dark, np.array(0.0), np.array(self.atm.visibility * 0.2)))
+        for h, c in (ridge, (trees, green)):
+            top = np.round(horizon - h).astype(np.int32)
+            pts = np.vstack([np.stack([u, top], 1), [[W - 1, horizon + 1], [0, horizon + 1]]]).astype(np.int32)
+            cv2.fillPoly(img, [pts], c)
 
     def _road_wear(self, img: np.ndarray, off, rng: np.random.Generator) -> None:
         """Darker wheel tracks along every lane and the odd resurfaced lane: uniform along the road."""
