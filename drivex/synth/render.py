@@ -27,11 +27,12 @@ FACE_INDEX = np.array([FACES[n][0] for n in FACE_NAMES])  # (5, 4) corner indice
 FACE_NORMALS = np.array([FACES[n][1] for n in FACE_NAMES], float)  # (5, 3) in box coordinates
 FRONT, BACK = FACE_NAMES.index("front"), FACE_NAMES.index("back")
 LAMPS = ("tail", "head", "lamp")
+TOP = FACE_NAMES.index("top")
 FACE_SHADE = np.array([1.0, 1.0, 0.78, 0.78, 1.12])  # back, front, left, right, top: sun from above
 DASH_PERIOD, DASH_LENGTH = 12.0, 3.0  # metres, lane-marking rhythm
 FACE_SETS = [[f for f in range(5) if code >> f & 1] for code in range(32)]  # visibility bits -> face list
 MIN_EXTENT = {"shadow": 3, "tail": 3, "head": 3, "glass": 3, "solid": 2}  # px: smaller details of far objects
-PARKED_FAR_Z = 70.0
+PARKED_FAR_Z = 45.0
 """Parked vehicles farther than this (m) are not drawn: rows of them hide each other and cost draw calls."""
 MARK_Z = (1.5, 90.0)
 """Road marks (seams, cracks, patches) are drawn between these distances (m)."""
@@ -365,7 +366,8 @@ class Renderer:
         owner = [i for i, spec in enumerate(specs) for _ in spec[0]]
         tracks = self._tracks([part for spec in specs for part in spec[0]],
                               *(np.stack([specs[i][k] for i in owner]) for k in (1, 2, 3, 4)),
-                              np.array([specs[i][5] for i in owner]), np.array([specs[i][6] for i in owner]))
+                              np.array([specs[i][5] for i in owner]), np.array([specs[i][6] for i in owner]),
+                              np.array([covered for spec in specs for covered in _covered_tops(spec[0])]))
         buildings, others = [], []
         for i, (_, x, z, *_rest, is_building) in enumerate(specs):
             obj = _Object(np.hypot(x, z), [tr for tr, o in zip(tracks, owner, strict=True) if o == i])
@@ -373,10 +375,11 @@ class Renderer:
         return tuple((group, np.stack([o.depth for o in group]) if group else np.zeros((0, T)))
                      for group in (buildings, others))
 
-    def _tracks(self, parts: list[Part], x, z, yaw, braking, lit, far) -> list[_Track]:
+    def _tracks(self, parts: list[Part], x, z, yaw, braking, lit, far, covered=None) -> list[_Track]:
         """Project N parts for all T frames: face quads, which faces are seen, colours, when each is drawn.
 
-        ``x, z, yaw, braking`` are (N, T) poses of each part's object, ``lit, far`` (N,) per part."""
+        ``x, z, yaw, braking`` are (N, T) poses of each part's object, ``lit, far`` (N,) per part and
+        ``covered`` (N,) whether another part of the object hides the part's top face."""
         if not parts:
             return []
         cam = self.camera
@@ -411,6 +414,8 @@ class Renderer:
         min_extent = np.array([1 if self.atm.headlights else MIN_EXTENT.get(p.style, 1) for p in parts])[:, None]
         shown = (corners[..., 2].min(axis=2) > NEAR_Z) & (pz < far[:, None]) & (extent >= min_extent)
         shown &= (uv[..., 0].max(axis=2) >= 0) & (uv[..., 0].min(axis=2) < cam.width)
+        if covered is not None:
+            visible[covered, :, TOP] = False  # inside the part above it: drawing it would be overdrawn
         codes = (visible @ (1 << np.arange(5))).tolist()
         details: list = [None] * len(parts)
         T = x.shape[1]
@@ -478,6 +483,15 @@ class Renderer:
         return np.round(pts).astype(np.int32), tuple(float(c) * shade for c in (70, 70, 75))
 
 
+def _covered_tops(parts: list[Part]) -> list[bool]:
+    """Per part: is its top face inside another part of the object (wheels under the body, legs under
+    the torso)? Then it can never be seen."""
+    def inside(p: Part, q: Part) -> bool:
+        return (q is not p and q.y0 <= p.y1 < q.y1 and abs(p.dx - q.dx) + p.width / 2 <= q.width / 2
+                and abs(p.dz - q.dz) + p.length / 2 <= q.length / 2)
+    return [p.style not in LAMPS and any(inside(p, q) for q in parts) for p in parts]
+
+
 # ------------------------------------------------------------------------------------------- part styles
 def _solid(r: Renderer, img: np.ndarray, tr: _Track, t: int) -> None:
     polys, cols = tr.polys[t], tr.colours[t].tolist()
@@ -538,6 +552,8 @@ def _crown(r: Renderer, img: np.ndarray, tr: _Track, t: int) -> None:
         return
     outline = CROWNS[int(tr.polys[0, 0, 0, 0]) % len(CROWNS)]  # a per-tree choice that stays put
     cv2.fillPoly(img, [np.round(outline * rad + (u, v)).astype(np.int32)], col)
+    if rad < 10:
+        return
     light = (min(255.0, 1.22 * col[0]), min(255.0, 1.22 * col[1]), min(255.0, 1.22 * col[2]))
     cv2.circle(img, (int(u - 0.25 * rad), int(v - 0.35 * rad)), int(0.5 * rad), light, -1)
 
@@ -598,9 +614,14 @@ def _shop_detail(r: Renderer, polys: np.ndarray, visible: np.ndarray) -> tuple[n
     return _insets(polys, visible, np.array([0.05]), np.array([0.7]), 0.0, 12, (left, left + 0.2), faces=(2, 3))
 
 
-DETAILS = {"glass": _glass_detail, "building": _window_detail, "shop": _shop_detail}
+def _ribbon_detail(r: Renderer, polys: np.ndarray, visible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.arange(0.1, 0.92, 0.14)
+    return _insets(polys, visible, lo, lo + 0.07, 0.03, 14, faces=(2, 3))
+
+
+DETAILS = {"glass": _glass_detail, "building": _window_detail, "ribbon": _ribbon_detail, "shop": _shop_detail}
 
 
 STYLES = {"solid": _solid, "glass": _glass, "shadow": _shadow, "tail": _lamp, "head": _lamp, "lamp": _lamp,
-          "crown": _crown, "building": _building, "shop": _shop}
+          "crown": _crown, "building": _building, "ribbon": _building, "shop": _shop}
 

@@ -37,7 +37,7 @@ def make_sensor(light: str, frames: int, fps: int, strength: float, rng: np.rand
     if strength <= 0:
         return Sensor(0, 0.0, np.ones(frames), 80)
     t = np.arange(frames) / fps
-    blur = int(rng.choice([0, 0, 3, 3, 5] if strength >= 1 else [0, 0, 3]))
+    blur = int(rng.choice([0, 0, 0, 3, 5] if strength >= 1 else [0, 0, 3]))
     noisy = rng.random() < (0.9 if light == "night" else 0.5)  # gain up in the dark; many day cameras look clean
     noise = noisy * strength * (rng.uniform(2.0, 5.0) if light == "night" else rng.uniform(0.8, 2.0))
     bias = rng.normal(0.0, 0.1 * strength)
@@ -56,8 +56,8 @@ class SensorPipeline:
         self.noise: tuple[np.ndarray, np.ndarray] | None = None
         if sensor.noise > 0:
             # Signed noise as two unsigned tiles (added, then subtracted): saturating uint8 arithmetic.
-            n = rng.normal(0.0, sensor.noise, (H + NOISE_MARGIN, W + NOISE_MARGIN, 1))
-            n = np.repeat(n, 3, axis=2) + rng.normal(0.0, 0.35 * sensor.noise, (H + NOISE_MARGIN, W + NOISE_MARGIN, 3))
+            # Luma noise (the same in all channels), as after a camera's chroma denoising.
+            n = np.repeat(rng.normal(0.0, sensor.noise, (H + NOISE_MARGIN, W + NOISE_MARGIN, 1)), 3, axis=2)
             self.noise = (np.clip(n, 0, 255).astype(np.uint8), np.clip(-n, 0, 255).astype(np.uint8))
         self.offsets = rng.integers(0, NOISE_MARGIN + 1, (len(sensor.gain), 2))
 

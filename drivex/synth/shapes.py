@@ -57,11 +57,11 @@ def car(w: float, h: float, l: float, colour) -> list[Part]:
 
 
 def parked_car(w: float, h: float, l: float, colour) -> list[Part]:
-    """A parked car: the car without lamps and plates (off, and too many small parts for rows of them)."""
+    """A parked car: body down to the road (wheels hidden by the cars in front and behind), cabin; no
+    lamps or plates (off, and too many small parts for rows of them)."""
     return [
         Part(0, 0, w * 1.1, l * 1.04, 0.0, 0.02, DARK, "shadow"),
-        Part(0, 0, w * 0.94, l * 0.8, 0.0, 0.36, DARK),
-        Part(0, 0, w, l, 0.22, 0.62 * h, colour),
+        Part(0, 0, w, l, 0.12, 0.62 * h, colour),
         Part(0, -0.06 * l, w * 0.86, l * 0.52, 0.62 * h, h, colour, "glass"),
     ]
 
@@ -148,10 +148,11 @@ def bush(w: float, h: float, l: float, colour) -> list[Part]:
 
 
 def building(w: float, h: float, l: float, colour) -> list[Part]:
-    """A block with windows on every storey, a shop front (glass and a sign band) at street level."""
+    """A block with a shop front at street level and, above it, windows on every storey: a grid of
+    windows or ribbon windows (one band per storey), chosen by the block's height."""
     shop = tuple(float(c) * 0.55 for c in colour)
-    return [Part(0, 0, w, l, 3.2, h, colour, "building"),
-            Part(0, 0, w * 0.995, l * 0.995, 0.0, 3.2, shop, "shop")]
+    facade = ("building", "ribbon")[int(h * 7) % 2]
+    return [Part(0, 0, w, l, 3.2, h, colour, facade), Part(0, 0, w * 0.995, l * 0.995, 0.0, 3.2, shop, "shop")]
 
 
 def box(w: float, h: float, l: float, colour) -> list[Part]:
