@@ -19,14 +19,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from drivex.errors import DrivexError
-from drivex.synth.world import SETTING_SCENARIOS
+from drivex.synth.world import SETTING_SCENARIOS, SETTINGS
 
 # <acc> folder id -> scenario name (the table above).
 SCENARIOS: dict[int, str] = {1: "rear_end", 2: "cut_in", 3: "junction", 4: "pedestrian", 5: "oncoming"}
 SCENARIO_IDS: dict[str, int] = {name: acc for acc, name in SCENARIOS.items()}
 
 WEATHERS = ("clear", "rain", "fog", "snow")
-SCENES = ("city", "suburb", "highway")
+SCENES = SETTINGS
 """Street settings (:data:`drivex.synth.world.SETTINGS`); "mix" draws one per clip among those that host
 the clip's scenario (a highway hosts only rear-end and cut-in)."""
 LIGHTS = ("day", "dusk", "night")

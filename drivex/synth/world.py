@@ -1,5 +1,9 @@
 """Scenario and actor kinematics of one synthetic clip, in the ego camera's frame.
 
+Each clip takes place in a setting (:data:`SETTINGS`: city street, suburban road or divided highway)
+that decides the road, the ego speed, the roadside (shops and parked cars, trees and houses, barriers)
+and the traffic; cars, trucks, bicycles, scooters and motorcycles ride in it and can be the hazard.
+
 Coordinates: x metres to the right, z metres forward from the camera, y metres up from the road. The
 road is straight, so static things at world distance ``zw`` sit at ``z = zw - ego_s[t]``. Every actor
 stores its whole trajectory as per-frame arrays, so rendering and gaze never integrate anything.
