@@ -17,9 +17,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
-# OpenCV reads this once, when its FFmpeg backend first opens a file, and hands it to av_log_set_level:
-# -8 is AV_LOG_QUIET. OPENCV_LOG_LEVEL and cv2.setLogLevel do not reach FFmpeg's log. A value the user
-# set (to debug a file) wins.
+# OpenCV reads this once, when its FFmpeg backend starts (the process's first capture or writer), and then
+# sets FFmpeg's log level (-8 = AV_LOG_QUIET); OPENCV_LOG_LEVEL=SILENT does not reach FFmpeg's log. It must
+# be set before that first use, hence at import. A value the user set (to debug a file) wins.
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 import cv2  # noqa: E402
