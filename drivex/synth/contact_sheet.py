@@ -1,7 +1,9 @@
-"""Contact sheet of the generator: 4x4 frames across scenarios, weather and light (``docs/synth_contact_sheet.jpg``).
+"""Contact sheet of the generator: 4x4 frames across scenarios, weather and light
+(``docs/synth_contact_sheet.jpg``), and synthetic frames beside real dashcam frames (``docs/synth_vs_real.jpg``).
 
-Run ``python -m drivex.synth.contact_sheet [OUT.jpg]``. The hazard box (red) and the gaze point (green)
-are drawn on the tiles of the bottom two rows.
+Run ``python -m drivex.synth.contact_sheet [OUT.jpg]`` and
+``python -m drivex.synth.contact_sheet --vs-real REAL_DIR [OUT.jpg]``. The hazard box (red) and the gaze
+point (green) are drawn on the tiles of the bottom two rows of the contact sheet.
 """
 
 from __future__ import annotations
@@ -12,21 +14,29 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from drivex.synth.camera import Camera, actor_boxes
+from drivex.synth.camera import actor_boxes, draw_camera
 from drivex.synth.gaze import simulate_scanpath
 from drivex.synth.render import Renderer, camera_offsets
 from drivex.synth.world import build_world
 
-# (scenario, label, near miss, weather, light, which moment: "before" onset, "during", "after" contact)
+# (scenario, label, near miss, weather, light, which moment: "before" onset, "during", "after" contact, scene)
 TILES = [
-    ("rear_end", 1, False, "clear", "day", "during"), ("cut_in", 1, False, "rain", "day", "during"),
-    ("junction", 1, False, "clear", "dusk", "during"), ("pedestrian", 1, False, "fog", "day", "during"),
-    ("oncoming", 1, False, "clear", "night", "during"), ("rear_end", 0, True, "snow", "day", "during"),
-    ("cut_in", 0, True, "clear", "night", "during"), ("pedestrian", 0, False, "rain", "dusk", "before"),
-    ("junction", 1, False, "snow", "night", "after"), ("rear_end", 1, False, "rain", "dusk", "after"),
-    ("pedestrian", 1, False, "clear", "day", "after"), ("oncoming", 1, False, "fog", "dusk", "after"),
-    ("cut_in", 1, False, "clear", "dusk", "during"), ("junction", 0, True, "clear", "day", "during"),
-    ("oncoming", 0, True, "rain", "night", "during"), ("pedestrian", 1, False, "snow", "dusk", "during"),
+    ("rear_end", 1, False, "clear", "day", "during", "highway"),
+    ("cut_in", 1, False, "rain", "day", "during", "city"),
+    ("junction", 1, False, "clear", "dusk", "during", "city"),
+    ("pedestrian", 1, False, "fog", "day", "during", "suburb"),
+    ("oncoming", 1, False, "clear", "night", "during", "suburb"),
+    ("rear_end", 0, True, "snow", "day", "during", "city"),
+    ("cut_in", 0, True, "clear", "night", "during", "highway"),
+    ("pedestrian", 0, False, "rain", "dusk", "before", "city"),
+    ("junction", 1, False, "snow", "night", "after", "suburb"),
+    ("rear_end", 1, False, "rain", "dusk", "after", "city"),
+    ("pedestrian", 1, False, "clear", "day", "after", "city"),
+    ("oncoming", 1, False, "fog", "dusk", "after", "suburb"),
+    ("cut_in", 1, False, "clear", "dusk", "during", "highway"),
+    ("junction", 0, True, "clear", "day", "during", "city"),
+    ("oncoming", 0, True, "rain", "night", "during", "city"),
+    ("pedestrian", 1, False, "clear", "day", "during", "city"),
 ]
 
 
@@ -37,14 +47,15 @@ def _moment(world, when: str) -> int:
             "after": min(toa + 6, world.frames - 1)}[when]
 
 
-def tile(index: int, spec: tuple, size: tuple[int, int] = (792, 330), overlay: bool = False) -> np.ndarray:
-    """One annotated frame for a tile spec."""
-    scenario, label, near, weather, light, when = spec
-    rng = np.random.default_rng((7, index))
-    world = build_world(scenario, label, near, 150, 30, weather, light, 1.0, 1.0, rng)
-    camera = Camera(*size)
+def tile(index: int, spec: tuple, size: tuple[int, int] = (792, 330), overlay: bool = False,
+         caption: bool = True, seed: int = 7) -> np.ndarray:
+    """One frame for a tile spec, as ``drivex synth`` renders it (camera drawn, sensor at strength 1)."""
+    scenario, label, near, weather, light, when, scene = spec
+    rng = np.random.default_rng((seed, index))
+    world = build_world(scenario, label, near, 150, 30, weather, light, 1.0, 1.0, rng, scene)
+    camera = draw_camera(size, rng)
     t = _moment(world, when)
-    img = Renderer(world, camera, rng).frame(t)
+    img = Renderer(world, camera, rng, sensor=1.0).frame(t)
     if overlay:
         boxes = actor_boxes(world, camera)
         vanishing = np.array([camera.cx, camera.cy]) + camera_offsets(world, camera)
@@ -53,9 +64,11 @@ def tile(index: int, spec: tuple, size: tuple[int, int] = (792, 330), overlay: b
         if not np.isnan(box[0]):
             cv2.rectangle(img, (int(box[0]), int(box[1])), (int(box[2]), int(box[3])), (0, 0, 255), 2)
         cv2.circle(img, tuple(int(v) for v in gaze.xy[t]), 9, (0, 255, 0), 2)
-    caption = f"{scenario} {'accident' if label else 'near miss' if near else 'no hazard'} {weather}/{light} t={t}"
-    cv2.putText(img, caption, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(img, caption, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
+    if caption:
+        text = (f"{scenario} {'accident' if label else 'near miss' if near else 'no hazard'} {weather}/{light} "
+                f"{scene} t={t}")
+        cv2.putText(img, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(img, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
     return img
 
 
@@ -69,5 +82,47 @@ def contact_sheet(out: Path, scale: float = 0.5) -> Path:
     return out
 
 
+# Synthetic scenes shown beside the real clips: daylight roads like theirs, then what they lack.
+VS_REAL = [
+    ("rear_end", 0, False, "clear", "day", "before", "highway"),
+    ("cut_in", 1, False, "clear", "day", "during", "highway"),
+    ("rear_end", 0, True, "clear", "day", "during", "suburb"),
+    ("cut_in", 0, False, "clear", "day", "before", "highway"),
+    ("junction", 1, False, "clear", "day", "during", "city"),
+    ("pedestrian", 1, False, "rain", "dusk", "during", "city"),
+]
+
+
+def _label(img: np.ndarray, text: str) -> np.ndarray:
+    cv2.putText(img, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(img, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    return img
+
+
+def synth_vs_real(real_dir: Path, out: Path, size: tuple[int, int] = (480, 270)) -> Path:
+    """Rows of (synthetic frame, real frame): the synthetic ones rendered at the real clips' 16:9."""
+    from drivex.io.video import VideoReader
+
+    videos = sorted(Path(real_dir).glob("*.mp4"))
+    if not videos:
+        raise FileNotFoundError(f"{real_dir}: no .mp4 clips")
+    rows = []
+    for i, spec in enumerate(VS_REAL):
+        synth = _label(tile(100 + i, spec, size=size, caption=False),
+                       f"synthetic: {spec[6]}, {spec[3]}/{spec[4]}")
+        reader = VideoReader(videos[i % len(videos)], partial_ok=True)
+        frame = next(iter(VideoReader(reader.path, start=min(30 + 20 * i, len(reader) - 1), partial_ok=True)))
+        real = cv2.resize(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR), size, interpolation=cv2.INTER_AREA)
+        rows.append(np.hstack([synth, _label(real, f"real: {reader.path.name}"[:58])]))
+    sheet = np.vstack(rows)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(out), sheet, [cv2.IMWRITE_JPEG_QUALITY, 88])
+    return out
+
+
 if __name__ == "__main__":
-    contact_sheet(Path(sys.argv[1] if len(sys.argv) > 1 else "docs/synth_contact_sheet.jpg"))
+    args = sys.argv[1:]
+    if args[:1] == ["--vs-real"]:
+        synth_vs_real(Path(args[1]), Path(args[2] if len(args) > 2 else "docs/synth_vs_real.jpg"))
+    else:
+        contact_sheet(Path(args[0] if args else "docs/synth_contact_sheet.jpg"))
