@@ -39,6 +39,9 @@ def test_drivex_parts_dims_and_names():
     for name in ("pooled+where", "where+motion+gaze", "motion"):
         spec = StateSpec(name)
         assert spec(inputs()).shape == (2, spec.dim())
+    layout = StateSpec("drivex").slices()
+    assert [(p, sl.start, sl.stop) for p, sl in layout.items()] == [
+        ("pooled", 0, 128), ("where", 128, 144), ("motion", 144, 175), ("gaze", 175, 179)]
     with pytest.raises(ValueError, match="unknown state 'pooled\\+colour'"):
         StateSpec("pooled+colour")
 

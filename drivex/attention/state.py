@@ -163,6 +163,14 @@ class StateSpec:
         """Length of the state vector for a ``channels``-deep feature volume."""
         return sum(_PART_DIMS[p](channels) for p in self.parts)
 
+    def slices(self, channels: int = 64) -> dict[str, slice]:
+        """Where each part lies in the state vector."""
+        out, start = {}, 0
+        for p in self.parts:
+            out[p] = slice(start, start + _PART_DIMS[p](channels))
+            start = out[p].stop
+        return out
+
     def __call__(self, inputs: StateInputs) -> torch.Tensor:
         """The state (B, dim) of one step."""
         return torch.cat([_PART_FNS[p](inputs) for p in self.parts], dim=1)

@@ -1,0 +1,137 @@
+"""What each part of the observation is worth, measured with linear probes (the README's ablation table).
+
+    python train/state_probe.py BENCH --saliency RUN/saliency.pt [--json]
+
+Every step of every clip is observed as the agent would see it when it looks at the centre and has
+scored 0 (so the fused map is the bottom-up one and the gaze part is constant: the probe measures what
+the *frames* tell through each part). On the training split a logistic regression learns the accident
+score (targets and weights as DRIVE's exp_loss: accident steps weighted exp(-max(0, toa - t - 1)), the
+others 1) and a ridge regression the next human fixation, each from the step's state and the mean of the
+previous three steps' states (a crude memory). They are scored on the testing split with the drive
+protocol (AP, f-AUC) and the strict protocol (recall), and the fixation distance at 480x640. A probe is
+not the agent: the numbers say how much of the answer a part makes linearly available, not what RL makes
+of it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from drivex.attention.saliency import build_saliency_model, load_saliency_weights
+from drivex.attention.state import StateSpec
+from drivex.data.datasets import open_dataset
+from drivex.env.dashcam import DashcamEnv
+from drivex.env.observer import AttentionObserver
+from drivex.metrics.accident import DRIVE_INPUT_HW, drive_protocol, fixation_distance, strict_protocol
+
+VARIANTS = ("pooled", "pooled+where", "pooled+motion", "pooled+where+motion", "drivex")
+
+
+def observe(bench: Path, split: str, saliency: Path, threads: int) -> tuple[list, np.ndarray]:
+    """Per clip: (states (T, D) of the full drivex state, label, toa_s, step_fps, next fixation (T, 2))."""
+    torch.set_num_threads(threads)
+    model = build_saliency_model("lite")
+    load_saliency_weights(model, saliency)
+    observer = AttentionObserver(model, model.input_shape, state="drivex")
+    clips = list(open_dataset(bench, split))
+    env = DashcamEnv(clips, observer)
+    out = []
+    for k in range(0, len(clips), 5):
+        batch = clips[k:k + 5]
+        state, _ = env.reset(options={"clips": batch})
+        states = [state]
+        for _ in range(max(c.num_steps for c in batch) - 1):
+            state, *_ = env.step(torch.zeros(len(batch), 3))
+            states.append(state)
+        seq = torch.stack(states, 1).numpy()
+        for b, clip in enumerate(batch):
+            fix = env.episode.fixations[b].numpy()
+            next_fix = np.concatenate([fix[1:], np.zeros((1, 2), np.float32)])[: clip.num_steps]
+            out.append((seq[b, : clip.num_steps], clip.label, clip.toa_s, clip.step_fps, next_fix))
+        print(f"\r{split}: {min(k + 5, len(clips))}/{len(clips)} clips", end="", file=sys.stderr)
+    print(file=sys.stderr)
+    return out, np.asarray(observer.input_shape)
+
+
+def columns(variant: str) -> np.ndarray:
+    """Indices of ``variant``'s parts inside the full drivex state."""
+    layout = StateSpec("drivex").slices()
+    return np.concatenate([np.arange(layout[p].start, layout[p].stop) for p in StateSpec(variant).parts])
+
+
+def with_memory(states: np.ndarray) -> np.ndarray:
+    """(T, D) -> (T, 2D): each step beside the mean of its previous three (itself at the start)."""
+    past = np.stack([states[max(0, t - 3):t].mean(0) if t else states[0] for t in range(len(states))])
+    return np.concatenate([states, past], axis=1)
+
+
+def design(clips: list, cols: np.ndarray) -> tuple[np.ndarray, ...]:
+    x = np.concatenate([with_memory(c[0][:, cols]) for c in clips])
+    y = np.concatenate([np.full(len(c[0]), c[1]) for c in clips])
+    t = np.concatenate([np.arange(len(c[0])) / c[3] for c in clips])
+    toa = np.concatenate([np.full(len(c[0]), c[2]) for c in clips])
+    fix = np.concatenate([c[4] for c in clips])
+    weight = np.where(y > 0, np.exp(-np.maximum(0.0, toa - t - 1.0)), 1.0)
+    return x, y, weight, fix
+
+
+def probe(train: list, test: list, variant: str, input_hw: np.ndarray) -> dict:
+    from sklearn.linear_model import LogisticRegression, Ridge
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    cols = columns(variant)
+    x, y, w, fix = design(train, cols)
+    clf = make_pipeline(StandardScaler(), LogisticRegression(C=0.1, max_iter=2000))
+    clf.fit(x, y, logisticregression__sample_weight=w)
+    seen = fix[:, 0] > 0
+    reg = make_pipeline(StandardScaler(), Ridge(alpha=10.0)).fit(x[seen], fix[seen])
+    t_max = max(len(c[0]) for c in test)
+    scores = np.zeros((len(test), t_max), np.float32)
+    pred_fix = np.zeros((len(test), t_max, 2), np.float32)
+    gt_fix = np.zeros((len(test), t_max, 2), np.float32)
+    h, w_in = input_hw
+    for i, c in enumerate(test):
+        xi = with_memory(c[0][:, cols])
+        s = clf.predict_proba(xi)[:, 1]
+        scores[i, : len(s)], scores[i, len(s):] = s, s[-1]
+        pred_fix[i, : len(s)] = reg.predict(xi) * [w_in, h]
+        gt_fix[i, : len(s)] = c[4] * [w_in, h]
+    labels = np.array([c[1] for c in test])
+    toa = np.array([c[2] for c in test])
+    fps = float(np.median([c[3] for c in test]))
+    drive = drive_protocol(scores, labels, toa, fps)
+    scale = (DRIVE_INPUT_HW[1] / w_in, DRIVE_INPUT_HW[0] / h)
+    return {"state": variant, "dim": int(len(cols)), "drive_ap": drive.ap, "f_auc": drive.f_auc,
+            "strict_recall": strict_protocol(scores, labels, toa, fps).recall,
+            "fixation_distance_480x640": fixation_distance(pred_fix, gt_fix, scale)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("bench", type=Path)
+    parser.add_argument("--saliency", type=Path, required=True, help="G's weights (a run's saliency.pt)")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    train, input_hw = observe(args.bench, "training", args.saliency, args.threads)
+    test, _ = observe(args.bench, "testing", args.saliency, args.threads)
+    rows = [probe(train, test, v, input_hw) for v in VARIANTS]
+    if args.json:
+        print(json.dumps(rows))
+        return
+    print("| state | size | drive AP | f-AUC | strict recall | fixation at 480x640 (px) |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| `{r['state']}` | {r['dim']} | {r['drive_ap']:.2f} | {r['f_auc']:.2f} | {r['strict_recall']:.2f} "
+              f"| {r['fixation_distance_480x640']:.1f} |")
+
+
+if __name__ == "__main__":
+    main()
