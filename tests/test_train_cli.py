@@ -46,7 +46,7 @@ def trained(tiny_data, tmp_path_factory):
 
 def test_train_writes_a_complete_run(trained):
     for name in ("recipe.yaml", "saliency.pt", "agent_best.pt", "agent_last.pt", "state_last.pt", "metrics.jsonl",
-                 "train.rrd"):
+                 "train.rrd", "domain.npz"):
         assert (trained / name).exists(), name
     rows = [json.loads(line) for line in (trained / "metrics.jsonl").read_text().splitlines()]
     assert [r["epoch"] for r in rows] == [1, 2]
@@ -287,3 +287,21 @@ def test_drivex_state_trains_and_explains_as_it_was_evaluated(tiny_data, trained
     explained = [r.score for r in VideoExplainer(run, clip.video.path, interval=5)]
     assert len(explained) >= clip.num_steps
     np.testing.assert_allclose(explained[:clip.num_steps], scores[0, :clip.num_steps], atol=2e-4)
+
+
+def test_domain_shift_reaches_explain_and_domain_fit_refits(trained, tiny_data, tmp_path):
+    from drivex.data.datasets import open_dataset
+
+    video = next(iter(open_dataset(tiny_data, "testing"))).video.path
+    res = drivex("explain", video, "--run", trained, "--rrd", tmp_path / "x.rrd", "--json")
+    assert res.returncode == 0, res.stderr
+    shift = json.loads(res.stdout)["domain_shift"]
+    assert isinstance(shift, float) and shift >= 0
+    before = dict(np.load(trained / "domain.npz"))
+    res = drivex("domain-fit", trained, "--data", tiny_data, "--json")
+    assert res.returncode == 0, res.stderr
+    fit = json.loads(res.stdout)
+    assert fit["n_train"] > 0 and fit["held_out_quantiles"][-1] == pytest.approx(1.0)
+    after = np.load(trained / "domain.npz")
+    for key, value in before.items():  # the same data and G give the same model
+        np.testing.assert_allclose(after[key], value, rtol=1e-6)
