@@ -6,6 +6,7 @@
     RUN/state_last.pt      everything needed to resume exactly (learner, replay, RNGs, epoch)
     RUN/metrics.jsonl      one JSON line per epoch
     RUN/train.rrd          training curves (Rerun)
+    RUN/domain.npz         what G's features looked like in training, for the domain-shift score
 
 A checkpoint file ``agent_*.pt`` may be given instead of a folder: its run is the folder it is in.
 """
@@ -23,13 +24,17 @@ from drivex.agents import Learner, make_learner
 from drivex.agents.policy import Policy
 from drivex.attention.fusion import FusionConfig
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights
+from drivex.attention.state import StateSpec
 from drivex.config_io import from_dict, to_dict
 from drivex.env.observer import AttentionObserver
 from drivex.errors import DrivexError, WeightsError
+from drivex.explain.domain import DOMAIN, DomainModel, load_domain
 from drivex.io.atomic import atomic_path
 from drivex.training.recipe import Recipe
 
 RECIPE, SALIENCY, BEST, LAST = "recipe.yaml", "saliency.pt", "agent_best.pt", "agent_last.pt"
+#: Channels of G's feature volume V (MLNet and lite alike).
+VOLUME_CHANNELS = 64
 
 
 def save_recipe(path: Path, recipe: Recipe) -> None:
@@ -38,14 +43,21 @@ def save_recipe(path: Path, recipe: Recipe) -> None:
 
 
 def learner_config_for(recipe: Recipe, image_hw: tuple[int, int], input_hw: tuple[int, int]):
-    """The chosen learner's config with the data geometry and the recipe's seed filled in."""
+    """The chosen learner's config with the data geometry, the state's size and the recipe's seed filled in."""
     cfg = recipe.learner_config
     aux = dataclasses.replace(cfg.aux, image_hw=tuple(image_hw), input_hw=tuple(input_hw))
-    return dataclasses.replace(cfg, aux=aux, seed=recipe.seed)
+    network = dataclasses.replace(cfg.network, dim_state=StateSpec(recipe.state).dim(VOLUME_CHANNELS))
+    return dataclasses.replace(cfg, aux=aux, network=network, seed=recipe.seed)
 
 
 def fusion_config(recipe: Recipe) -> FusionConfig:
     return FusionConfig(mode=recipe.env.fusion, rho=recipe.env.rho, margin=recipe.env.margin)
+
+
+def make_observer(recipe: Recipe, model: torch.nn.Module, precision: str = "fp32") -> AttentionObserver:
+    """G inside the observer the recipe asks for: its fusion rule and its state (``drive`` or ``drivex``),
+    run at ``precision`` (a resolved one: fp32, bf16 or fp16)."""
+    return AttentionObserver(model, model.input_shape, fusion_config(recipe), precision=precision, state=recipe.state)
 
 
 @dataclass
@@ -59,6 +71,8 @@ class LoadedRun:
     learner: Learner | Policy
     checkpoint: Path
     meta: dict
+    domain: DomainModel | None = None
+    """What G's features looked like in training (RUN/domain.npz), for the domain-shift score; None if absent."""
 
     @property
     def step_fps(self) -> float:
@@ -106,7 +120,7 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
         raise DrivexError(f"{folder}: the run has no saliency model ({SALIENCY}); for an imported DRIVE run, "
                           "import it again with --mlnet mlnet_25.pth")
     load_saliency_weights(model, folder / SALIENCY)
-    observer = AttentionObserver(model, model.input_shape, fusion_config(recipe), precision=resolved).to(device)
+    observer = make_observer(recipe, model, precision=resolved).to(device)
     try:
         state = torch.load(ckpt, map_location=device, weights_only=True)
     except Exception as e:
@@ -123,7 +137,7 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
             learner.load_state_dict(state["learner"])
     except (KeyError, RuntimeError) as e:
         raise WeightsError(f"{ckpt.name}: does not fit a {recipe.learner} learner ({str(e).splitlines()[0]})") from None
-    return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta))
+    return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta), load_domain(folder / DOMAIN))
 
 
 def save_agent(path: Path, learner: Learner, meta: dict) -> None:

@@ -22,6 +22,7 @@ from drivex.agents import LSTMState, zero_lstm_state
 from drivex.data.preprocess import Letterbox
 from drivex.env.observer import BottomUp, model_input
 from drivex.errors import DrivexError
+from drivex.explain.domain import domain_features
 from drivex.explain.ground_truth import ClipAnnotations, load_clip_annotations
 from drivex.explain.records import ExplanationRecord, GroundTruth
 from drivex.io.prefetch import prefetch
@@ -88,7 +89,8 @@ class VideoExplainer:
     def _decoded_chunks(self) -> Iterator[tuple[list, np.ndarray]]:
         """(frames, letterboxed (n, H, W, 3) uint8) per chunk of ``self.chunk`` frames."""
         chunk = []
-        for frame in VideoReader(self.video, interval=self.interval):
+        # A damaged end (power cut at a crash) is explained up to its last good frame, with one warning.
+        for frame in VideoReader(self.video, interval=self.interval, partial_ok=True):
             if self.first_frame_age_s is None:
                 self.first_frame_age_s = process_age_s()
             chunk.append(frame)
@@ -107,14 +109,18 @@ class VideoExplainer:
         observer, learner, lb = self.agent.observer, self.agent.learner, self.letterbox
         device = next(observer.model.parameters()).device
         lstm = zero_lstm_state(1, learner.config.network.hidden, device)
-        prev_fix, prev_score, step = None, None, 0
+        prev_fix, prev_score, prev_frame, step = None, None, None, 0
         for chunk, padded in self._chunks():
             x = model_input(padded, device)  # one host-to-device copy per chunk, of uint8
             bu = observer.bottom_up(x)
+            domain = self.agent.domain
+            shifts = None if domain is None else domain.score(domain_features(bu.volume))
             for j, frame in enumerate(chunk):
                 bu_j = BottomUp(bu.saliency[j:j + 1], bu.volume[j:j + 1])
                 td = None if prev_fix is None else observer.top_down(x[j:j + 1], prev_fix)
-                obs = observer.observe(bu_j, td, prev_score)
+                flow = observer.motion(prev_frame, padded[j:j + 1])
+                obs = observer.observe(bu_j, td, prev_score, fixation_xy=prev_fix, flow=flow)
+                prev_frame = padded[j:j + 1]
                 action, lstm = learner.act(obs.state, lstm, explore=False)
                 score = float(((action[0, 0] + 1) / 2).clamp(0, 1))
                 fix_in = lb.action_to_point(action[0, 1:].cpu().numpy())
@@ -127,7 +133,8 @@ class VideoExplainer:
                     fixation_input_xy=(float(fix_in[0]), float(fix_in[1])),
                     fixation_video_xy=(float(fix_video[0]), float(fix_video[1])), score=score,
                     gt_fixation_video_xy=None if ann is None else ann.fixation_at(frame.index),
-                    hazard_box=None if ann is None else ann.box_at(frame.index))
+                    hazard_box=None if ann is None else ann.box_at(frame.index),
+                    domain_shift=None if shifts is None else float(shifts[j]))
                 if self.on_step is not None:
                     self.on_step(step, StepContext(padded[j], lstm, score))
                 prev_fix = torch.as_tensor(fix_in, dtype=torch.float32, device=device)[None]
@@ -193,8 +200,10 @@ class ExplainSession:
         point = self.letterbox.to_input(np.asarray(fixation_video_xy, dtype=np.float64))
         x = model_input(nxt.frame_input[None], device)
         bu = observer.bottom_up(x)
-        td = observer.top_down(x, torch.as_tensor(point, dtype=torch.float32, device=device)[None])
-        obs = observer.observe(bu, td, torch.tensor([ctx.score], device=device))
+        fixation = torch.as_tensor(point, dtype=torch.float32, device=device)[None]
+        td = observer.top_down(x, fixation)
+        flow = observer.motion(ctx.frame_input[None], nxt.frame_input[None])
+        obs = observer.observe(bu, td, torch.tensor([ctx.score], device=device), fixation_xy=fixation, flow=flow)
         action, _ = learner.act(obs.state, ctx.lstm_after, explore=False)
         maps = self._crop(torch.cat([obs.top_down, obs.fused]))
         return WhatIf(maps[0], maps[1], float(((action[0, 0] + 1) / 2).clamp(0, 1)), float(obs.fusion_weight[0]))

@@ -41,7 +41,7 @@ from drivex.errors import DrivexError
 from drivex.io.atomic import atomic_path
 from drivex.metrics.evaluation import score
 from drivex.precision import resolve_precision
-from drivex.runs import BEST, LAST, SALIENCY, fusion_config, learner_config_for, save_agent, save_recipe
+from drivex.runs import BEST, LAST, SALIENCY, learner_config_for, make_observer, save_agent, save_recipe
 from drivex.training.progress import Progress
 from drivex.training.recipe import Recipe
 from drivex.training.rollout import Predictions, predict, train_episode
@@ -209,8 +209,7 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     train = ctx.shard(train)
     progress = progress and ctx.is_main
     precision = resolve_precision(recipe.train.precision, device)
-    observer = AttentionObserver(model, model.input_shape, fusion_config(recipe), precision=precision)
-    observer = observer.to(device)
+    observer = make_observer(recipe, model, precision).to(device)
     has_fix = kind == "dada" and any(c.fixations is not None for c in train)
     env = make_env(recipe, train, observer, out, has_fix, device)
     val_env = make_env(recipe, val, observer, out, has_fix, device)
@@ -221,7 +220,9 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     learner = make_learner(recipe.learner, config, device)
     ctx.broadcast_modules(_modules(learner))
     r = recipe.replay
-    buffer = ReplayBuffer(r.capacity, device=device, states_fp16=r.states_fp16, seed=recipe.seed + ctx.rank)
+    net = learner.config.network
+    buffer = ReplayBuffer(r.capacity, dim_state=net.dim_state, dim_lstm=net.hidden, device=device,
+                          states_fp16=r.states_fp16, seed=recipe.seed + ctx.rank)
     rng = np.random.default_rng(recipe.seed + ctx.rank)
     start_epoch, best_ap, best_row = 0, -math.inf, {}
 
@@ -301,6 +302,8 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
             sink.log_scalars(epoch + 1, {k: v for k, v in row.items() if isinstance(v, int | float) and k != "epoch"})
     if ctx.is_main and not (out / BEST).exists():
         shutil.copyfile(out / LAST, out / BEST)
+    if ctx.is_main:
+        write_domain_model(out, env, train, val_env, val)
     return best_row
 
 
@@ -324,6 +327,15 @@ def _across_ranks(ctx: DistContext, row: dict, learner) -> dict:
     sums = ctx.gather(parameter_checksum(_modules(learner)))
     row["dist/replicas_differ"] = float(max(sums) - min(sums))
     return row
+
+
+def write_domain_model(out: Path, env: DashcamEnv, train: Sequence[Clip], held_env: DashcamEnv,
+                       held: Sequence[Clip]) -> None:
+    """RUN/domain.npz: what G's features looked like in training, calibrated on the held-out clips, so
+    `drivex explain` can say how far a video is from them (:mod:`drivex.explain.domain`)."""
+    from drivex.explain.domain import DOMAIN, clip_features, fit_domain
+
+    fit_domain(clip_features(env, train), clip_features(held_env, held)).save(out / DOMAIN)
 
 
 def _truncate_log(path: Path, epochs_done: int) -> None:
