@@ -27,6 +27,7 @@ from drivex.env.observer import AttentionObserver
 from drivex.errors import DrivexError, WeightsError
 from drivex.io.atomic import atomic_path
 from drivex.training.recipe import Recipe
+from drivex.weights_check import require_finite
 
 RECIPE, SALIENCY, BEST, LAST = "recipe.yaml", "saliency.pt", "agent_best.pt", "agent_last.pt"
 
@@ -101,6 +102,7 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu") -> Loade
         raise WeightsError(f"{ckpt.name}: not a drivex agent checkpoint ({type(e).__name__})") from None
     if not isinstance(state, dict) or "learner" not in state or "meta" not in state:
         raise WeightsError(f"{ckpt.name}: not a drivex agent checkpoint (expected 'learner' and 'meta')")
+    require_finite(state["learner"], ckpt, "agent weights")
     meta = state["meta"]
     learner = make_learner(recipe.learner, learner_config_for(recipe, meta["image_hw"], model.input_shape), device)
     try:

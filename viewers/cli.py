@@ -45,9 +45,15 @@ def format_summary(s: dict) -> str:
 
 
 @click.command("explain")
-@click.argument("video", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path),
+                metavar="VIDEO | DIR_OR_FILES...")
 @click.option("--rrd", "rrd", type=click.Path(dir_okay=False, path_type=Path), metavar="OUT.rrd",
-              help="Write the recording here (atomically). Needed unless --spawn or --connect.")
+              help="One VIDEO: write the recording here (atomically). Needed unless --spawn, --connect or --out.")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), metavar="DIR", default=None,
+              help="Bulk: explain every video given or found in the folders (recursively) into DIR: one recording "
+                   "per clip, summary.csv, summary.json and index.html sorted by max score.")
+@click.option("--force", is_flag=True, help="With --out: write into a DIR that is not empty.")
+@click.option("--quiet", is_flag=True, help="With --out: no progress bar.")
 @click.option("--run", "run", type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="Trained run folder (default: the bundled model, trained on drivex's synthetic scenes only).")
 @click.option("--interval", type=click.IntRange(min=1), default=None,
@@ -62,19 +68,34 @@ def format_summary(s: dict) -> str:
 @click.option("--threshold", type=click.FloatRange(0.0, 1.0), default=0.5, show_default=True,
               help="Alarm threshold drawn on the score timeline and used for the first alarm.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
-def explain(video: Path, rrd: Path | None, run: Path | None, interval: int | None, annotations: Path | None,
-            spawn: bool, connect: str | None, threshold: float, as_json: bool) -> None:
+def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force: bool, quiet: bool, run: Path | None,
+            interval: int | None, annotations: Path | None, spawn: bool, connect: str | None, threshold: float,
+            as_json: bool) -> None:
     """Run the agent over VIDEO and record its attention maps, fixations and accident score.
 
     Open the recording with `rerun OUT.rrd` (or `drivex app VIDEO` for the interactive what-if app).
     Without --run the bundled model is used: it was trained on drivex's synthetic benchmark, not on real
     footage, so on real video its maps and scores show how the method works, not a validated detector.
+
+    \b
+    In bulk, for a folder of footage:
+      drivex explain dashcam/ more.mp4 --out explained/
+    writes explained/clips/<clip>.rrd per clip, summary.csv, summary.json and index.html (clips sorted by
+    max score, with timeline and peak frame). A clip that fails is listed with its error and the others
+    still run; the exit status is then 2.
     """
+    if out is not None or len(inputs) > 1 or inputs[0].is_dir():
+        _explain_bulk(inputs, out, force, quiet, run, interval, annotations, rrd, spawn, connect, threshold, as_json)
+        return
+    video = inputs[0]
     if spawn and connect is not None:
         raise click.UsageError("--spawn and --connect are exclusive")
     if rrd is None and not spawn and connect is None:
         raise click.UsageError("give --rrd OUT.rrd, --spawn or --connect ADDR")
     os.environ.setdefault("RERUN_ANALYTICS", "0")
+    from drivex.io.video import probe
+
+    probe(video)  # a bad video fails before the model is loaded
     runner = _runner()
     ground_truth = None
     load_gt = getattr(runner, "load_ground_truth", None)
@@ -97,6 +118,38 @@ def explain(video: Path, rrd: Path | None, run: Path | None, interval: int | Non
         where = f" -> {rrd} ({rrd.stat().st_size / 1e6:.1f} MB)" if rrd is not None else ""
         click.echo(f"{video.name}: {s['steps']} steps{where}")
         click.echo(format_summary(s))
+
+
+def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet: bool, run: Path | None,
+                  interval: int | None, annotations: Path | None, rrd: Path | None, spawn: bool, connect: str | None,
+                  threshold: float, as_json: bool) -> None:
+    if out is None:
+        raise click.UsageError("several videos or a folder need --out DIR (--rrd takes one video)")
+    for given, name in ((rrd, "--rrd"), (annotations, "--annotations"), (connect, "--connect")):
+        if given is not None:
+            raise click.UsageError(f"{name} takes one video; it cannot be combined with --out")
+    if spawn:
+        raise click.UsageError("--spawn takes one video; open the recordings in OUT/clips afterwards")
+    from drivex.explain.bulk import INDEX_HTML, SUMMARY_CSV, find_videos
+    from viewers.bulk import BulkOptions, explain_many, prepare_out
+
+    videos = find_videos(list(inputs))
+    prepare_out(out, force)
+    if not quiet:
+        click.echo(f"explaining {len(videos)} video(s) into {out}", err=True)
+    rows = explain_many(videos, out, BulkOptions(run=run, interval=interval, threshold=threshold), progress=not quiet)
+    failed = [r for r in rows if r.status != "ok"]
+    if as_json:
+        click.echo(json.dumps({"out": str(out), "clips": [r.row() for r in rows]}))
+    else:
+        best = max((r for r in rows if r.max_score is not None), key=lambda r: r.max_score, default=None)
+        click.echo(f"{len(rows) - len(failed)} of {len(rows)} clips explained -> {out / INDEX_HTML}")
+        if best is not None:
+            click.echo(f"highest score: {best.clip} {best.max_score:.3f} at {best.max_score_s:.2f} s "
+                       f"(open: rerun {out / best.recording})")
+    if failed:
+        names = ", ".join(f"{r.clip} ({r.error})" for r in failed[:2]) + (" ..." if len(failed) > 2 else "")
+        raise DrivexError(f"{len(failed)} of {len(rows)} clips failed, listed in {out / SUMMARY_CSV}: {names}")
 
 
 @click.command("app")
@@ -122,6 +175,10 @@ def app(source: Path | None, host: str, port: int, run: Path | None, annotations
     if source is not None and source.suffix == ".rrd":
         raise DrivexError(f"{source}: opening a recording in the app is not supported yet; "
                           f"use `rerun {source}` or `drivex app VIDEO`")
+    if source is not None and source.is_file():
+        from drivex.io.video import probe
+
+        probe(source)  # a bad video fails before the model is loaded
     runner = _runner()
     if source is None or source.is_file():
         session = runner.make_session(video_path=source, run=run, annotations=annotations, interval=interval)

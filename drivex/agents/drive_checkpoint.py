@@ -22,6 +22,7 @@ from torch import Tensor
 from drivex.agents.config import NetworkConfig
 from drivex.agents.networks import AccidentPolicy, ActorCritic, FixationPolicy
 from drivex.errors import WeightsError
+from drivex.weights_check import require_finite
 
 _STORAGE_NAMES = {"FloatStorage", "DoubleStorage", "HalfStorage", "BFloat16Storage", "LongStorage",
                   "IntStorage", "ShortStorage", "CharStorage", "ByteStorage", "BoolStorage", "UntypedStorage"}
@@ -105,6 +106,7 @@ def load_drive_checkpoint(path: str | Path, map_location: str | torch.device = "
     missing = [key for key in ("policy_acc_model", "policy_fix_model") if key not in raw]
     if missing:
         raise WeightsError(f"{path}: not a DRIVE SAC checkpoint (missing {', '.join(missing)})")
+    require_finite({key: raw[key] for key in ("policy_acc_model", "policy_fix_model")}, path, "DRIVE's policy weights")
     return DriveCheckpoint(accident_state_dict=dict(raw["policy_acc_model"]),
                            fixation_state_dict=dict(raw["policy_fix_model"]),
                            configs=_plain(raw.get("configs", {})) or {})

@@ -8,6 +8,7 @@ others.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 import click
@@ -73,24 +74,70 @@ def cli() -> None:
     """
 
 
+DEBUG_FLAG = "--debug"
+"""Anywhere on the command line (or DRIVEX_DEBUG=1): let errors keep their traceback."""
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _usage_line(e: click.ClickException) -> str:
+    """A click usage error as one line that names the command and where its help is."""
+    ctx = getattr(e, "ctx", None)
+    command = ctx.command_path if ctx is not None else "drivex"
+    return f"{command}: error: {_one_line(e.format_message())} (see {command} --help)"
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Run the CLI; user errors become one line on stderr and exit status 2."""
+    """Run the CLI; every failure is one line on stderr.
+
+    Exit status 2: the user's input is at fault (a :class:`DrivexError`, a usage error, or a file that cannot
+    be read or written, named in the message). Exit status 1: an internal error (a bug). ``--debug``
+    anywhere on the line (or ``DRIVEX_DEBUG=1``) re-raises instead, traceback included.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = DEBUG_FLAG in args or os.environ.get("DRIVEX_DEBUG", "") not in ("", "0")
+    args = [a for a in args if a != DEBUG_FLAG]
     try:
-        rv = cli.main(args=argv, prog_name="drivex", standalone_mode=False)
+        rv = cli.main(args=args, prog_name="drivex", standalone_mode=False)
     except click.exceptions.Abort:
         click.echo("drivex: aborted", err=True)
         sys.exit(130)
+    except click.exceptions.Exit as e:  # --help, --version
+        sys.exit(e.exit_code)
     except click.ClickException as e:
-        e.show()
+        if debug:
+            raise
+        line = _usage_line(e) if isinstance(e, click.UsageError) else f"drivex: error: {_one_line(e.format_message())}"
+        click.echo(line, err=True)
         sys.exit(e.exit_code)
     except DrivexError as e:
-        click.echo(f"drivex: error: {e}", err=True)
+        if debug:
+            raise
+        click.echo(f"drivex: error: {_one_line(e)}", err=True)
         sys.exit(2)
     except KeyboardInterrupt:
         click.echo("drivex: interrupted", err=True)
         sys.exit(130)
     except BrokenPipeError:
         sys.exit(0)
+    except OSError as e:
+        if debug:
+            raise
+        if e.filename is None:  # no file to blame: the machine, not the input
+            click.echo(f"drivex: internal error: {type(e).__name__}: {_one_line(e)} (rerun with --debug for the "
+                       "traceback)", err=True)
+            sys.exit(1)
+        target = e.filename if e.filename2 is None else f"{e.filename} -> {e.filename2}"
+        click.echo(f"drivex: error: {target}: {e.strerror or _one_line(e)}", err=True)
+        sys.exit(2)
+    except Exception as e:
+        if debug:
+            raise
+        click.echo(f"drivex: internal error: {type(e).__name__}: {_one_line(e)} (a bug: rerun with --debug for the "
+                   "traceback and report it)", err=True)
+        sys.exit(1)
     sys.exit(rv if isinstance(rv, int) else 0)
 
 

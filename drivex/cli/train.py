@@ -21,27 +21,47 @@ def _curve_logger(path: Path):
 
 @click.command()
 @click.option("--config", "config", type=click.Path(path_type=Path), default=None,
-              help="Recipe YAML (see train/*.yaml). Default: TD3 on the lite saliency model.")
-@click.option("--data", type=click.Path(path_type=Path), required=True,
-              help="Dataset root (DADA layout, e.g. from `drivex synth`, or DAD).")
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="Run folder to write.")
+              help="Recipe YAML (see train/*.yaml). Default: td3_lite (TD3 on the lite saliency model, the CPU "
+                   "default, shipped in the package).")
+@click.option("--data", type=click.Path(path_type=Path), default=None,
+              help="Dataset root (DADA layout, e.g. from `drivex synth`, or DAD). Default: ./drivex-bench, the "
+                   "README's synthetic benchmark (120 clips, seed 0), generated there on first use.")
+@click.option("--out", type=click.Path(path_type=Path), default=None,
+              help="Run folder to write. Default: ./runs/<recipe name>, or the next free ./runs/<recipe name>-N "
+                   "(with --resume: the latest of them).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override a recipe field, e.g. --set train.epochs=5 --set td3.actor_lr=1e-4 (repeatable).")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last finished epoch.")
 @click.option("--force", is_flag=True, help="Start afresh even if --out already holds a run.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def train(config: Path | None, data: Path, out: Path, overrides: tuple[str, ...], resume: bool, force: bool,
-          quiet: bool) -> None:
+def train(config: Path | None, data: Path | None, out: Path | None, overrides: tuple[str, ...], resume: bool,
+          force: bool, quiet: bool) -> None:
     """Train an agent (TD3 by default; SAC and supervised-only SL by recipe) on DATA into OUT.
+
+    With no arguments at all, `drivex train` trains the default recipe on the default synthetic
+    benchmark (generated in ./drivex-bench on first use) into ./runs/td3_lite (or the next free
+    ./runs/td3_lite-N), and prints the commands to evaluate and explain the run.
 
     If the recipe gives no saliency weights, G is first trained on the dataset's attention maps. Each
     epoch ends with validation by the `drive` protocol; OUT holds agent_best.pt (best validation AP),
     agent_last.pt, state_last.pt (for --resume), metrics.jsonl, recipe.yaml, saliency.pt and train.rrd.
     """
+    from drivex.training import defaults
     from drivex.training.agent import STATE, train_agent
     from drivex.training.recipe import load_recipe
 
-    recipe = load_recipe(config, list(overrides))
+    recipe = load_recipe(config or defaults.DEFAULT_RECIPE, list(overrides))
+    defaulted = out is None or data is None
+    if out is None:
+        base = defaults.RUNS / defaults.run_name(config)
+        out = (defaults.latest_run(base) or base) if resume else defaults.next_free_run(base)
+    if data is None:
+        generated = defaults.ensure_default_bench(defaults.DEFAULT_BENCH, progress=not quiet)
+        data = defaults.DEFAULT_BENCH
+        click.echo(f"data: {data} ({'generated now' if generated else 'reused'}: the default synthetic benchmark, "
+                   f"{defaults.DEFAULT_BENCH_CLIPS} clips, seed {defaults.DEFAULT_BENCH_SEED})", err=True)
+    if defaulted:
+        click.echo(f"run:  {out} (recipe {config or defaults.run_name(None) + ', the default'})", err=True)
     if out.exists() and (out / STATE).exists() and not (resume or force):
         raise DrivexError(f"{out}: already holds a run; pass --resume to continue it or --force to start afresh")
     if force and not resume:
@@ -60,3 +80,4 @@ def train(config: Path | None, data: Path, out: Path, overrides: tuple[str, ...]
     shown = {k: v for k, v in best.items() if k.startswith("val/") and v is not None}
     click.echo(f"best epoch {best.get('epoch', '-')}: " + ", ".join(f"{k[4:]}={v:.4g}" for k, v in shown.items()))
     click.echo(f"run: {out}  (evaluate: drivex eval {out} --data {data})")
+    click.echo("next:\n" + "\n".join(f"  {line}" for line in defaults.next_steps(out, data)))

@@ -17,6 +17,11 @@ import cv2
 import numpy as np
 
 from drivex.errors import VideoError
+from drivex.io.timing import check_timing
+
+# FFmpeg prints its own lines ("moov atom not found") beside drivex's one-line error; they say nothing
+# more. OpenCV reads this on the first open; set OPENCV_FFMPEG_LOGLEVEL yourself to see them again.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 #: Codecs whose every frame is a key frame, so seeking is exact and cheap.
 _INTRA_ONLY_FOURCCS = {"MJPG", "mjpg", "MJPEG", "jpeg", "PNG ", "png ", "FFV1"}
@@ -95,6 +100,7 @@ def probe(path: str | Path) -> VideoInfo:
         raise VideoError(f"{path}: video has no frames")
     if not np.isfinite(info.fps) or info.fps <= 0:
         raise VideoError(f"{path}: video has no valid frame rate")
+    check_timing(path)  # a rate OpenCV guessed, or an average over a variable one, would skew every time
     return info
 
 

@@ -37,6 +37,7 @@ from drivex.runs import BEST, LAST, SALIENCY, fusion_config, learner_config_for,
 from drivex.training.progress import Progress
 from drivex.training.recipe import Recipe
 from drivex.training.rollout import Predictions, predict, train_episode
+from drivex.weights_check import require_finite
 
 STATE = "state_last.pt"
 METRICS = "metrics.jsonl"
@@ -184,6 +185,9 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     save_recipe(out / "recipe.yaml", recipe)
 
     model = _saliency_model(recipe, data, out, progress)
+    # Reseed after G: pretraining it draws from torch's generator and loading it (a run resumed before its
+    # first finished epoch) does not, and the agent's initialisation must not depend on which happened.
+    torch.manual_seed(recipe.seed)
     observer = AttentionObserver(model, model.input_shape, fusion_config(recipe)).to(recipe.train.device)
     has_fix = kind == "dada" and any(c.fixations is not None for c in train)
     env = make_env(recipe, train, observer, out, has_fix)
@@ -196,6 +200,7 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     buffer = ReplayBuffer(r.capacity, device=recipe.train.device, states_fp16=r.states_fp16, seed=recipe.seed)
     rng = np.random.default_rng(recipe.seed)
     start_epoch, best_ap, best_row = 0, -math.inf, {}
+    history: list[dict] = []  # metrics.jsonl's rows, kept in the resume state too
 
     if resume and not (out / STATE).exists():
         # Killed before its first epoch ended: nothing to continue, so start (G is kept if it was trained).
@@ -203,12 +208,20 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         resume = False
     if resume:
         state = torch.load(out / STATE, map_location=recipe.train.device, weights_only=False)
+        require_finite(state["learner"], out / STATE, "the saved learner's weights")
         learner.load_state_dict(state["learner"])
         buffer.load_state_dict(state["buffer"])
         rng.bit_generator.state = json.loads(state["rng"])
         torch.set_rng_state(state["torch_rng"])
         start_epoch, best_ap, best_row = state["epoch"], state["best_ap"], state["best_row"]
-        _truncate_log(out / METRICS, start_epoch)
+        if "rows" in state:  # the log as of the state: a kill after the state but before the log loses no row
+            history = list(state["rows"])
+            _write_log(out / METRICS, history)
+        else:  # a state written before the rows were kept in it
+            _truncate_log(out / METRICS, start_epoch)
+        for old in history:  # a fresh train.rrd shows the whole run, not only the resumed epochs
+            for sink in sinks:
+                sink.log_scalars(old["epoch"], _scalars(old))
     else:
         (out / METRICS).unlink(missing_ok=True)
 
@@ -245,19 +258,29 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
             best_ap, best_row = ap, row
             shutil.copyfile(out / LAST, out / f".{BEST}.tmp")
             (out / f".{BEST}.tmp").replace(out / BEST)
-        # The resume state goes first: a logged epoch always has its checkpoint (a kill between the two
-        # leaves an epoch that --resume re-runs and logs again, see _truncate_log).
+        # The resume state goes first and holds the log's rows: a logged epoch always has its checkpoint, and
+        # a kill between the two leaves a log that --resume rewrites from the state.
+        history.append(row)
         with atomic_path(out / STATE) as tmp:
             torch.save({"learner": learner.state_dict(), "buffer": buffer.state_dict(), "rng": _rng_state(rng),
                         "torch_rng": torch.get_rng_state(), "epoch": epoch + 1, "best_ap": best_ap,
-                        "best_row": best_row}, tmp)
-        with open(out / METRICS, "a") as f:
-            f.write(json.dumps(row) + "\n")
+                        "best_row": best_row, "rows": history}, tmp)
+        _write_log(out / METRICS, history)
         for sink in sinks:
-            sink.log_scalars(epoch + 1, {k: v for k, v in row.items() if isinstance(v, int | float) and k != "epoch"})
+            sink.log_scalars(epoch + 1, _scalars(row))
     if not (out / BEST).exists():
         shutil.copyfile(out / LAST, out / BEST)
     return best_row
+
+
+def _scalars(row: dict) -> dict[str, float]:
+    return {k: v for k, v in row.items() if isinstance(v, int | float) and k != "epoch"}
+
+
+def _write_log(path: Path, rows: Sequence[dict]) -> None:
+    """metrics.jsonl, one JSON line per epoch, replaced atomically (a kill never leaves half a line)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text("".join(json.dumps(r) + "\n" for r in rows))
 
 
 def _truncate_log(path: Path, epochs_done: int) -> None:

@@ -18,6 +18,7 @@ from torch import nn
 
 from drivex.errors import WeightsError
 from drivex.io.atomic import atomic_path
+from drivex.weights_check import require_finite
 
 #: How many offending names a message lists before "(and N more)".
 _LISTED = 3
@@ -104,6 +105,7 @@ def load_saliency_weights(model: nn.Module, path: str | Path) -> dict[str, Any]:
     """
     path = Path(path)
     state, meta, bare = _state_dict_of(_read(path), path.name)
+    require_finite(state, path, "saliency weights")
     saved_name = meta.get("name")
     own_name = getattr(model, "name", None)
     if saved_name is not None and own_name is not None and saved_name != own_name:

@@ -1,0 +1,31 @@
+# TD3 on the lite saliency model: drivex's CPU default (thesis setting, lite observation model).
+# drivex train --config train/td3_lite.yaml --data BENCH --out runs/td3_lite
+learner: td3
+seed: 0
+saliency:
+  model: lite          # 240x320 input, ~0.6 GFLOPs per frame
+  weights: null        # null: first train G on the dataset's attention maps
+  pretrain_epochs: 4
+  pretrain_loss: kld+cc
+env:
+  batch_size: 5        # clips per batch of episodes (DRIVE: 5)
+  interval: 5          # 30 fps -> 6 steps per second (DRIVE)
+  fusion: dynamic      # DAF: top-down weight min(0.5, previous score)
+  cache: memory
+reward:
+  lambda_fn: 1.0       # thesis false-negative penalty (0 reproduces DRIVE)
+  lambda_fp: 0.0
+  negative_weight: one # correct negatives earn 1 per step; DRIVE's 0 ("drive") leaves false alarms unpunished
+                       # by the RL reward, and on the synthetic benchmark TD3 then alarms on every clip
+replay:
+  batch_size: 64
+  updates_per_step: 4
+train:
+  epochs: 12
+td3:
+  critic_lr: 3.0e-4
+  actor_lr: 1.0e-4     # thesis 3e-5; the short CPU budget needs a faster actor
+  explore_noise_std: 0.1
+  explore_noise_clip: 0.3
+  target_noise_std: 0.2
+  target_noise_clip: 0.5

@@ -1,0 +1,180 @@
+"""Explaining footage in bulk: find the videos, keep one summary row per clip, write the summaries.
+
+The viewer side (``viewers/bulk.py``) runs the agent over each clip into its own recording; this
+module is headless and holds what does not need a viewer: which files are videos, the row kept per
+clip, the peak-frame tracker, and ``summary.csv`` / ``summary.json``. The overview page is
+:mod:`drivex.report.footage`.
+
+A row has fixed columns (:data:`COLUMNS`) and an open ``extra`` mapping for values that only some
+runs have (e.g. a domain-shift score): they become further columns when any row has them, and are
+absent otherwise, so adding one needs no change here.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drivex.errors import DrivexError
+from drivex.explain.records import ExplanationRecord
+from drivex.io.atomic import atomic_open
+
+#: File name endings taken for videos when a folder is searched (case-insensitive).
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv", ".ts")
+
+SUMMARY_CSV, SUMMARY_JSON, INDEX_HTML, CLIPS = "summary.csv", "summary.json", "index.html", "clips"
+
+#: The columns every row has, in order; ``extra`` values follow them.
+COLUMNS = ("clip", "status", "duration_s", "steps", "first_alarm_s", "max_score", "max_score_s", "recording",
+           "timeline", "thumbnail", "video", "error")
+
+
+def find_videos(inputs: Sequence[Path]) -> list[Path]:
+    """The videos among ``inputs``: files as given, folders searched recursively (hidden ones skipped).
+
+    Files named on the command line are taken whatever their suffix (the decoder judges them);
+    folders contribute files with a :data:`VIDEO_SUFFIXES` ending, sorted. Duplicates are dropped.
+    """
+    found: list[Path] = []
+    for item in inputs:
+        if item.is_dir():
+            inside = sorted(p for p in item.rglob("*") if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES
+                            and not any(part.startswith(".") for part in p.relative_to(item).parts))
+            if not inside:
+                raise DrivexError(f"{item}: no videos in this folder (looked for {', '.join(VIDEO_SUFFIXES)})")
+            found += inside
+        elif item.exists():
+            found.append(item)
+        else:
+            raise DrivexError(f"{item}: no such video file or folder")
+    seen: set[Path] = set()
+    unique = []
+    for p in found:
+        key = p.resolve()
+        if key not in seen:
+            seen.add(key)
+            unique.append(p)
+    return unique
+
+
+def clip_names(videos: Sequence[Path]) -> list[str]:
+    """A distinct, file-name-safe name per video: its stem, with the parent folder or a number if needed."""
+    def safe(text: str) -> str:
+        return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("._") or "clip"
+
+    names = [safe(v.stem) for v in videos]
+    for i, v in enumerate(videos):
+        if names.count(names[i]) > 1:
+            names[i] = safe(f"{v.parent.name}_{v.stem}")
+    taken: dict[str, int] = {}
+    out = []
+    for name in names:
+        taken[name] = taken.get(name, 0) + 1
+        out.append(name if taken[name] == 1 else f"{name}-{taken[name]}")
+    return out
+
+
+@dataclass
+class ClipSummary:
+    """One clip of a bulk explanation: its numbers, where its files are, or why it failed.
+
+    Paths are relative to the output folder so that the folder can be moved.
+    """
+
+    clip: str
+    video: str
+    status: str = "ok"
+    """"ok" or "failed"."""
+    duration_s: float | None = None
+    steps: int = 0
+    first_alarm_s: float | None = None
+    max_score: float | None = None
+    max_score_s: float | None = None
+    recording: str | None = None
+    timeline: str | None = None
+    thumbnail: str | None = None
+    error: str | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+    """Further values (e.g. ``domain_shift``); each becomes a column when any row has it."""
+
+    def row(self) -> dict[str, Any]:
+        """The row as a flat dict: :data:`COLUMNS`, then ``extra``."""
+        base = {name: getattr(self, name) for name in COLUMNS}
+        return {**base, **{k: v for k, v in self.extra.items() if k not in base}}
+
+    @property
+    def sort_key(self) -> tuple[int, float, str]:
+        """Highest max score first; failed clips last."""
+        ok = self.status == "ok" and self.max_score is not None
+        return (0 if ok else 1, -(self.max_score or 0.0), self.clip)
+
+
+def fill_scores(row: ClipSummary, summary: dict) -> None:
+    """Copy a score summary (``summarize_scores``' dict) into ``row``."""
+    row.steps = int(summary["steps"])
+    row.first_alarm_s = summary["first_alarm_s"]
+    row.max_score = summary["max_score"]
+    row.max_score_s = summary["max_score_s"]
+
+
+def columns_of(rows: Iterable[ClipSummary]) -> list[str]:
+    extra: list[str] = []
+    for r in rows:
+        extra += [k for k in r.extra if k not in extra and k not in COLUMNS]
+    return [*COLUMNS, *extra]
+
+
+def _csv_value(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return "" if not math.isfinite(v) else f"{v:.6g}"
+    return str(v)
+
+
+def write_summaries(out: Path, rows: Sequence[ClipSummary], meta: dict[str, Any] | None = None) -> None:
+    """``summary.csv`` (one line per clip, sorted by max score) and ``summary.json``, each atomically."""
+    ordered = sorted(rows, key=lambda r: r.sort_key)
+    names = columns_of(ordered)
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(names)
+    for r in ordered:
+        row = r.row()
+        writer.writerow([_csv_value(row.get(name)) for name in names])
+    with atomic_open(out / SUMMARY_CSV, "w", encoding="utf-8", newline="") as f:
+        f.write(text.getvalue())
+    doc = {**(meta or {}), "clips": len(rows), "failed": sum(r.status != "ok" for r in rows),
+           "columns": names, "rows": [r.row() for r in ordered]}
+    with atomic_open(out / SUMMARY_JSON, "w", encoding="utf-8") as f:
+        json.dump(doc, f, indent=2, allow_nan=False)
+        f.write("\n")
+
+
+@dataclass
+class PeakTracker:
+    """Keeps the times, scores and the frame of the highest score of a record stream."""
+
+    times_s: list[float] = field(default_factory=list)
+    scores: list[float] = field(default_factory=list)
+    peak: ExplanationRecord | None = None
+
+    def update(self, r: ExplanationRecord) -> None:
+        self.times_s.append(float(r.time_s))
+        self.scores.append(float(r.score))
+        if self.peak is None or r.score > self.peak.score:
+            self.peak = r
+
+    @property
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(T,) times in seconds and (T,) scores."""
+        return np.asarray(self.times_s, dtype=np.float64), np.asarray(self.scores, dtype=np.float64)

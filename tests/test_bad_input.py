@@ -1,0 +1,425 @@
+"""The bad-input suite: every command of the real CLI, run as a subprocess, on input that is wrong.
+
+Each case must end with exit status 2, one line on stderr that names the file and the problem, no
+traceback, and no output left behind (half-written or not). Odd but valid input (one-channel, 16-bit,
+16x16 and 4K video) must be explained. Inputs are built here with OpenCV/numpy and stay tiny.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from bad_inputs import bad_videos, odd_videos, write_avi
+from dada_fixture import make_dada
+
+ROOT = Path(__file__).resolve().parents[1]
+BUNDLED = ROOT / "drivex" / "assets" / "default_run"
+DRIVE_SAC = ROOT / "tests" / "fixtures" / "drive_compat" / "drive_sac_checkpoint.pt"
+GOOD_LINES = ["1/001 1 0 29 20", "2/002 0 0 29 -1"]
+#: Lines that mark a message as informational, not part of the error (none of the cases here prints one).
+INFO = ("note:", "drivex: warning:")
+
+
+def drivex(*args, timeout: float = 120, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    env = dict(os.environ, RERUN_ANALYTICS="0")
+    return subprocess.run([sys.executable, "-m", "drivex.cli.main", *map(str, args)], capture_output=True,
+                          text=True, env=env, timeout=timeout, cwd=cwd)
+
+
+def assert_refused(res: subprocess.CompletedProcess, *named: object, code: int = 2) -> str:
+    """Exit ``code``, no traceback, one stderr line that contains each of ``named``; returns that line."""
+    err = res.stderr.strip()
+    assert res.returncode == code, f"exit {res.returncode}: {err[-1500:]}"
+    assert "Traceback" not in err, err[-1500:]
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith(INFO)]
+    assert len(lines) == 1, err[-1500:]
+    for name in named:
+        assert str(name) in lines[0], f"{name!r} not in {lines[0]!r}"
+    return lines[0]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# ------------------------------------------------------------------------------------------- inputs ---
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("bad")
+
+
+@pytest.fixture(scope="module")
+def videos(work) -> dict[str, Path]:
+    return bad_videos(work / "videos")
+
+
+@pytest.fixture(scope="module")
+def odd(work) -> dict[str, Path]:
+    return odd_videos(work / "odd")
+
+
+@pytest.fixture(scope="module")
+def good_video(work) -> Path:
+    return write_avi(work / "good.avi")
+
+
+@pytest.fixture(scope="module")
+def data(work) -> Path:
+    """A valid tiny DADA root with every split."""
+    return make_dada(work / "dada", {s: GOOD_LINES for s in ("training", "validation", "testing")}, n_frames=30,
+                     size_wh=(96, 40))
+
+
+@pytest.fixture(scope="module")
+def run(work) -> Path:
+    """A copy of the bundled run (no training needed)."""
+    out = work / "run"
+    shutil.copytree(BUNDLED, out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def blocker(work) -> Path:
+    """A regular file: any output path under it cannot be created (tests run as root, so no chmod)."""
+    path = work / "a_file"
+    path.write_text("not a folder\n")
+    return path
+
+
+def dada_with(root: Path, line: str) -> Path:
+    """A DADA root whose every split holds ``line`` after the good ones."""
+    return make_dada(root, {s: [*GOOD_LINES, line] for s in ("training", "validation", "testing")},
+                     n_frames=30, size_wh=(96, 40))
+
+
+def corrupt(src: Path, dst: Path, how: str) -> Path:
+    """A copy of a weight file with its first floating tensor spoilt: 'nan', 'inf' or 'shape'."""
+    state = torch.load(src, weights_only=True)
+    tensors = state["learner"] if "learner" in state else state["model"]
+
+    def first_float(d):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                found = first_float(v)
+                if found:
+                    return found
+            elif isinstance(v, torch.Tensor) and v.is_floating_point() and v.ndim >= 1:
+                return d, k
+        return None
+
+    holder, key = first_float(tensors)
+    t = holder[key].clone()
+    if how == "shape":
+        holder[key] = t[..., :-1].contiguous()
+    else:
+        t.view(-1)[t.numel() // 2] = float("nan") if how == "nan" else float("inf")
+        holder[key] = t
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(state, dst)
+    return dst
+
+
+def run_with(base: Path, dst: Path, agent: Path | None = None, saliency: Path | None = None) -> Path:
+    shutil.copytree(base, dst)
+    if agent is not None:
+        shutil.copyfile(agent, dst / "agent_best.pt")
+    if saliency is not None:
+        shutil.copyfile(saliency, dst / "saliency.pt")
+    return dst
+
+
+# ------------------------------------------------------------------------------------------ videos ---
+
+
+@pytest.mark.parametrize("case", ["empty file", "text file named .mp4", "zero-frame video", "no frame-rate field",
+                                  "truncated video"])
+def test_explain_refuses_a_bad_video(videos, work, case):
+    video, out = videos[case], work / f"explain-{case}.rrd"
+    assert_refused(drivex("explain", video, "--rrd", out), video.name)
+    assert not out.exists() and not list(work.glob(f".{out.name}*"))
+
+
+@pytest.mark.parametrize("case", ["text file named .mp4", "zero-frame video", "no frame-rate field"])
+def test_app_refuses_a_bad_video_before_serving(videos, case):
+    assert_refused(drivex("app", videos[case], "--port", free_port(), timeout=60), videos[case].name)
+
+
+@pytest.mark.parametrize("case", ["one-channel video", "16-bit video", "16x16 frames", "4K frames"])
+def test_explain_handles_odd_but_valid_video(odd, work, case):
+    import json
+
+    video, out = odd[case], work / f"odd-{case}.rrd"
+    res = drivex("explain", video, "--rrd", out, "--json")
+    assert res.returncode == 0, res.stderr[-1500:]
+    summary = json.loads(res.stdout)
+    assert summary["steps"] > 0 and 0.0 <= summary["max_score"] <= 1.0 and out.stat().st_size > 0
+
+
+def test_explain_refuses_variable_frame_rate(odd, work):
+    video, out = odd["variable frame rate"], work / "vfr.rrd"
+    line = assert_refused(drivex("explain", video, "--rrd", out), video.name, "variable frame rate")
+    assert "constant" in line and not out.exists()
+
+
+@pytest.mark.parametrize("case", ["text file named .mp4", "zero-frame video", "no frame-rate field"])
+def test_dataset_with_a_bad_video_is_refused(videos, work, case):
+    root = make_dada(work / f"dada-{case}", {"testing": GOOD_LINES}, n_frames=30, size_wh=(96, 40))
+    target = root / "testing" / "rgb_videos" / "1" / "001.avi"
+    shutil.copyfile(videos[case], target)
+    assert_refused(drivex("data", "info", root), "001.avi")
+
+
+# ------------------------------------------------------------------------------------- DADA lines ---
+
+BAD_LINES = {
+    "too few fields": ("1/003 1 0 29", "malformed line"),
+    "non-integers": ("1/003 1 0 twenty 20", "must be integers"),
+    "start > end": ("1/003 1 29 0 20", "do not form a frame range"),
+    "toa outside the clip": ("1/003 1 0 29 45", "outside the clip"),
+}
+
+
+@pytest.fixture(scope="module")
+def bad_lines(work) -> dict[str, Path]:
+    return {case: dada_with(work / f"lines-{i}", line) for i, (case, (line, _)) in enumerate(BAD_LINES.items())}
+
+
+@pytest.mark.parametrize("case", list(BAD_LINES))
+def test_data_info_names_the_bad_line(bad_lines, case):
+    root = bad_lines[case]
+    assert_refused(drivex("data", "info", root), root / "testing" / "testing.txt:3", BAD_LINES[case][1])
+
+
+def test_short_coordinate_file_is_refused(work):
+    root = make_dada(work / "short-coords", {"testing": GOOD_LINES}, n_frames=30, size_wh=(96, 40))
+    coords = root / "testing" / "coordinate" / "1" / "001_coordinate.txt"
+    coords.write_text("".join(coords.read_text().splitlines(keepends=True)[:12]))
+    assert_refused(drivex("data", "info", root), coords, "12 fixation lines", "30 frames")
+
+
+#: Every command that reads a DADA root, with the arguments around it ({data}, {run}, {out} filled in).
+DATA_COMMANDS = {
+    "train": ["train", "--data", "{data}", "--out", "{out}", "--quiet"],
+    "eval": ["eval", "{run}", "--data", "{data}", "--out", "{out}"],
+    "compare": ["compare", "{run}", "{run}", "--data", "{data}", "--out", "{out}"],
+    "faithfulness": ["faithfulness", "{run}", "--data", "{data}", "--out", "{out}"],
+    "train-saliency": ["train-saliency", "{data}", "--out", "{out}"],
+    "saliency-eval": ["saliency-eval", "{data}", "--weights", "{run}/saliency.pt"],
+    "oracle": ["oracle", "{data}", "--out", "{out}/oracle.md", "--no-progress"],
+}
+
+
+def fill(template: list[str], **values) -> list[str]:
+    return [t.format(**{k: str(v) for k, v in values.items()}) for t in template]
+
+
+@pytest.mark.parametrize("command", list(DATA_COMMANDS))
+def test_every_data_command_names_the_bad_line(bad_lines, run, work, command):
+    root, out = bad_lines["start > end"], work / f"out-lines-{command}"
+    phase = root / ("training" if command in ("train", "train-saliency") else "testing")
+    line = assert_refused(drivex(*fill(DATA_COMMANDS[command], data=root, run=run, out=out)), phase)
+    assert "frame range" in line and not out.exists()
+
+
+# ------------------------------------------------------------------------------------ eval arrays ---
+
+def _results(path: Path, **spoil) -> Path:
+    arrays = {"pred_scores": np.linspace(0, 1, 40).reshape(4, 10), "gt_labels": np.array([1, 0, 1, 0]),
+              "toas": np.array([8.0, 11.0, 9.0, 11.0]),
+              "pred_fixations": np.full((4, 10, 2), 5.0), "gt_fixations": np.full((4, 10, 2), 6.0)}
+    for name, (index, value) in spoil.items():
+        arrays[name] = arrays[name].astype(np.float64)
+        arrays[name][index] = value
+    np.savez(path, **arrays)
+    return path
+
+
+@pytest.mark.parametrize("name, index, value, message", [
+    ("pred_scores", (1, 3), np.nan, "pred_scores has 1 NaN"),
+    ("pred_scores", (0, 0), np.inf, "pred_scores has 1 NaN or infinite"),
+    ("toas", 2, np.nan, "toas has NaN"),
+    ("gt_labels", 0, np.nan, "gt_labels must be"),
+    ("pred_fixations", (0, 1, 0), np.nan, "pred_fixations has NaN"),
+])
+def test_eval_refuses_nan_in_arrays(work, name, index, value, message):
+    path = _results(work / f"results-{name}-{value}.npz", **{name: (index, value)})
+    out = work / f"eval-{name}-{value}"
+    assert_refused(drivex("eval", "--results", path, "--fps", 6, "--out", out), path.name, message)
+    assert not out.exists()
+
+
+def test_eval_saliency_refuses_nan_maps(work):
+    pred, gt = work / "pred.npz", work / "gt.npz"
+    maps = np.random.default_rng(0).random((3, 8, 8))
+    np.savez(gt, maps=maps)
+    maps[1, 2, 2] = np.nan
+    np.savez(pred, maps=maps)
+    assert_refused(drivex("eval-saliency", "--pred", pred, "--gt", gt), pred.name, "NaN")
+
+
+# ---------------------------------------------------------------------------------------- recipes ---
+
+@pytest.mark.parametrize("text, message", [
+    ("train:\n  epochs: 2\n  epoch_count: 3\n", "unknown key train.epoch_count"),
+    ("train:\n  epochs: two\n", "train.epochs: expected an integer"),
+    ("env:\n  batch_size: [3]\n", "env.batch_size: expected an integer"),
+    ("train: [epochs, 2]\n", "train: expected a mapping"),
+    ("train:\n  epochs: 2\n   bad: indent\n", "not valid YAML"),
+    ("- td3\n", "a recipe is a mapping"),
+])
+def test_train_refuses_a_bad_recipe_file(data, work, text, message):
+    recipe = work / f"recipe-{abs(hash(text))}.yaml"
+    recipe.write_text(text)
+    out = work / f"run-{recipe.stem}"
+    assert_refused(drivex("train", "--config", recipe, "--data", data, "--out", out), recipe.name, message)
+    assert not out.exists()
+
+
+# ---------------------------------------------------------------------------------- missing paths ---
+
+MISSING_CASES = {
+    "explain video": ["explain", "{missing}", "--rrd", "{out}/x.rrd"],
+    "explain folder": ["explain", "{missing}", "--out", "{out}"],
+    "explain --run": ["explain", "{video}", "--run", "{missing}", "--rrd", "{out}/x.rrd"],
+    "app video": ["app", "{missing}"],
+    "eval run": ["eval", "{missing}", "--data", "{data}"],
+    "eval --data": ["eval", "{run}", "--data", "{missing}", "--out", "{out}"],
+    "eval --results": ["eval", "--results", "{missing}", "--fps", "6"],
+    "eval-saliency": ["eval-saliency", "--pred", "{missing}", "--gt", "{missing}"],
+    "compare": ["compare", "{missing}", "--data", "{data}", "--out", "{out}"],
+    "faithfulness": ["faithfulness", "{missing}", "--data", "{data}", "--out", "{out}"],
+    "data info": ["data", "info", "{missing}"],
+    "oracle": ["oracle", "{missing}"],
+    "train --data": ["train", "--data", "{missing}", "--out", "{out}"],
+    "train --config": ["train", "--config", "{missing}", "--data", "{data}", "--out", "{out}"],
+    "train-saliency": ["train-saliency", "{missing}", "--out", "{out}"],
+    "saliency-eval data": ["saliency-eval", "{missing}", "--weights", "{run}/saliency.pt"],
+    "saliency-eval --weights": ["saliency-eval", "{data}", "--weights", "{missing}"],
+    "import-drive": ["import-drive", "--sac", "{missing}", "--out", "{out}"],
+    "bench env": ["bench", "env", "--data", "{missing}"],
+}
+
+
+@pytest.mark.parametrize("case", list(MISSING_CASES))
+def test_missing_path_is_named(data, run, good_video, work, case):
+    missing, out = work / "no_such_thing", work / f"out-missing-{case.replace(' ', '_')}"
+    args = fill(MISSING_CASES[case], missing=missing, out=out, data=data, run=run, video=good_video)
+    assert_refused(drivex(*args, timeout=60), missing)
+    assert not out.exists()
+
+
+# ------------------------------------------------------------------------------ unwritable output ---
+
+OUTPUT_CASES = {
+    "explain --rrd": ["explain", "{video}", "--rrd", "{bad}/x.rrd"],
+    "explain --out": ["explain", "{video}", "--out", "{bad}"],
+    "eval --out": ["eval", "--results", "{results}", "--fps", "6", "--out", "{bad}"],
+    "eval RUN --out": ["eval", "{run}", "--data", "{data}", "--out", "{bad}"],
+    "compare --out": ["compare", "{run}", "{run}", "--data", "{data}", "--out", "{bad}"],
+    "faithfulness --out": ["faithfulness", "{run}", "--data", "{data}", "--out", "{bad}"],
+    "synth": ["synth", "{bad}", "--clips", "6", "--quiet"],
+    "demo": ["demo", "{bad}"],
+    "train --out": ["train", "--data", "{data}", "--out", "{bad}", "--quiet"],
+    "train-saliency --out": ["train-saliency", "{data}", "--out", "{bad}"],
+    "import-drive --out": ["import-drive", "--sac", str(DRIVE_SAC), "--out", "{bad}"],
+}
+
+
+@pytest.mark.parametrize("where", ["under a file", "in /proc"])
+@pytest.mark.parametrize("case", list(OUTPUT_CASES))
+def test_unwritable_output_is_refused_up_front(data, run, good_video, blocker, work, case, where):
+    if where == "in /proc" and case not in ("explain --rrd", "eval --out", "train --out"):
+        pytest.skip("one output per kind of command is enough in /proc")
+    bad = (blocker / "out") if where == "under a file" else Path("/proc/drivex-test-out")
+    results = _results(work / "results-good.npz")
+    args = fill(OUTPUT_CASES[case], bad=bad, video=good_video, results=results, run=run, data=data)
+    assert_refused(drivex(*args, timeout=90), bad.parent if where == "under a file" else "/proc")
+    assert blocker.read_text() == "not a folder\n"
+
+
+# ---------------------------------------------------------------------------------------- weights ---
+
+@pytest.fixture(scope="module")
+def spoilt(work, run) -> dict[str, Path]:
+    """Run folders whose weights are wrong, by case name."""
+    w = work / "weights"
+    text = w / "text.pt"
+    w.mkdir()
+    text.write_text("not weights\n")
+    return {
+        "NaN agent": run_with(run, w / "nan_agent", agent=corrupt(run / "agent_best.pt", w / "a_nan.pt", "nan")),
+        "inf agent": run_with(run, w / "inf_agent", agent=corrupt(run / "agent_best.pt", w / "a_inf.pt", "inf")),
+        "agent of another shape": run_with(run, w / "shape_agent",
+                                           agent=corrupt(run / "agent_best.pt", w / "a_shape.pt", "shape")),
+        "saliency file as agent": run_with(run, w / "kind_agent", agent=run / "saliency.pt"),
+        "text file as agent": run_with(run, w / "text_agent", agent=text),
+        "NaN saliency": run_with(run, w / "nan_sal", saliency=corrupt(run / "saliency.pt", w / "s_nan.pt", "nan")),
+        "saliency of another shape": run_with(run, w / "shape_sal",
+                                              saliency=corrupt(run / "saliency.pt", w / "s_shape.pt", "shape")),
+        "agent file as saliency": run_with(run, w / "kind_sal", saliency=run / "agent_best.pt"),
+    }
+
+
+WEIGHT_MESSAGES = {
+    "NaN agent": ("agent_best.pt", "NaN or infinite"),
+    "inf agent": ("agent_best.pt", "NaN or infinite"),
+    "agent of another shape": ("agent_best.pt", "does not fit"),
+    "saliency file as agent": ("agent_best.pt", "not a drivex agent checkpoint"),
+    "text file as agent": ("agent_best.pt", "not a drivex agent checkpoint"),
+    "NaN saliency": ("saliency.pt", "NaN or infinite"),
+    "saliency of another shape": ("saliency.pt", "wrong shapes"),
+    "agent file as saliency": ("saliency.pt", "not a saliency checkpoint"),
+}
+
+
+@pytest.mark.parametrize("case", list(WEIGHT_MESSAGES))
+def test_explain_checks_the_weights(spoilt, good_video, work, case):
+    out = work / f"w-{case}.rrd"
+    assert_refused(drivex("explain", good_video, "--run", spoilt[case], "--rrd", out), *WEIGHT_MESSAGES[case])
+    assert not out.exists()
+
+
+WEIGHT_COMMANDS = {
+    "eval": ["eval", "{run}", "--data", "{data}", "--out", "{out}"],
+    "compare": ["compare", "{run}", "--data", "{data}", "--out", "{out}"],
+    "faithfulness": ["faithfulness", "{run}", "--data", "{data}", "--out", "{out}"],
+    "app": ["app", "{video}", "--run", "{run}", "--port", "{port}"],
+    "saliency-eval": ["saliency-eval", "{data}", "--weights", "{run}/saliency.pt"],
+    "train": ["train", "--data", "{data}", "--out", "{out}", "--set", "saliency.weights={run}/saliency.pt"],
+    "train-saliency": ["train-saliency", "{data}", "--out", "{out}", "--init", "{run}/saliency.pt"],
+}
+
+
+@pytest.mark.parametrize("command", list(WEIGHT_COMMANDS))
+def test_every_weight_loading_command_refuses_nan(spoilt, data, good_video, work, command):
+    uses_g = command in ("saliency-eval", "train", "train-saliency")
+    case = "NaN saliency" if uses_g else "NaN agent"
+    out = work / f"w-out-{command}"
+    args = fill(WEIGHT_COMMANDS[command], run=spoilt[case], data=data, out=out, video=good_video, port=free_port())
+    assert_refused(drivex(*args, timeout=90), *WEIGHT_MESSAGES[case])
+    assert not out.exists()
+
+
+# ------------------------------------------------------------------------------------ exit status ---
+
+def test_debug_shows_the_traceback(videos):
+    res = drivex("explain", videos["text file named .mp4"], "--rrd", "x.rrd", "--debug")
+    assert res.returncode != 0 and "Traceback" in res.stderr and "VideoError" in res.stderr
+
+
+def test_usage_errors_are_one_line(good_video):
+    line = assert_refused(drivex("explain", good_video, "--threshold", "2"))
+    assert line.startswith("drivex explain: error:") and "--help" in line
+    assert_refused(drivex("no-such-command"), "no-such-command")

@@ -1,0 +1,98 @@
+"""``drivex explain DIR_OR_FILES... --out DIR``: every clip into its own recording, with an overview.
+
+Per clip: ``OUT/clips/<name>.rrd`` (the same recording as single-video ``explain``), a score
+timeline PNG and a thumbnail of the frame where the score peaked. Over all clips: ``summary.csv``,
+``summary.json`` and ``index.html`` (:mod:`drivex.explain.bulk`, :mod:`drivex.report.footage`),
+rewritten after each clip so that an interrupted run still describes the clips it finished. A clip
+that fails gets a row saying why; the others still run.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from drivex.errors import DrivexError
+from drivex.explain.bulk import CLIPS, ClipSummary, PeakTracker, clip_names, fill_scores, write_summaries
+from drivex.training.progress import Progress
+
+
+@dataclass(frozen=True)
+class BulkOptions:
+    """How each clip is explained."""
+
+    run: Path | None = None
+    """Run folder (None: the bundled model)."""
+    interval: int | None = None
+    """Explain every K-th frame (None: keep the run's step rate)."""
+    threshold: float = 0.5
+    """Alarm threshold for the first alarm and the timeline."""
+
+
+def prepare_out(out: Path, force: bool) -> None:
+    """Create OUT (and OUT/clips) before any work; refuse to mix with earlier files unless ``force``."""
+    if out.exists() and not out.is_dir():
+        raise DrivexError(f"{out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise DrivexError(f"{out}: exists and is not empty; pass --force to replace the files of the clips "
+                          "explained again (others are kept)")
+    (out / CLIPS).mkdir(parents=True, exist_ok=True)
+
+
+def explain_clip(agent, video: Path, name: str, out: Path, options: BulkOptions) -> ClipSummary:
+    """Explain one video into ``OUT/clips/<name>.*``; raise on failure (nothing of it is left then)."""
+    from drivex.explain.runner import VideoExplainer
+    from drivex.report.footage import thumbnail_jpg, timeline_png
+    from viewers.rerun_log import ExplanationLogger
+
+    explainer = VideoExplainer(agent, video, options.interval)  # probes the video: bad files fail here
+    row = ClipSummary(clip=name, video=str(video), duration_s=float(explainer.info.duration_s))
+    rrd = out / CLIPS / f"{name}.rrd"
+    tracker = PeakTracker()
+    with ExplanationLogger(rrd, threshold=options.threshold, recording_name=name) as logger:
+        for rec in explainer:
+            logger.log_record(rec)
+            tracker.update(rec)
+        if not tracker.scores:
+            raise DrivexError(f"{video}: no frames were explained")
+    fill_scores(row, logger.summary())
+    times, scores = tracker.arrays
+    timeline = out / CLIPS / f"{name}.timeline.png"
+    timeline_png(timeline, times, scores, options.threshold, row.first_alarm_s)
+    thumb = out / CLIPS / f"{name}.peak.jpg"
+    thumbnail_jpg(thumb, tracker.peak)
+    row.recording, row.timeline, row.thumbnail = (str(p.relative_to(out)) for p in (rrd, timeline, thumb))
+    return row
+
+
+def _failed(name: str, video: Path, error: BaseException) -> ClipSummary:
+    text = " ".join(str(error).split())
+    if not isinstance(error, DrivexError | OSError):
+        text = f"internal error: {type(error).__name__}: {text}"
+    return ClipSummary(clip=name, video=str(video), status="failed", error=text)
+
+
+def explain_many(videos: Sequence[Path], out: Path, options: BulkOptions, progress: bool = True) -> list[ClipSummary]:
+    """Explain every video into ``out``; returns one row per video (failed ones included), in input order."""
+    from drivex.explain.runner import resolve_run
+    from drivex.report.footage import write_index
+
+    os.environ.setdefault("RERUN_ANALYTICS", "0")
+    agent = resolve_run(options.run)  # once for all clips; a bad run fails here, before any clip
+    rows: list[ClipSummary] = []
+    meta = {"run": str(options.run) if options.run is not None else "bundled model", "threshold": options.threshold}
+    bar = Progress(list(zip(videos, clip_names(videos), strict=True)), "explain", enabled=progress)
+    for video, name in bar:
+        try:
+            row = explain_clip(agent, video, name, out, options)
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except Exception as e:  # one bad clip must not stop the others; its row says why
+            row = _failed(name, video, e)
+        rows.append(row)
+        bar.set(failed=sum(r.status != "ok" for r in rows))
+        write_summaries(out, rows, meta)
+        write_index(out, rows, f"drivex explain: {out.name}", options.threshold)
+    return rows
