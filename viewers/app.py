@@ -186,6 +186,39 @@ def side_by_side(frame: np.ndarray, left: np.ndarray | None, right: np.ndarray, 
     return np.concatenate(tiles, axis=1)
 
 
+def frame_index(value: Any, n: int) -> int:
+    """The widget's frame as an index in ``0..n-1``, whatever it holds (any browser can send any value)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return 0
+    return 0 if not np.isfinite(v) else int(min(max(round(v), 0), n - 1))
+
+
+def layer_field(value: Any) -> str | None:
+    """The record field of a dropdown label; an unknown label shows the fused map."""
+    return LAYERS.get(value, LAYERS["fused"]) if isinstance(value, str) else LAYERS["fused"]
+
+
+def opacity_of(value: Any, default: float = 0.5) -> float:
+    """The widget's opacity in [0, 1]; a value that is not a number gives ``default``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return default
+    return default if not np.isfinite(v) else min(max(v, 0.0), 1.0)
+
+
+def pixel_inside(uv: Any, frame_size: tuple[int, int]) -> tuple[float, float] | None:
+    """(u, v) as floats when it is a finite point on the (H, W) frame, else None."""
+    try:
+        u, v = (float(c) for c in uv)
+    except (TypeError, ValueError):
+        return None
+    h, w = frame_size
+    return (u, v) if np.isfinite(u) and np.isfinite(v) and 0.0 <= u <= w and 0.0 <= v <= h else None
+
+
 def _fmt_xy(xy) -> str:
     return "—" if xy is None else f"({xy[0]:.0f}, {xy[1]:.0f})"
 
@@ -273,11 +306,11 @@ def build_app(server: viser.ViserServer, session: Any, *, fps: float | None = No
     lock = threading.Lock()
 
     def redraw() -> None:
-        i = int(gui_frame.value)
+        i = frame_index(gui_frame.value, n)
         rec = records[i]
         xy = h.whatif_xy if h.whatif_step == i else None
-        img = compose_frame(rec, LAYERS[gui_layer.value], float(gui_opacity.value), gui_show_predicted.value,
-                            gui_show_true.value, xy)
+        img = compose_frame(rec, layer_field(gui_layer.value), opacity_of(gui_opacity.value),
+                            bool(gui_show_predicted.value), bool(gui_show_true.value), xy)
         with lock, server.atomic():
             scene_frame.image = img
             gui_numbers.content = numbers_markdown(rec, threshold)
@@ -294,10 +327,14 @@ def build_app(server: viser.ViserServer, session: Any, *, fps: float | None = No
         gui_play.icon = viser.Icon.PLAYER_PAUSE if h.playing else viser.Icon.PLAYER_PLAY
 
     def pixel_clicked(uv: tuple[float, float]) -> None:
-        if whatif is None:
+        uv = pixel_inside(uv, (fh, fw))
+        if whatif is None or uv is None:  # a click beside the frame asks nothing
             return
-        i = int(gui_frame.value)
+        i = frame_index(gui_frame.value, n)
         result = whatif(i, uv)
+        if result is None:  # the last step: there is no next frame to look at
+            gui_whatif_text.content = f"Step {i} is the last one: there is no next step to ask about."
+            return
         h.whatif_step, h.whatif_xy, h.whatif_result = i, uv, result
         show_whatif(i, uv, result)
         redraw()
@@ -331,7 +368,7 @@ def build_app(server: viser.ViserServer, session: Any, *, fps: float | None = No
     def player() -> None:
         while not h._stop.wait(1.0 / fps):
             if h.playing:
-                gui_frame.value = (int(gui_frame.value) + 1) % n
+                gui_frame.value = (frame_index(gui_frame.value, n) + 1) % n
 
     h._thread = threading.Thread(target=player, name="drivex-app-player", daemon=True)
     h._thread.start()
