@@ -156,15 +156,29 @@ def test_app_refuses_a_bad_video_before_serving(videos, case):
     assert_refused(drivex("app", videos[case], "--port", free_port(), timeout=60), videos[case].name)
 
 
-@pytest.mark.parametrize("case", ["one-channel video", "16-bit video", "16x16 frames", "4K frames"])
-def test_explain_handles_odd_but_valid_video(odd, work, case):
+def test_explain_handles_odd_but_valid_video(odd, work):
+    """One-channel, 16-bit, 16x16 and 4K video are explained (all in one bulk call: the model loads once)."""
     import json
 
-    video, out = odd[case], work / f"odd-{case}.rrd"
+    cases = ["one-channel video", "16-bit video", "16x16 frames", "4K frames"]
+    out = work / "odd-explained"
+    res = drivex("explain", *(odd[c] for c in cases), "--out", out, "--json", "--quiet")
+    assert res.returncode == 0, res.stderr[-1500:]
+    rows = {Path(r["video"]).name: r for r in json.loads(res.stdout)["clips"]}
+    for case in cases:
+        row = rows[odd[case].name]
+        assert row["status"] == "ok" and row["steps"] > 0 and 0.0 <= row["max_score"] <= 1.0, (case, row)
+        assert (out / row["recording"]).stat().st_size > 0 and (out / row["thumbnail"]).stat().st_size > 0
+
+
+def test_explain_one_small_video_as_before(odd, work):
+    import json
+
+    video, out = odd["16x16 frames"], work / "tiny.rrd"
     res = drivex("explain", video, "--rrd", out, "--json")
     assert res.returncode == 0, res.stderr[-1500:]
     summary = json.loads(res.stdout)
-    assert summary["steps"] > 0 and 0.0 <= summary["max_score"] <= 1.0 and out.stat().st_size > 0
+    assert summary["steps"] == 8 and summary["rrd"] == str(out) and out.stat().st_size > 0
 
 
 def test_explain_refuses_variable_frame_rate(odd, work):
@@ -199,7 +213,7 @@ def bad_lines(work) -> dict[str, Path]:
 @pytest.mark.parametrize("case", list(BAD_LINES))
 def test_data_info_names_the_bad_line(bad_lines, case):
     root = bad_lines[case]
-    assert_refused(drivex("data", "info", root), root / "testing" / "testing.txt:3", BAD_LINES[case][1])
+    assert_refused(drivex("data", "info", root), root / "training" / "training.txt:3", BAD_LINES[case][1])
 
 
 def test_short_coordinate_file_is_refused(work):
@@ -237,7 +251,7 @@ def test_every_data_command_names_the_bad_line(bad_lines, run, work, command):
 
 def _results(path: Path, **spoil) -> Path:
     arrays = {"pred_scores": np.linspace(0, 1, 40).reshape(4, 10), "gt_labels": np.array([1, 0, 1, 0]),
-              "toas": np.array([8.0, 11.0, 9.0, 11.0]),
+              "toas": np.array([1.0, 1.5, 1.2, 1.5]),
               "pred_fixations": np.full((4, 10, 2), 5.0), "gt_fixations": np.full((4, 10, 2), 6.0)}
     for name, (index, value) in spoil.items():
         arrays[name] = arrays[name].astype(np.float64)

@@ -95,7 +95,11 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     os.environ.setdefault("RERUN_ANALYTICS", "0")
     from drivex.io.video import probe
 
-    probe(video)  # a bad video fails before the model is loaded
+    probe(video)  # a bad video or an unwritable output fails before the model is loaded
+    if rrd is not None:
+        from drivex.io.writable import require_writable
+
+        require_writable(rrd)
     runner = _runner()
     ground_truth = None
     load_gt = getattr(runner, "load_ground_truth", None)

@@ -43,6 +43,9 @@ def demo(out: Path, clips: int, seed: int, train_fresh: bool, epochs: int, force
     os.environ.setdefault("RERUN_ANALYTICS", "0")
     if out.exists() and any(out.iterdir()) and not force:
         raise DrivexError(f"{out}: exists and is not empty; pass --force to replace its contents")
+    from drivex.io.writable import require_writable
+
+    require_writable(out)
     start = _step(f"generating a {clips}-clip synthetic benchmark in {out / 'bench'}")
     bench = out / "bench"
     generate(bench, SynthConfig(clips=clips, seed=seed), progress=True, force=True)

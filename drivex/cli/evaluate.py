@@ -52,9 +52,12 @@ def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path
     Metrics: mTTA@0.5, AP, precision/recall@0.5, v-AUC, f-AUC, fixation distance (drive protocol, as
     DRIVE's test script) and AP, mTTA, TTA@R80 (classic protocol, as DSA/UString), baselines beside.
     """
+    from drivex.io.writable import require_writable
     from drivex.metrics.evaluation import evaluate, resolve_protocols
     from drivex.metrics.results import load_results
 
+    if out_dir is not None:
+        require_writable(out_dir)
     if run is not None:
         if results_path is not None:
             raise DrivexError("give either RUN (with --data) or --results, not both")
@@ -215,6 +218,10 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
     )
 
     given = [n.strip() for item in names for n in item.split(",") if n.strip()]
+    if out_dir is not None:
+        from drivex.io.writable import require_writable
+
+        require_writable(out_dir)
     if data is not None:
         if metrics_paths or not paths:
             raise DrivexError("with --data give run folders as arguments (and no --metrics)")

@@ -50,9 +50,13 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
     """
     from drivex.data.datasets import open_dataset
     from drivex.io.atomic import atomic_open
+    from drivex.io.writable import require_writable
     from drivex.metrics.fixation_bounds import fixation_bounds, format_bounds
     from drivex.metrics.oracle import DEFAULT_TARGETS, clip_search, format_report, parse_target
     from drivex.training.progress import Progress
+
+    if out is not None:
+        require_writable(out)
 
     try:
         chosen = tuple(parse_target(t) for t in targets) or DEFAULT_TARGETS

@@ -60,9 +60,11 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
     the centre-bias baseline beside it. Writes OUT/best.pt and OUT/last.pt (weights for --weights of
     other commands), OUT/metrics.jsonl, OUT/config.json and OUT/state.pt for --resume.
     """
+    from drivex.io.writable import require_writable
     from drivex.training.saliency import SaliencyTrainConfig
     from drivex.training.saliency import train_saliency as run
 
+    require_writable(out)
     if (out / "state.pt").exists() and not (resume or force):
         raise DrivexError(f"{out}: already holds a saliency run; pass --resume to continue or --force to restart")
     config = SaliencyTrainConfig(model=model, input_shape=tuple(input_shape) if input_shape else None, loss=loss,

@@ -48,6 +48,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     """
     from drivex.training import defaults
     from drivex.training.agent import STATE, train_agent
+    from drivex.training.preflight import check_training_inputs
     from drivex.training.recipe import load_recipe
 
     recipe = load_recipe(config or defaults.DEFAULT_RECIPE, list(overrides))
@@ -64,6 +65,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
         click.echo(f"run:  {out} (recipe {config or defaults.run_name(None) + ', the default'})", err=True)
     if out.exists() and (out / STATE).exists() and not (resume or force):
         raise DrivexError(f"{out}: already holds a run; pass --resume to continue it or --force to start afresh")
+    check_training_inputs(recipe, data, out)
     if force and not resume:
         for name in (STATE, "agent_best.pt", "agent_last.pt", "saliency.pt"):
             (out / name).unlink(missing_ok=True)

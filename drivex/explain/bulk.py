@@ -71,10 +71,8 @@ def clip_names(videos: Sequence[Path]) -> list[str]:
     def safe(text: str) -> str:
         return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("._") or "clip"
 
-    names = [safe(v.stem) for v in videos]
-    for i, v in enumerate(videos):
-        if names.count(names[i]) > 1:
-            names[i] = safe(f"{v.parent.name}_{v.stem}")
+    stems = [safe(v.stem) for v in videos]
+    names = [safe(f"{v.parent.name}_{v.stem}") if stems.count(s) > 1 else s for v, s in zip(videos, stems, strict=True)]
     taken: dict[str, int] = {}
     out = []
     for name in names:

@@ -1,0 +1,148 @@
+"""Bulk explanation: `drivex explain DIR_OR_FILES... --out DIR`, its summary rows and its overview page."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from bad_inputs import write_avi
+
+from drivex.errors import DrivexError
+from drivex.explain.bulk import ClipSummary, clip_names, find_videos, write_summaries
+from drivex.report.footage import write_index
+
+
+def drivex(*args) -> subprocess.CompletedProcess:
+    env = dict(os.environ, RERUN_ANALYTICS="0")
+    return subprocess.run([sys.executable, "-m", "drivex.cli.main", *map(str, args)], capture_output=True,
+                          text=True, env=env, timeout=300)
+
+
+def test_find_videos_searches_folders_and_keeps_given_files(tmp_path):
+    for rel in ("a/1.mp4", "a/b/2.AVI", "a/.hidden/3.mp4", "a/notes.txt", "a/.4.mp4", "c.bin"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_bytes(b"x")
+    found = find_videos([tmp_path / "a", tmp_path / "c.bin", tmp_path / "a" / "1.mp4"])
+    assert [p.relative_to(tmp_path).as_posix() for p in found] == ["a/1.mp4", "a/b/2.AVI", "c.bin"]
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DrivexError, match="no videos in this folder"):
+        find_videos([tmp_path / "empty"])
+
+
+def test_clip_names_are_distinct_and_safe():
+    names = clip_names([Path("x/day 1.mp4"), Path("y/day 1.mp4"), Path("z/clip.avi"), Path("z/clip.mp4")])
+    assert names == ["x_day_1", "y_day_1", "z_clip", "z_clip-2"]
+
+
+def _rows() -> list[ClipSummary]:
+    return [ClipSummary("low", "low.mp4", duration_s=2.0, steps=12, max_score=0.2, max_score_s=1.0,
+                        recording="clips/low.rrd"),
+            ClipSummary("bad", "bad.mp4", status="failed", error="bad.mp4: cannot decode video"),
+            ClipSummary("high", "high.mp4", duration_s=3.0, steps=18, first_alarm_s=1.5, max_score=0.9,
+                        max_score_s=2.0, recording="clips/high.rrd")]
+
+
+def test_summaries_sorted_by_max_score_and_failed_rows_kept(tmp_path):
+    write_summaries(tmp_path, _rows(), {"threshold": 0.5})
+    table = list(csv.DictReader((tmp_path / "summary.csv").open()))
+    assert [r["clip"] for r in table] == ["high", "low", "bad"]
+    assert table[0]["first_alarm_s"] == "1.5" and table[1]["first_alarm_s"] == ""
+    assert table[2]["status"] == "failed" and "cannot decode" in table[2]["error"]
+    assert "domain_shift" not in table[0]  # no run gave one
+    doc = json.loads((tmp_path / "summary.json").read_text())
+    assert doc["clips"] == 3 and doc["failed"] == 1 and doc["rows"][0]["max_score"] == 0.9
+
+
+def test_a_further_value_becomes_a_column_without_other_changes(tmp_path):
+    rows = _rows()
+    rows[0].extra["domain_shift"] = 0.31
+    write_summaries(tmp_path, rows)
+    table = list(csv.DictReader((tmp_path / "summary.csv").open()))
+    assert list(table[0])[-1] == "domain_shift"
+    assert {r["clip"]: r["domain_shift"] for r in table} == {"high": "", "low": "0.31", "bad": ""}
+    assert json.loads((tmp_path / "summary.json").read_text())["columns"][-1] == "domain_shift"
+    page = write_index(tmp_path, rows, "t", 0.5).read_text()
+    assert "domain_shift: 0.310" in page
+
+
+def test_index_lists_clips_by_max_score_with_the_open_command(tmp_path):
+    page = write_index(tmp_path, _rows(), "day one", 0.5).read_text()
+    assert page.index("<b>high</b>") < page.index("<b>low</b>") < page.index("failed: bad.mp4")
+    assert "<code>rerun clips/high.rrd</code>" in page and "3 clips, 1 with an alarm" in page
+
+
+@pytest.fixture(scope="module")
+def footage(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("footage")
+    write_avi(root / "road" / "a.avi", n=8, size_wh=(96, 54))
+    write_avi(root / "road" / "b.avi", n=6, size_wh=(120, 50))
+    (root / "road" / "broken.mp4").write_text("not a video\n")
+    return root
+
+
+def test_bulk_explain_end_to_end(footage, tmp_path):
+    out = tmp_path / "explained"
+    res = drivex("explain", footage / "road", "--out", out, "--quiet")
+    # One clip failed: reported, the others explained, exit status 2 with one line naming it.
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr[-2000:]
+    err = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(err) == 1 and "1 of 3 clips failed" in err[0] and "broken" in err[0]
+    assert "2 of 3 clips explained" in res.stdout and str(out / "index.html") in res.stdout
+    table = list(csv.DictReader((out / "summary.csv").open()))
+    assert sorted(r["clip"] for r in table) == ["a", "b", "broken"]
+    ok = [r for r in table if r["status"] == "ok"]
+    assert [float(r["max_score"]) for r in ok] == sorted((float(r["max_score"]) for r in ok), reverse=True)
+    by_clip = {r["clip"]: r for r in table}
+    assert by_clip["a"]["steps"] == "8" and by_clip["b"]["steps"] == "6"
+    assert float(by_clip["a"]["duration_s"]) == pytest.approx(8 / 6, abs=0.01)
+    assert by_clip["broken"]["status"] == "failed" and "cannot decode" in by_clip["broken"]["error"]
+    for r in ok:
+        for name in ("recording", "timeline", "thumbnail"):
+            assert (out / r[name]).stat().st_size > 0, (r["clip"], name)
+    png = (out / by_clip["a"]["timeline"]).read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    import cv2
+
+    thumb = cv2.imread(str(out / by_clip["b"]["thumbnail"]))
+    assert thumb.shape[1] == 320 and abs(thumb.shape[0] - round(50 * 320 / 120)) <= 1
+    from rerun.chunk import RrdReader
+
+    entities = {str(ch.entity_path) for ch in RrdReader(str(out / by_clip["a"]["recording"])).stream()}
+    assert "/score/accident" in entities and "/video/frame" in entities
+    page = (out / "index.html").read_text()
+    first, second = (r["clip"] for r in ok)
+    assert page.index(f"<b>{first}</b>") < page.index(f"<b>{second}</b>") < page.index("failed:")
+    assert f"rerun clips/{first}.rrd" in page
+    assert not [p for p in out.rglob(".*")]  # no temporary file left
+
+    # A folder that is not empty is kept unless --force.
+    again = drivex("explain", footage / "road" / "a.avi", "--out", out, "--quiet")
+    assert again.returncode == 2 and "--force" in again.stderr and (out / "clips" / "b.rrd").exists()
+
+
+def test_bulk_needs_out_and_refuses_single_video_options(footage, tmp_path):
+    res = drivex("explain", footage / "road")
+    assert res.returncode == 2 and "--out DIR" in res.stderr and res.stderr.count("\n") == 1
+    res = drivex("explain", footage / "road", "--out", tmp_path / "o", "--annotations", footage)
+    assert res.returncode == 2 and "--annotations takes one video" in res.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_peak_tracker_keeps_the_highest_scoring_record():
+    from test_viewers_synth import make_records
+
+    from drivex.explain.bulk import PeakTracker
+
+    records = make_records(10, video=False)
+    tracker = PeakTracker()
+    for r in records:
+        tracker.update(r)
+    times, scores = tracker.arrays
+    assert tracker.peak.score == max(r.score for r in records) and scores.shape == times.shape == (10,)
+    assert np.all(np.diff(times) > 0)
