@@ -7,11 +7,13 @@ traceback, and no output left behind (half-written or not). Odd but valid input 
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import socket
 import subprocess
 import sys
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -140,62 +142,14 @@ def run_with(base: Path, dst: Path, agent: Path | None = None, saliency: Path | 
     return dst
 
 
-# ------------------------------------------------------------------------------------------ videos ---
+# ------------------------------------------------------------------------------------------ cases ---
+# Every invocation of the suite is listed here and started at once on a pool as wide as the machine
+# (most of their time is Python and torch starting up); each test then checks its own result.
 
-
-@pytest.mark.parametrize("case", ["empty file", "text file named .mp4", "zero-frame video", "no frame-rate field",
-                                  "truncated video"])
-def test_explain_refuses_a_bad_video(videos, work, case):
-    video, out = videos[case], work / f"explain-{case}.rrd"
-    assert_refused(drivex("explain", video, "--rrd", out), video.name)
-    assert not out.exists() and not list(work.glob(f".{out.name}*"))
-
-
-@pytest.mark.parametrize("case", ["text file named .mp4", "zero-frame video", "no frame-rate field"])
-def test_app_refuses_a_bad_video_before_serving(videos, case):
-    assert_refused(drivex("app", videos[case], "--port", free_port(), timeout=60), videos[case].name)
-
-
-def test_explain_handles_odd_but_valid_video(odd, work):
-    """One-channel, 16-bit, 16x16 and 4K video are explained (all in one bulk call: the model loads once)."""
-    import json
-
-    cases = ["one-channel video", "16-bit video", "16x16 frames", "4K frames"]
-    out = work / "odd-explained"
-    res = drivex("explain", *(odd[c] for c in cases), "--out", out, "--json", "--quiet")
-    assert res.returncode == 0, res.stderr[-1500:]
-    rows = {Path(r["video"]).name: r for r in json.loads(res.stdout)["clips"]}
-    for case in cases:
-        row = rows[odd[case].name]
-        assert row["status"] == "ok" and row["steps"] > 0 and 0.0 <= row["max_score"] <= 1.0, (case, row)
-        assert (out / row["recording"]).stat().st_size > 0 and (out / row["thumbnail"]).stat().st_size > 0
-
-
-def test_explain_one_small_video_as_before(odd, work):
-    import json
-
-    video, out = odd["16x16 frames"], work / "tiny.rrd"
-    res = drivex("explain", video, "--rrd", out, "--json")
-    assert res.returncode == 0, res.stderr[-1500:]
-    summary = json.loads(res.stdout)
-    assert summary["steps"] == 8 and summary["rrd"] == str(out) and out.stat().st_size > 0
-
-
-def test_explain_refuses_variable_frame_rate(odd, work):
-    video, out = odd["variable frame rate"], work / "vfr.rrd"
-    line = assert_refused(drivex("explain", video, "--rrd", out), video.name, "variable frame rate")
-    assert "constant" in line and not out.exists()
-
-
-@pytest.mark.parametrize("case", ["text file named .mp4", "zero-frame video", "no frame-rate field"])
-def test_dataset_with_a_bad_video_is_refused(videos, work, case):
-    root = make_dada(work / f"dada-{case}", {"testing": GOOD_LINES}, n_frames=30, size_wh=(96, 40))
-    target = root / "testing" / "rgb_videos" / "1" / "001.avi"
-    shutil.copyfile(videos[case], target)
-    assert_refused(drivex("data", "info", root), "001.avi")
-
-
-# ------------------------------------------------------------------------------------- DADA lines ---
+BAD_VIDEO_CASES = ["empty file", "text file named .mp4", "zero-frame video", "no frame-rate field",
+                   "truncated video"]
+APP_VIDEO_CASES = ["text file named .mp4", "zero-frame video", "no frame-rate field"]
+ODD_CASES = ["one-channel video", "16-bit video", "16x16 frames", "4K frames"]
 
 BAD_LINES = {
     "too few fields": ("1/003 1 0 29", "malformed line"),
@@ -203,25 +157,6 @@ BAD_LINES = {
     "start > end": ("1/003 1 29 0 20", "do not form a frame range"),
     "toa outside the clip": ("1/003 1 0 29 45", "outside the clip"),
 }
-
-
-@pytest.fixture(scope="module")
-def bad_lines(work) -> dict[str, Path]:
-    return {case: dada_with(work / f"lines-{i}", line) for i, (case, (line, _)) in enumerate(BAD_LINES.items())}
-
-
-@pytest.mark.parametrize("case", list(BAD_LINES))
-def test_data_info_names_the_bad_line(bad_lines, case):
-    root = bad_lines[case]
-    assert_refused(drivex("data", "info", root), root / "training" / "training.txt:3", BAD_LINES[case][1])
-
-
-def test_short_coordinate_file_is_refused(work):
-    root = make_dada(work / "short-coords", {"testing": GOOD_LINES}, n_frames=30, size_wh=(96, 40))
-    coords = root / "testing" / "coordinate" / "1" / "001_coordinate.txt"
-    coords.write_text("".join(coords.read_text().splitlines(keepends=True)[:12]))
-    assert_refused(drivex("data", "info", root), coords, "12 fixation lines", "30 frames")
-
 
 #: Every command that reads a DADA root, with the arguments around it ({data}, {run}, {out} filled in).
 DATA_COMMANDS = {
@@ -234,74 +169,22 @@ DATA_COMMANDS = {
     "oracle": ["oracle", "{data}", "--out", "{out}/oracle.md", "--no-progress"],
 }
 
+NAN_ARRAYS = {
+    "NaN pred_scores": ("pred_scores", (1, 3), np.nan, "pred_scores has 1 NaN"),
+    "inf pred_scores": ("pred_scores", (0, 0), np.inf, "pred_scores has 1 NaN or infinite"),
+    "NaN toas": ("toas", 2, np.nan, "toas has NaN"),
+    "NaN gt_labels": ("gt_labels", 0, np.nan, "gt_labels must be"),
+    "NaN pred_fixations": ("pred_fixations", (0, 1, 0), np.nan, "pred_fixations has NaN"),
+}
 
-def fill(template: list[str], **values) -> list[str]:
-    return [t.format(**{k: str(v) for k, v in values.items()}) for t in template]
-
-
-@pytest.mark.parametrize("command", list(DATA_COMMANDS))
-def test_every_data_command_names_the_bad_line(bad_lines, run, work, command):
-    root, out = bad_lines["start > end"], work / f"out-lines-{command}"
-    phase = root / ("training" if command in ("train", "train-saliency") else "testing")
-    line = assert_refused(drivex(*fill(DATA_COMMANDS[command], data=root, run=run, out=out)), phase)
-    assert "frame range" in line and not out.exists()
-
-
-# ------------------------------------------------------------------------------------ eval arrays ---
-
-def _results(path: Path, **spoil) -> Path:
-    arrays = {"pred_scores": np.linspace(0, 1, 40).reshape(4, 10), "gt_labels": np.array([1, 0, 1, 0]),
-              "toas": np.array([1.0, 1.5, 1.2, 1.5]),
-              "pred_fixations": np.full((4, 10, 2), 5.0), "gt_fixations": np.full((4, 10, 2), 6.0)}
-    for name, (index, value) in spoil.items():
-        arrays[name] = arrays[name].astype(np.float64)
-        arrays[name][index] = value
-    np.savez(path, **arrays)
-    return path
-
-
-@pytest.mark.parametrize("name, index, value, message", [
-    ("pred_scores", (1, 3), np.nan, "pred_scores has 1 NaN"),
-    ("pred_scores", (0, 0), np.inf, "pred_scores has 1 NaN or infinite"),
-    ("toas", 2, np.nan, "toas has NaN"),
-    ("gt_labels", 0, np.nan, "gt_labels must be"),
-    ("pred_fixations", (0, 1, 0), np.nan, "pred_fixations has NaN"),
-])
-def test_eval_refuses_nan_in_arrays(work, name, index, value, message):
-    path = _results(work / f"results-{name}-{value}.npz", **{name: (index, value)})
-    out = work / f"eval-{name}-{value}"
-    assert_refused(drivex("eval", "--results", path, "--fps", 6, "--out", out), path.name, message)
-    assert not out.exists()
-
-
-def test_eval_saliency_refuses_nan_maps(work):
-    pred, gt = work / "pred.npz", work / "gt.npz"
-    maps = np.random.default_rng(0).random((3, 8, 8))
-    np.savez(gt, maps=maps)
-    maps[1, 2, 2] = np.nan
-    np.savez(pred, maps=maps)
-    assert_refused(drivex("eval-saliency", "--pred", pred, "--gt", gt), pred.name, "NaN")
-
-
-# ---------------------------------------------------------------------------------------- recipes ---
-
-@pytest.mark.parametrize("text, message", [
-    ("train:\n  epochs: 2\n  epoch_count: 3\n", "unknown key train.epoch_count"),
-    ("train:\n  epochs: two\n", "train.epochs: expected an integer"),
-    ("env:\n  batch_size: [3]\n", "env.batch_size: expected an integer"),
-    ("train: [epochs, 2]\n", "train: expected a mapping"),
-    ("train:\n  epochs: 2\n   bad: indent\n", "not valid YAML"),
-    ("- td3\n", "a recipe is a mapping"),
-])
-def test_train_refuses_a_bad_recipe_file(data, work, text, message):
-    recipe = work / f"recipe-{abs(hash(text))}.yaml"
-    recipe.write_text(text)
-    out = work / f"run-{recipe.stem}"
-    assert_refused(drivex("train", "--config", recipe, "--data", data, "--out", out), recipe.name, message)
-    assert not out.exists()
-
-
-# ---------------------------------------------------------------------------------- missing paths ---
+BAD_RECIPES = {
+    "unknown key": ("train:\n  epochs: 2\n  epoch_count: 3\n", "unknown key train.epoch_count"),
+    "word for an integer": ("train:\n  epochs: two\n", "train.epochs: expected an integer"),
+    "list for an integer": ("env:\n  batch_size: [3]\n", "env.batch_size: expected an integer"),
+    "list for a section": ("train: [epochs, 2]\n", "train: expected a mapping"),
+    "not YAML": ("train:\n  epochs: 2\n   bad: indent\n", "not valid YAML"),
+    "not a mapping": ("- td3\n", "a recipe is a mapping"),
+}
 
 MISSING_CASES = {
     "explain video": ["explain", "{missing}", "--rrd", "{out}/x.rrd"],
@@ -325,17 +208,6 @@ MISSING_CASES = {
     "bench env": ["bench", "env", "--data", "{missing}"],
 }
 
-
-@pytest.mark.parametrize("case", list(MISSING_CASES))
-def test_missing_path_is_named(data, run, good_video, work, case):
-    missing, out = work / "no_such_thing", work / f"out-missing-{case.replace(' ', '_')}"
-    args = fill(MISSING_CASES[case], missing=missing, out=out, data=data, run=run, video=good_video)
-    assert_refused(drivex(*args, timeout=60), missing)
-    assert not out.exists()
-
-
-# ------------------------------------------------------------------------------ unwritable output ---
-
 OUTPUT_CASES = {
     "explain --rrd": ["explain", "{video}", "--rrd", "{bad}/x.rrd"],
     "explain --out": ["explain", "{video}", "--out", "{bad}"],
@@ -345,46 +217,13 @@ OUTPUT_CASES = {
     "faithfulness --out": ["faithfulness", "{run}", "--data", "{data}", "--out", "{bad}"],
     "synth": ["synth", "{bad}", "--clips", "6", "--quiet"],
     "demo": ["demo", "{bad}"],
+    "oracle --out": ["oracle", "{data}", "--out", "{bad}/oracle.md"],
     "train --out": ["train", "--data", "{data}", "--out", "{bad}", "--quiet"],
     "train-saliency --out": ["train-saliency", "{data}", "--out", "{bad}"],
     "import-drive --out": ["import-drive", "--sac", str(DRIVE_SAC), "--out", "{bad}"],
 }
-
-
-@pytest.mark.parametrize("where", ["under a file", "in /proc"])
-@pytest.mark.parametrize("case", list(OUTPUT_CASES))
-def test_unwritable_output_is_refused_up_front(data, run, good_video, blocker, work, case, where):
-    if where == "in /proc" and case not in ("explain --rrd", "eval --out", "train --out"):
-        pytest.skip("one output per kind of command is enough in /proc")
-    bad = (blocker / "out") if where == "under a file" else Path("/proc/drivex-test-out")
-    results = _results(work / "results-good.npz")
-    args = fill(OUTPUT_CASES[case], bad=bad, video=good_video, results=results, run=run, data=data)
-    assert_refused(drivex(*args, timeout=90), bad.parent if where == "under a file" else "/proc")
-    assert blocker.read_text() == "not a folder\n"
-
-
-# ---------------------------------------------------------------------------------------- weights ---
-
-@pytest.fixture(scope="module")
-def spoilt(work, run) -> dict[str, Path]:
-    """Run folders whose weights are wrong, by case name."""
-    w = work / "weights"
-    text = w / "text.pt"
-    w.mkdir()
-    text.write_text("not weights\n")
-    return {
-        "NaN agent": run_with(run, w / "nan_agent", agent=corrupt(run / "agent_best.pt", w / "a_nan.pt", "nan")),
-        "inf agent": run_with(run, w / "inf_agent", agent=corrupt(run / "agent_best.pt", w / "a_inf.pt", "inf")),
-        "agent of another shape": run_with(run, w / "shape_agent",
-                                           agent=corrupt(run / "agent_best.pt", w / "a_shape.pt", "shape")),
-        "saliency file as agent": run_with(run, w / "kind_agent", agent=run / "saliency.pt"),
-        "text file as agent": run_with(run, w / "text_agent", agent=text),
-        "NaN saliency": run_with(run, w / "nan_sal", saliency=corrupt(run / "saliency.pt", w / "s_nan.pt", "nan")),
-        "saliency of another shape": run_with(run, w / "shape_sal",
-                                              saliency=corrupt(run / "saliency.pt", w / "s_shape.pt", "shape")),
-        "agent file as saliency": run_with(run, w / "kind_sal", saliency=run / "agent_best.pt"),
-    }
-
+IN_PROC = ("explain --rrd", "eval --out", "train --out")
+"""One output per kind of command is enough in /proc."""
 
 WEIGHT_MESSAGES = {
     "NaN agent": ("agent_best.pt", "NaN or infinite"),
@@ -397,14 +236,6 @@ WEIGHT_MESSAGES = {
     "agent file as saliency": ("saliency.pt", "not a saliency checkpoint"),
 }
 
-
-@pytest.mark.parametrize("case", list(WEIGHT_MESSAGES))
-def test_explain_checks_the_weights(spoilt, good_video, work, case):
-    out = work / f"w-{case}.rrd"
-    assert_refused(drivex("explain", good_video, "--run", spoilt[case], "--rrd", out), *WEIGHT_MESSAGES[case])
-    assert not out.exists()
-
-
 WEIGHT_COMMANDS = {
     "eval": ["eval", "{run}", "--data", "{data}", "--out", "{out}"],
     "compare": ["compare", "{run}", "--data", "{data}", "--out", "{out}"],
@@ -416,24 +247,278 @@ WEIGHT_COMMANDS = {
 }
 
 
+def fill(template: list[str], **values) -> list[str]:
+    return [t.format(**{k: str(v) for k, v in values.items()}) for t in template]
+
+
+def _results(path: Path, **spoil) -> Path:
+    arrays = {"pred_scores": np.linspace(0, 1, 40).reshape(4, 10), "gt_labels": np.array([1, 0, 1, 0]),
+              "toas": np.array([1.0, 1.5, 1.2, 1.5]),
+              "pred_fixations": np.full((4, 10, 2), 5.0), "gt_fixations": np.full((4, 10, 2), 6.0)}
+    for name, (index, value) in spoil.items():
+        arrays[name] = arrays[name].astype(np.float64)
+        arrays[name][index] = value
+    np.savez(path, **arrays)
+    return path
+
+
+class Batch:
+    """CLI invocations run concurrently; ``batch[key]`` waits for one and returns its CompletedProcess."""
+
+    def __init__(self) -> None:
+        self.pool = ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2))
+        self.futures: dict[tuple, Future] = {}
+        self.outputs: dict[tuple, Path] = {}
+
+    def submit(self, key: tuple, *args, out: Path | None = None, timeout: float = 150) -> None:
+        self.futures[key] = self.pool.submit(drivex, *args, timeout=timeout)
+        if out is not None:
+            self.outputs[key] = out
+
+    def __getitem__(self, key: tuple) -> subprocess.CompletedProcess:
+        return self.futures[key].result()
+
+
+@pytest.fixture(scope="module")
+def spoilt(work, run) -> dict[str, Path]:
+    """Run folders whose weights are wrong, by case name."""
+    w = work / "weights"
+    text = w / "text.pt"
+    w.mkdir()
+    text.write_text("not weights\n")
+    agent, sal = run / "agent_best.pt", run / "saliency.pt"
+    return {
+        "NaN agent": run_with(run, w / "nan_agent", agent=corrupt(agent, w / "a_nan.pt", "nan")),
+        "inf agent": run_with(run, w / "inf_agent", agent=corrupt(agent, w / "a_inf.pt", "inf")),
+        "agent of another shape": run_with(run, w / "shape_agent", agent=corrupt(agent, w / "a_shape.pt", "shape")),
+        "saliency file as agent": run_with(run, w / "kind_agent", agent=sal),
+        "text file as agent": run_with(run, w / "text_agent", agent=text),
+        "NaN saliency": run_with(run, w / "nan_sal", saliency=corrupt(sal, w / "s_nan.pt", "nan")),
+        "saliency of another shape": run_with(run, w / "shape_sal", saliency=corrupt(sal, w / "s_shape.pt", "shape")),
+        "agent file as saliency": run_with(run, w / "kind_sal", saliency=agent),
+    }
+
+
+@pytest.fixture(scope="module")
+def ran(work, videos, odd, good_video, data, run, blocker, spoilt) -> Batch:
+    b = Batch()
+    for case in BAD_VIDEO_CASES:
+        b.submit(("explain bad video", case), "explain", videos[case], "--rrd", work / f"explain-{case}.rrd",
+                 out=work / f"explain-{case}.rrd")
+    for case in APP_VIDEO_CASES:
+        b.submit(("app bad video", case), "app", videos[case], "--port", free_port(), timeout=60)
+    for case in APP_VIDEO_CASES:
+        root = make_dada(work / f"dada-{case}", {"testing": GOOD_LINES}, n_frames=30, size_wh=(96, 40))
+        shutil.copyfile(videos[case], root / "testing" / "rgb_videos" / "1" / "001.avi")
+        b.submit(("data info bad video", case), "data", "info", root)
+    odd_out = work / "odd-explained"
+    b.submit(("odd",), "explain", *(odd[c] for c in ODD_CASES), "--out", odd_out, "--json", "--quiet", out=odd_out)
+    b.submit(("one small video",), "explain", odd["16x16 frames"], "--rrd", work / "tiny.rrd", "--json")
+    b.submit(("vfr",), "explain", odd["variable frame rate"], "--rrd", work / "vfr.rrd", out=work / "vfr.rrd")
+
+    lines = {case: dada_with(work / f"lines-{i}", line) for i, (case, (line, _)) in enumerate(BAD_LINES.items())}
+    for case, root in lines.items():
+        b.submit(("data info bad line", case), "data", "info", root)
+    for command, template in DATA_COMMANDS.items():
+        out = work / f"out-lines-{command}"
+        b.submit(("bad line", command), *fill(template, data=lines["start > end"], run=run, out=out), out=out)
+    short = make_dada(work / "short-coords", {"testing": GOOD_LINES}, n_frames=30, size_wh=(96, 40))
+    coords = short / "testing" / "coordinate" / "1" / "001_coordinate.txt"
+    coords.write_text("".join(coords.read_text().splitlines(keepends=True)[:12]))
+    b.submit(("short coordinates",), "data", "info", short)
+
+    for case, (name, index, value, _) in NAN_ARRAYS.items():
+        path = _results(work / f"results-{name}-{value}.npz", **{name: (index, value)})
+        out = work / f"eval-{name}-{value}"
+        b.submit(("nan array", case), "eval", "--results", path, "--fps", 6, "--out", out, out=out)
+    pred, gt = work / "pred.npz", work / "gt.npz"
+    maps = np.random.default_rng(0).random((3, 8, 8))
+    np.savez(gt, maps=maps)
+    maps[1, 2, 2] = np.nan
+    np.savez(pred, maps=maps)
+    b.submit(("nan maps",), "eval-saliency", "--pred", pred, "--gt", gt)
+
+    for i, (case, (text, _)) in enumerate(BAD_RECIPES.items()):
+        recipe = work / f"recipe-{i}.yaml"
+        recipe.write_text(text)
+        out = work / f"run-recipe-{i}"
+        b.submit(("recipe", case), "train", "--config", recipe, "--data", data, "--out", out, out=out)
+
+    missing = work / "no_such_thing"
+    for case, template in MISSING_CASES.items():
+        out = work / f"out-missing-{case.replace(' ', '_')}"
+        args = fill(template, missing=missing, out=out, data=data, run=run, video=good_video)
+        b.submit(("missing", case), *args, out=out, timeout=60)
+
+    results = _results(work / "results-good.npz")
+    for case, template in OUTPUT_CASES.items():
+        for where in ("under a file", "in /proc"):
+            if where == "in /proc" and case not in IN_PROC:
+                continue
+            bad = (blocker / "out") if where == "under a file" else Path("/proc/drivex-test-out")
+            args = fill(template, bad=bad, video=good_video, results=results, run=run, data=data)
+            b.submit(("output", case, where), *args, timeout=90)
+
+    for case in WEIGHT_MESSAGES:
+        out = work / f"w-{case}.rrd"
+        b.submit(("weights", case), "explain", good_video, "--run", spoilt[case], "--rrd", out, out=out)
+    for command, template in WEIGHT_COMMANDS.items():
+        case = "NaN saliency" if command in ("saliency-eval", "train", "train-saliency") else "NaN agent"
+        out = work / f"w-out-{command}"
+        args = fill(template, run=spoilt[case], data=data, out=out, video=good_video, port=free_port())
+        b.submit(("nan weights", command), *args, out=out, timeout=90)
+
+    b.submit(("debug",), "explain", videos["text file named .mp4"], "--rrd", work / "d.rrd", "--debug")
+    b.submit(("usage",), "explain", good_video, "--threshold", "2")
+    b.submit(("no such command",), "no-such-command")
+    yield b
+    b.pool.shutdown(wait=True, cancel_futures=True)
+
+
+def refused(ran: Batch, key: tuple, *named: object) -> str:
+    """:func:`assert_refused` on ``key``'s result, and nothing left at its output."""
+    line = assert_refused(ran[key], *named)
+    out = ran.outputs.get(key)
+    assert out is None or not out.exists(), f"{out} was left behind"
+    if out is not None:
+        assert not list(out.parent.glob(f".{out.name}*")), "a temporary file was left behind"
+    return line
+
+
+# ------------------------------------------------------------------------------------------ videos ---
+
+@pytest.mark.parametrize("case", BAD_VIDEO_CASES)
+def test_explain_refuses_a_bad_video(ran, videos, case):
+    refused(ran, ("explain bad video", case), videos[case].name)
+
+
+@pytest.mark.parametrize("case", APP_VIDEO_CASES)
+def test_app_refuses_a_bad_video_before_serving(ran, videos, case):
+    refused(ran, ("app bad video", case), videos[case].name)
+
+
+@pytest.mark.parametrize("case", APP_VIDEO_CASES)
+def test_dataset_with_a_bad_video_is_refused(ran, case):
+    refused(ran, ("data info bad video", case), "001.avi")
+
+
+def test_explain_handles_odd_but_valid_video(ran, odd):
+    """One-channel, 16-bit, 16x16 and 4K video are explained (all in one bulk call: the model loads once)."""
+    res = ran[("odd",)]
+    assert res.returncode == 0, res.stderr[-1500:]
+    out = ran.outputs[("odd",)]
+    rows = {Path(r["video"]).name: r for r in json.loads(res.stdout)["clips"]}
+    for case in ODD_CASES:
+        row = rows[odd[case].name]
+        assert row["status"] == "ok" and row["steps"] > 0 and 0.0 <= row["max_score"] <= 1.0, (case, row)
+        assert (out / row["recording"]).stat().st_size > 0 and (out / row["thumbnail"]).stat().st_size > 0
+
+
+def test_explain_one_small_video_as_before(ran, work):
+    res = ran[("one small video",)]
+    assert res.returncode == 0, res.stderr[-1500:]
+    summary = json.loads(res.stdout)
+    assert summary["steps"] == 8 and summary["rrd"] == str(work / "tiny.rrd") and (work / "tiny.rrd").stat().st_size
+    assert "Traceback" not in res.stderr and not res.stderr.strip()
+
+
+def test_explain_refuses_variable_frame_rate(ran, odd):
+    line = refused(ran, ("vfr",), odd["variable frame rate"].name, "variable frame rate")
+    assert "constant" in line
+
+
+# ------------------------------------------------------------------------------------- DADA lines ---
+
+@pytest.mark.parametrize("case", list(BAD_LINES))
+def test_data_info_names_the_bad_line(ran, work, case):
+    i = list(BAD_LINES).index(case)
+    refused(ran, ("data info bad line", case), work / f"lines-{i}" / "training" / "training.txt:3", BAD_LINES[case][1])
+
+
+@pytest.mark.parametrize("command", list(DATA_COMMANDS))
+def test_every_data_command_names_the_bad_line(ran, work, command):
+    i = list(BAD_LINES).index("start > end")
+    phase = work / f"lines-{i}" / ("training" if command in ("train", "train-saliency") else "testing")
+    assert "frame range" in refused(ran, ("bad line", command), phase)
+
+
+def test_short_coordinate_file_is_refused(ran, work):
+    coords = work / "short-coords" / "testing" / "coordinate" / "1" / "001_coordinate.txt"
+    refused(ran, ("short coordinates",), coords, "12 fixation lines", "30 frames")
+
+
+# ------------------------------------------------------------------------------------ eval arrays ---
+
+@pytest.mark.parametrize("case", list(NAN_ARRAYS))
+def test_eval_refuses_nan_in_arrays(ran, case):
+    name, _, value, message = NAN_ARRAYS[case]
+    refused(ran, ("nan array", case), f"results-{name}-{value}.npz", message)
+
+
+def test_eval_saliency_refuses_nan_maps(ran):
+    refused(ran, ("nan maps",), "pred.npz", "NaN")
+
+
+# ---------------------------------------------------------------------------------------- recipes ---
+
+@pytest.mark.parametrize("case", list(BAD_RECIPES))
+def test_train_refuses_a_bad_recipe_file(ran, case):
+    i = list(BAD_RECIPES).index(case)
+    refused(ran, ("recipe", case), f"recipe-{i}.yaml", BAD_RECIPES[case][1])
+
+
+# ---------------------------------------------------------------------------------- missing paths ---
+
+@pytest.mark.parametrize("case", list(MISSING_CASES))
+def test_missing_path_is_named(ran, work, case):
+    refused(ran, ("missing", case), work / "no_such_thing")
+
+
+# ------------------------------------------------------------------------------ unwritable output ---
+
+@pytest.mark.parametrize("case, where", [(c, w) for c in OUTPUT_CASES for w in ("under a file", "in /proc")
+                                         if w == "under a file" or c in IN_PROC])
+def test_unwritable_output_is_refused_up_front(ran, blocker, case, where):
+    refused(ran, ("output", case, where), blocker if where == "under a file" else "/proc")
+    assert blocker.read_text() == "not a folder\n"
+
+
+# ---------------------------------------------------------------------------------------- weights ---
+
+@pytest.mark.parametrize("case", list(WEIGHT_MESSAGES))
+def test_explain_checks_the_weights(ran, case):
+    refused(ran, ("weights", case), *WEIGHT_MESSAGES[case])
+
+
 @pytest.mark.parametrize("command", list(WEIGHT_COMMANDS))
-def test_every_weight_loading_command_refuses_nan(spoilt, data, good_video, work, command):
-    uses_g = command in ("saliency-eval", "train", "train-saliency")
-    case = "NaN saliency" if uses_g else "NaN agent"
-    out = work / f"w-out-{command}"
-    args = fill(WEIGHT_COMMANDS[command], run=spoilt[case], data=data, out=out, video=good_video, port=free_port())
-    assert_refused(drivex(*args, timeout=90), *WEIGHT_MESSAGES[case])
-    assert not out.exists()
+def test_every_weight_loading_command_refuses_nan(ran, command):
+    case = "NaN saliency" if command in ("saliency-eval", "train", "train-saliency") else "NaN agent"
+    refused(ran, ("nan weights", command), *WEIGHT_MESSAGES[case])
 
 
 # ------------------------------------------------------------------------------------ exit status ---
 
-def test_debug_shows_the_traceback(videos):
-    res = drivex("explain", videos["text file named .mp4"], "--rrd", "x.rrd", "--debug")
+def test_debug_shows_the_traceback(ran):
+    res = ran[("debug",)]
     assert res.returncode != 0 and "Traceback" in res.stderr and "VideoError" in res.stderr
 
 
-def test_usage_errors_are_one_line(good_video):
-    line = assert_refused(drivex("explain", good_video, "--threshold", "2"))
+def test_usage_errors_are_one_line(ran):
+    line = assert_refused(ran[("usage",)])
     assert line.startswith("drivex explain: error:") and "--help" in line
-    assert_refused(drivex("no-such-command"), "no-such-command")
+    assert_refused(ran[("no such command",)], "no-such-command")
+
+
+def test_an_internal_error_is_one_line_with_exit_1(monkeypatch, capsys):
+    """A bug (not the input) gives exit status 1 and one line pointing at --debug."""
+    from drivex.cli import main as entry
+
+    def broken(*_args, **_kwargs):
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(entry.cli, "main", broken)
+    with pytest.raises(SystemExit) as exit_info:
+        entry.main(["data", "info", "x"])
+    err = capsys.readouterr().err.strip()
+    assert exit_info.value.code == 1 and len(err.splitlines()) == 1
+    assert err.startswith("drivex: internal error: ZeroDivisionError") and "--debug" in err
