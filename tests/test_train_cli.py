@@ -2,7 +2,6 @@
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -115,27 +114,6 @@ def test_recipes_in_train_folder_load():
     assert {p.stem for p in recipes} >= {"td3_lite", "sac_lite", "sl_lite", "td3_mlnet", "sac_mlnet"}
     for path in recipes:
         load_recipe(path)
-
-
-@pytest.mark.slow
-def test_killed_and_resumed_run_matches_uninterrupted(tiny_data, tmp_path):
-    args = ["--data", tiny_data, "--set", "train.epochs=3", *TINY, "--quiet", "--set", "train.log_rerun=false"]
-    full = drivex("train", "--out", tmp_path / "full", *args)
-    assert full.returncode == 0, full.stderr
-    env = dict(os.environ, RERUN_ANALYTICS="0")
-    proc = subprocess.Popen([sys.executable, "-m", "drivex.cli.main", "train", "--out", str(tmp_path / "cut"),
-                             *map(str, args)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    log = tmp_path / "cut" / "metrics.jsonl"
-    while proc.poll() is None and not (tmp_path / "cut" / "state_last.pt").exists():
-        time.sleep(0.05)  # kill it during its second epoch
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    resumed = drivex("train", "--out", tmp_path / "cut", *args, "--resume")
-    assert resumed.returncode == 0, resumed.stderr
-    last = [json.loads(line) for line in (tmp_path / "full" / "metrics.jsonl").read_text().splitlines()]
-    again = [json.loads(line) for line in log.read_text().splitlines()]
-    strip = lambda row: {k: v for k, v in row.items() if not k.startswith("time/")}  # noqa: E731
-    assert [strip(r) for r in again] == [strip(r) for r in last]
 
 
 def test_app_session_whatif_replays_the_next_step(trained, tiny_data):

@@ -64,22 +64,30 @@ def test_sigkill_at_random_points_then_resume_matches_uninterrupted(tiny_data, t
     duration = time.monotonic() - start
     # Kill points are drawn over the uninterrupted run's own duration (start-up, G's pretraining and all
     # epochs), seeded so a failure can be replayed; each resumed process is killed again.
+    # The first kill lands just after the first epoch's state is saved (inside the second epoch).
     rng = random.Random(SEED)
     cut = tmp_path / "cut"
     kills = []
-    for k in range(KILLS):
-        delay = rng.uniform(0.3, 1.0) * duration
-        proc = subprocess.Popen(_train(tiny_data, cut, *(["--resume"] if k else [])), env=_env(),
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        try:
-            proc.wait(timeout=delay)
-        except subprocess.TimeoutExpired:
+    for k in range(KILLS + 1):
+        delay = rng.uniform(0.3, 1.0) * duration if k else None
+        log = tmp_path / f"stderr-{k}.txt"
+        with open(log, "w") as err:
+            proc = subprocess.Popen(_train(tiny_data, cut, *(["--resume"] if k else [])), env=_env(),
+                                    stdout=subprocess.DEVNULL, stderr=err)
+        if delay is None:
+            while proc.poll() is None and not (cut / "state_last.pt").exists():
+                time.sleep(0.02)
+        else:
+            try:
+                proc.wait(timeout=delay)
+            except subprocess.TimeoutExpired:
+                pass
+        if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
             proc.wait()
-        kills.append((round(delay, 2), proc.returncode))
+        kills.append((None if delay is None else round(delay, 2), proc.returncode))
         if proc.returncode not in (0, -signal.SIGKILL):
-            pytest.fail(f"run {k} failed: {proc.stderr.read()[-2000:]}")
-        proc.stderr.close()
+            pytest.fail(f"run {k} failed: {log.read_text()[-2000:]}")
     resumed = subprocess.run(_train(tiny_data, cut, "--resume"), capture_output=True, text=True, env=_env())
     assert resumed.returncode == 0, (kills, resumed.stderr[-2000:])
     assert "Traceback" not in resumed.stderr
