@@ -59,6 +59,7 @@ def test_train_without_data_or_out_reuses_the_bench_and_takes_the_next_run(tmp_p
     first = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
     assert first.returncode == 0, first.stderr[-2000:]
     assert "data: drivex-bench (reused" in first.stderr and "run:  runs/td3_lite (recipe td3_lite" in first.stderr
+    assert first.stderr.index("run:  runs/td3_lite") < first.stderr.index("data: drivex-bench")
     assert (tmp_path / "runs" / "td3_lite" / "agent_best.pt").exists()
     assert "drivex eval runs/td3_lite --data drivex-bench" in first.stdout
     assert "drivex explain drivex-bench/testing/rgb_videos/" in first.stdout and "--run runs/td3_lite" in first.stdout
@@ -68,3 +69,14 @@ def test_train_without_data_or_out_reuses_the_bench_and_takes_the_next_run(tmp_p
     assert "run:  runs/td3_lite-2" in second.stderr and (tmp_path / "runs" / "td3_lite-2" / "agent_best.pt").exists()
     resumed = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
     assert resumed.returncode == 0 and "run:  runs/td3_lite-2" in resumed.stderr, resumed.stderr[-2000:]
+
+
+def test_a_missing_bench_is_generated_with_the_readme_settings(tmp_path, monkeypatch):
+    import drivex.synth
+
+    calls = []
+    monkeypatch.setattr(drivex.synth, "generate", lambda out, cfg, progress: calls.append((out, cfg)))
+    assert defaults.ensure_default_bench(tmp_path / "drivex-bench", progress=False) is True
+    (out, cfg), = calls
+    assert out == tmp_path / "drivex-bench" and (cfg.clips, cfg.seed) == (120, 0)
+    assert cfg == drivex.synth.SynthConfig(clips=120, seed=0)  # `drivex synth drivex-bench --clips 120 --seed 0`

@@ -56,13 +56,17 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     if out is None:
         base = defaults.RUNS / defaults.run_name(config)
         out = (defaults.latest_run(base) or base) if resume else defaults.next_free_run(base)
-    if data is None:
-        generated = defaults.ensure_default_bench(defaults.DEFAULT_BENCH, progress=not quiet)
-        data = defaults.DEFAULT_BENCH
-        click.echo(f"data: {data} ({'generated now' if generated else 'reused'}: the default synthetic benchmark, "
-                   f"{defaults.DEFAULT_BENCH_CLIPS} clips, seed {defaults.DEFAULT_BENCH_SEED})", err=True)
     if defaulted:
         click.echo(f"run:  {out} (recipe {config or defaults.run_name(None) + ', the default'})", err=True)
+    if data is None:
+        data = defaults.DEFAULT_BENCH
+        what = (f"the default synthetic benchmark, {defaults.DEFAULT_BENCH_CLIPS} clips, seed "
+                f"{defaults.DEFAULT_BENCH_SEED}")
+        if defaults.bench_present(data):
+            click.echo(f"data: {data} (reused: {what})", err=True)
+        else:
+            click.echo(f"data: {data} (generating {what}: about a minute on 2 cores)", err=True)
+        defaults.ensure_default_bench(data, progress=not quiet)
     if out.exists() and (out / STATE).exists() and not (resume or force):
         raise DrivexError(f"{out}: already holds a run; pass --resume to continue it or --force to start afresh")
     check_training_inputs(recipe, data, out)

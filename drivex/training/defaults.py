@@ -47,11 +47,20 @@ def latest_run(base: Path) -> Path | None:
     return max(found)[1] if found else None
 
 
+def bench_present(path: Path) -> bool:
+    """Whether something (a benchmark, or something in its way) is at ``path`` already."""
+    return path.exists() and (not path.is_dir() or any(path.iterdir()))
+
+
 def ensure_default_bench(path: Path, progress: bool) -> bool:
-    """Generate the default benchmark at ``path`` unless it is there; True if it was generated now."""
+    """Generate the default benchmark at ``path`` unless it is there; True if it was generated now.
+
+    The benchmark is written to a temporary folder and renamed (``drivex synth``'s way), so an
+    interrupted generation leaves no half benchmark that a later call would reuse.
+    """
     from drivex.data.datasets import detect_kind
 
-    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+    if bench_present(path):
         try:
             detect_kind(path)
         except DrivexError:
