@@ -262,15 +262,44 @@ def _results(path: Path, **spoil) -> Path:
     return path
 
 
-class Batch:
-    """CLI invocations run concurrently; ``batch[key]`` waits for one and returns its CompletedProcess."""
+#: The invocations each test reads, from its parameters (so that `-k` starts only what it selects).
+KEYS_OF_TEST = {
+    "test_explain_refuses_a_bad_video": lambda p: [("explain bad video", p["case"])],
+    "test_app_refuses_a_bad_video_before_serving": lambda p: [("app bad video", p["case"])],
+    "test_dataset_with_a_bad_video_is_refused": lambda p: [("data info bad video", p["case"])],
+    "test_explain_handles_odd_but_valid_video": lambda p: [("odd",)],
+    "test_explain_one_small_video_as_before": lambda p: [("one small video",)],
+    "test_explain_refuses_variable_frame_rate": lambda p: [("vfr",)],
+    "test_data_info_names_the_bad_line": lambda p: [("data info bad line", p["case"])],
+    "test_every_data_command_names_the_bad_line": lambda p: [("bad line", p["command"])],
+    "test_short_coordinate_file_is_refused": lambda p: [("short coordinates",)],
+    "test_eval_refuses_nan_in_arrays": lambda p: [("nan array", p["case"])],
+    "test_eval_saliency_refuses_nan_maps": lambda p: [("nan maps",)],
+    "test_train_refuses_a_bad_recipe_file": lambda p: [("recipe", p["case"])],
+    "test_missing_path_is_named": lambda p: [("missing", p["case"])],
+    "test_unwritable_output_is_refused_up_front": lambda p: [("output", p["case"], p["where"])],
+    "test_explain_checks_the_weights": lambda p: [("weights", p["case"])],
+    "test_every_weight_loading_command_refuses_nan": lambda p: [("nan weights", p["command"])],
+    "test_debug_shows_the_traceback": lambda p: [("debug",)],
+    "test_usage_errors_are_one_line": lambda p: [("usage",), ("no such command",)],
+}
 
-    def __init__(self) -> None:
+
+class Batch:
+    """CLI invocations run concurrently; ``batch[key]`` waits for one and returns its CompletedProcess.
+
+    Only the ``wanted`` keys are started (all of them when ``wanted`` is None).
+    """
+
+    def __init__(self, wanted: set[tuple] | None = None) -> None:
         self.pool = ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2))
         self.futures: dict[tuple, Future] = {}
         self.outputs: dict[tuple, Path] = {}
+        self.wanted = wanted
 
     def submit(self, key: tuple, *args, out: Path | None = None, timeout: float = 150) -> None:
+        if self.wanted is not None and key not in self.wanted:
+            return
         self.futures[key] = self.pool.submit(drivex, *args, timeout=timeout)
         if out is not None:
             self.outputs[key] = out
@@ -300,8 +329,13 @@ def spoilt(work, run) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="module")
-def ran(work, videos, odd, good_video, data, run, blocker, spoilt) -> Batch:
-    b = Batch()
+def ran(request, work, videos, odd, good_video, data, run, blocker, spoilt) -> Batch:
+    wanted = set()
+    for item in request.session.items:
+        if item.module is request.module and item.originalname in KEYS_OF_TEST:
+            params = item.callspec.params if hasattr(item, "callspec") else {}
+            wanted.update(KEYS_OF_TEST[item.originalname](params))
+    b = Batch(wanted)
     for case in BAD_VIDEO_CASES:
         b.submit(("explain bad video", case), "explain", videos[case], "--rrd", work / f"explain-{case}.rrd",
                  out=work / f"explain-{case}.rrd")
@@ -500,7 +534,8 @@ def test_every_weight_loading_command_refuses_nan(ran, command):
 
 def test_debug_shows_the_traceback(ran):
     res = ran[("debug",)]
-    assert res.returncode != 0 and "Traceback" in res.stderr and "VideoError" in res.stderr
+    assert res.returncode == 2 and "Traceback" in res.stderr and "VideoError" in res.stderr
+    assert res.stderr.strip().splitlines()[-1].startswith("drivex: error:")
 
 
 def test_usage_errors_are_one_line(ran):

@@ -10,6 +10,8 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+import traceback
+from typing import NoReturn
 
 import click
 
@@ -71,6 +73,9 @@ def cli() -> None:
     explain the decision.
 
     Start with `drivex demo`, or `drivex synth OUT` to make a benchmark and `drivex data info OUT`.
+
+    Errors are one line on stderr: exit status 2 when the input is at fault, 1 for an internal error.
+    Add --debug anywhere on the line to see the traceback.
     """
 
 
@@ -89,12 +94,20 @@ def _usage_line(e: click.ClickException) -> str:
     return f"{command}: error: {_one_line(e.format_message())} (see {command} --help)"
 
 
+def _fail(line: str, code: int, debug: bool) -> NoReturn:
+    """Print the error line (after the traceback with --debug) and exit with ``code``."""
+    if debug:
+        traceback.print_exc()
+    click.echo(line, err=True)
+    sys.exit(code)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Run the CLI; every failure is one line on stderr.
 
     Exit status 2: the user's input is at fault (a :class:`DrivexError`, a usage error, or a file that cannot
     be read or written, named in the message). Exit status 1: an internal error (a bug). ``--debug``
-    anywhere on the line (or ``DRIVEX_DEBUG=1``) re-raises instead, traceback included.
+    anywhere on the line (or ``DRIVEX_DEBUG=1``) prints the traceback before the line; the status is the same.
     """
     args = list(sys.argv[1:] if argv is None else argv)
     debug = DEBUG_FLAG in args or os.environ.get("DRIVEX_DEBUG", "") not in ("", "0")
@@ -102,42 +115,27 @@ def main(argv: list[str] | None = None) -> None:
     try:
         rv = cli.main(args=args, prog_name="drivex", standalone_mode=False)
     except click.exceptions.Abort:
-        click.echo("drivex: aborted", err=True)
-        sys.exit(130)
+        _fail("drivex: aborted", 130, debug)
     except click.exceptions.Exit as e:  # --help, --version
         sys.exit(e.exit_code)
     except click.ClickException as e:
-        if debug:
-            raise
         line = _usage_line(e) if isinstance(e, click.UsageError) else f"drivex: error: {_one_line(e.format_message())}"
-        click.echo(line, err=True)
-        sys.exit(e.exit_code)
+        _fail(line, e.exit_code, debug)
     except DrivexError as e:
-        if debug:
-            raise
-        click.echo(f"drivex: error: {_one_line(e)}", err=True)
-        sys.exit(2)
+        _fail(f"drivex: error: {_one_line(e)}", 2, debug)
     except KeyboardInterrupt:
-        click.echo("drivex: interrupted", err=True)
-        sys.exit(130)
+        _fail("drivex: interrupted", 130, debug)
     except BrokenPipeError:
         sys.exit(0)
     except OSError as e:
-        if debug:
-            raise
         if e.filename is None:  # no file to blame: the machine, not the input
-            click.echo(f"drivex: internal error: {type(e).__name__}: {_one_line(e)} (rerun with --debug for the "
-                       "traceback)", err=True)
-            sys.exit(1)
+            _fail(f"drivex: internal error: {type(e).__name__}: {_one_line(e)} (rerun with --debug for the traceback)",
+                  1, debug)
         target = e.filename if e.filename2 is None else f"{e.filename} -> {e.filename2}"
-        click.echo(f"drivex: error: {target}: {e.strerror or _one_line(e)}", err=True)
-        sys.exit(2)
+        _fail(f"drivex: error: {target}: {e.strerror or _one_line(e)}", 2, debug)
     except Exception as e:
-        if debug:
-            raise
-        click.echo(f"drivex: internal error: {type(e).__name__}: {_one_line(e)} (a bug: rerun with --debug for the "
-                   "traceback and report it)", err=True)
-        sys.exit(1)
+        _fail(f"drivex: internal error: {type(e).__name__}: {_one_line(e)} (a bug: rerun with --debug for the "
+              "traceback and report it)", 1, debug)
     sys.exit(rv if isinstance(rv, int) else 0)
 
 
