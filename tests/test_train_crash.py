@@ -121,3 +121,17 @@ def test_a_kill_between_state_and_log_loses_no_row(tiny_data, tmp_path, monkeypa
     monkeypatch.setattr(agent, "_write_log", real_write)
     agent.train_agent(recipe, tiny_data, tmp_path / "cut", resume=True, progress=False)
     _assert_same_run(tmp_path / "full", tmp_path / "cut")
+
+
+def test_stale_temporaries_of_a_killed_run_are_removed_and_nothing_else(tmp_path):
+    from drivex.training.agent import remove_stale_temporaries
+
+    (tmp_path / "saliency").mkdir()
+    stale = [tmp_path / ".state_last.pt.a1b2.pt", tmp_path / ".metrics.jsonl.x.jsonl", tmp_path / ".agent_best.pt.tmp",
+             tmp_path / "saliency" / ".best.pt.q.pt"]
+    kept = [tmp_path / "metrics.jsonl", tmp_path / ".notes", tmp_path / ".train.rrd.z.rrd", tmp_path / "mine.txt"]
+    for p in stale + kept:
+        p.write_text("x")
+    assert sorted(remove_stale_temporaries(tmp_path)) == sorted(stale)
+    assert all(p.exists() for p in kept) and not any(p.exists() for p in stale)
+    assert remove_stale_temporaries(tmp_path, also=("train.rrd",)) == [tmp_path / ".train.rrd.z.rrd"]

@@ -47,7 +47,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     agent_last.pt, state_last.pt (for --resume), metrics.jsonl, recipe.yaml, saliency.pt and train.rrd.
     """
     from drivex.training import defaults
-    from drivex.training.agent import STATE, train_agent
+    from drivex.training.agent import STATE, remove_stale_temporaries, train_agent
     from drivex.training.preflight import check_training_inputs
     from drivex.training.recipe import load_recipe
 
@@ -73,6 +73,8 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     if force and not resume:
         for name in (STATE, "agent_best.pt", "agent_last.pt", "saliency.pt"):
             (out / name).unlink(missing_ok=True)
+    if out.is_dir():
+        remove_stale_temporaries(out, also=("train.rrd",))  # what a killed run left half-written
     sinks = []
     if recipe.train.log_rerun:
         logger = _curve_logger(out / "train.rrd")

@@ -178,6 +178,7 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     interval = recipe.env.interval
     train, val, held = training_and_validation(data, recipe, interval)
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out)
     if held:
         _record_held_out(out, val, resume)
         print(f"note: {data} has no validation split; validating on {len(val)} training clips held out (seed "
@@ -271,6 +272,29 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     if not (out / BEST).exists():
         shutil.copyfile(out / LAST, out / BEST)
     return best_row
+
+
+#: Files of a run folder (and of its G pretraining in RUN/saliency) that are written through a temporary file.
+RUN_FILES = (STATE, METRICS, LAST, BEST, SALIENCY, "recipe.yaml", HELD_OUT)
+SALIENCY_RUN_FILES = ("best.pt", "last.pt", "state.pt", "metrics.jsonl", "config.json")
+
+
+def remove_stale_temporaries(out: Path, also: Sequence[str] = ()) -> list[Path]:
+    """Delete the temporary files a killed run left beside its outputs (``.NAME.xxxx``); returns them.
+
+    A write goes to ``.NAME.<random>`` and is renamed to NAME when complete (:mod:`drivex.io.atomic`);
+    SIGKILL between the two leaves the temporary behind. Only such names of the run's own files go
+    (:data:`RUN_FILES` and ``also``; ``train.rrd`` is the CLI's to clean before it opens its logger).
+    """
+    removed = []
+    for folder, names in ((out, (*RUN_FILES, *also)), (out / "saliency", SALIENCY_RUN_FILES)):
+        if not folder.is_dir():
+            continue
+        for p in folder.iterdir():
+            if p.is_file() and any(p.name.startswith(f".{name}.") for name in names):
+                p.unlink(missing_ok=True)
+                removed.append(p)
+    return removed
 
 
 def _scalars(row: dict) -> dict[str, float]:
