@@ -31,6 +31,7 @@ from drivex.errors import DrivexError, WeightsError
 from drivex.explain.domain import DOMAIN, DomainModel, load_domain
 from drivex.io.atomic import atomic_path
 from drivex.training.recipe import Recipe
+from drivex.weights_check import require_finite
 
 RECIPE, SALIENCY, BEST, LAST = "recipe.yaml", "saliency.pt", "agent_best.pt", "agent_last.pt"
 #: Channels of G's feature volume V (MLNet and lite alike).
@@ -127,6 +128,7 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
         raise WeightsError(f"{ckpt.name}: not a drivex agent checkpoint ({type(e).__name__})") from None
     if not isinstance(state, dict) or "learner" not in state or "meta" not in state:
         raise WeightsError(f"{ckpt.name}: not a drivex agent checkpoint (expected 'learner' and 'meta')")
+    require_finite(state["learner"], ckpt, "agent weights")
     meta = state["meta"]
     config = learner_config_for(recipe, meta["image_hw"], model.input_shape)
     learner = Policy(recipe.learner, config, device) if inference else make_learner(recipe.learner, config, device)

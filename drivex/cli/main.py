@@ -8,8 +8,11 @@ others.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
+import traceback
 import warnings
+from typing import NoReturn
 
 import click
 
@@ -72,6 +75,9 @@ def cli() -> None:
     explain the decision.
 
     Start with `drivex demo`, or `drivex synth OUT` to make a benchmark and `drivex data info OUT`.
+
+    Errors are one line on stderr: exit status 2 when the input is at fault, 1 for an internal error.
+    Add --debug anywhere on the line to see the traceback.
     """
 
 
@@ -80,26 +86,65 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     click.echo(f"drivex: warning: {message}", err=True)
 
 
+DEBUG_FLAG = "--debug"
+"""Anywhere on the command line (or DRIVEX_DEBUG=1): let errors keep their traceback."""
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _usage_line(e: click.ClickException) -> str:
+    """A click usage error as one line that names the command and where its help is."""
+    ctx = getattr(e, "ctx", None)
+    command = ctx.command_path if ctx is not None else "drivex"
+    return f"{command}: error: {_one_line(e.format_message())} (see {command} --help)"
+
+
+def _fail(line: str, code: int, debug: bool) -> NoReturn:
+    """Print the error line (after the traceback with --debug) and exit with ``code``."""
+    if debug:
+        traceback.print_exc()
+    click.echo(line, err=True)
+    sys.exit(code)
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Run the CLI; user errors become one line on stderr and exit status 2, warnings one line each."""
+    """Run the CLI; every failure is one line on stderr.
+
+    Exit status 2: the user's input is at fault (a :class:`DrivexError`, a usage error, or a file that cannot
+    be read or written, named in the message). Exit status 1: an internal error (a bug). ``--debug``
+    anywhere on the line (or ``DRIVEX_DEBUG=1``) prints the traceback before the line; the status is the same.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = DEBUG_FLAG in args or os.environ.get("DRIVEX_DEBUG", "") not in ("", "0")
+    args = [a for a in args if a != DEBUG_FLAG]
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
-            rv = cli.main(args=argv, prog_name="drivex", standalone_mode=False)
+            rv = cli.main(args=args, prog_name="drivex", standalone_mode=False)
     except click.exceptions.Abort:
-        click.echo("drivex: aborted", err=True)
-        sys.exit(130)
-    except click.ClickException as e:
-        e.show()
+        _fail("drivex: aborted", 130, debug)
+    except click.exceptions.Exit as e:  # --help, --version
         sys.exit(e.exit_code)
+    except click.ClickException as e:
+        line = _usage_line(e) if isinstance(e, click.UsageError) else f"drivex: error: {_one_line(e.format_message())}"
+        _fail(line, e.exit_code, debug)
     except DrivexError as e:
-        click.echo(f"drivex: error: {e}", err=True)
-        sys.exit(2)
+        _fail(f"drivex: error: {_one_line(e)}", 2, debug)
     except KeyboardInterrupt:
-        click.echo("drivex: interrupted", err=True)
-        sys.exit(130)
+        _fail("drivex: interrupted", 130, debug)
     except BrokenPipeError:
         sys.exit(0)
+    except OSError as e:
+        if e.filename is None:  # no file to blame: the machine, not the input
+            _fail(f"drivex: internal error: {type(e).__name__}: {_one_line(e)} (rerun with --debug for the traceback)",
+                  1, debug)
+        target = e.filename if e.filename2 is None else f"{e.filename} -> {e.filename2}"
+        _fail(f"drivex: error: {target}: {e.strerror or _one_line(e)}", 2, debug)
+    except Exception as e:
+        _fail(f"drivex: internal error: {type(e).__name__}: {_one_line(e)} (a bug: rerun with --debug for the "
+              "traceback and report it)", 1, debug)
     sys.exit(rv if isinstance(rv, int) else 0)
 
 

@@ -26,6 +26,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from drivex.errors import TruncatedVideoWarning, VideoError  # noqa: E402
+from drivex.io.timing import check_timing  # noqa: E402
 
 #: Codecs whose every frame is a key frame, so seeking is exact and cheap.
 _INTRA_ONLY_FOURCCS = {"MJPG", "mjpg", "MJPEG", "jpeg", "PNG ", "png ", "FFV1"}
@@ -104,6 +105,7 @@ def probe(path: str | Path) -> VideoInfo:
         raise VideoError(f"{path}: video has no frames")
     if not np.isfinite(info.fps) or info.fps <= 0:
         raise VideoError(f"{path}: video has no valid frame rate")
+    check_timing(path)  # a rate OpenCV guessed, or an average over a variable one, would skew every time
     return info
 
 

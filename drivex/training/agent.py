@@ -45,6 +45,7 @@ from drivex.runs import BEST, LAST, SALIENCY, learner_config_for, make_observer,
 from drivex.training.progress import Progress
 from drivex.training.recipe import Recipe
 from drivex.training.rollout import Predictions, predict, train_episode
+from drivex.weights_check import require_finite
 
 STATE = "state_last.pt"
 
@@ -193,6 +194,8 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     interval = recipe.env.interval
     train, val, held = training_and_validation(data, recipe, interval)
     out.mkdir(parents=True, exist_ok=True)
+    if ctx.is_main:
+        remove_stale_temporaries(out)
     if held and ctx.is_main:
         _record_held_out(out, val, resume)
         print(f"note: {data} has no validation split; validating on {len(val)} training clips held out (seed "
@@ -204,6 +207,9 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     if not ctx.is_main:
         model = build_saliency_model(recipe.saliency.model, recipe.saliency.input_shape)
         load_saliency_weights(model, out / SALIENCY)
+    # Reseed after G: pretraining it draws from torch's generator and loading it (a run resumed before its
+    # first finished epoch) does not, and the agent's initialisation must not depend on which happened.
+    torch.manual_seed(recipe.seed)
     image_hw = (train[0].video_size[1], train[0].video_size[0])
     step_fps = train[0].step_fps
     train = ctx.shard(train)
@@ -225,6 +231,7 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
                           states_fp16=r.states_fp16, seed=recipe.seed + ctx.rank)
     rng = np.random.default_rng(recipe.seed + ctx.rank)
     start_epoch, best_ap, best_row = 0, -math.inf, {}
+    history: list[dict] = []  # metrics.jsonl's rows, kept in the resume state too
 
     state_file = out / rank_state(ctx.rank)
     if resume and not ctx.all_true((out / STATE).exists()):
@@ -240,6 +247,7 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         if state.get("world_size", 1) != ctx.world_size:
             raise DrivexError(f"{out}: the run was trained on {state.get('world_size', 1)} process(es), not "
                               f"{ctx.world_size}; resume with the same number")
+        require_finite(state["learner"], state_file, "the saved learner's weights")
         learner.load_state_dict(state["learner"])
         buffer.load_state_dict(state["buffer"])
         rng.bit_generator.state = json.loads(state["rng"])
@@ -248,7 +256,14 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         if len(set(ctx.gather(start_epoch))) > 1:  # killed between two ranks' saves of one epoch
             raise DrivexError(f"{out}: the ranks' resume files are from different epochs; start afresh with --force")
         if ctx.is_main:
-            _truncate_log(out / METRICS, start_epoch)
+            if "rows" in state:  # the log as of the state: a kill after the state but before the log loses no row
+                history = list(state["rows"])
+                _write_log(out / METRICS, history)
+            else:  # a state written before the rows were kept in it
+                _truncate_log(out / METRICS, start_epoch)
+            for old in history:  # a fresh train.rrd shows the whole run, not only the resumed epochs
+                for sink in sinks:
+                    sink.log_scalars(old["epoch"], _scalars(old))
     elif ctx.is_main:
         (out / METRICS).unlink(missing_ok=True)
 
@@ -287,19 +302,19 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
             best_ap, best_row = ap, row
             shutil.copyfile(out / LAST, out / f".{BEST}.tmp")
             (out / f".{BEST}.tmp").replace(out / BEST)
-        # The resume state goes first: a logged epoch always has its checkpoint (a kill between the two
-        # leaves an epoch that --resume re-runs and logs again, see _truncate_log).
+        # The resume state goes first and holds the log's rows: a logged epoch always has its checkpoint, and
+        # a kill between the two leaves a log that --resume rewrites from the state.
+        history.append(row)
         with atomic_path(state_file) as tmp:
             torch.save({"learner": learner.state_dict(), "buffer": buffer.state_dict(), "rng": _rng_state(rng),
                         "torch_rng": torch.get_rng_state(), "epoch": epoch + 1, "best_ap": best_ap,
-                        "best_row": best_row, "world_size": ctx.world_size}, tmp)
+                        "best_row": best_row, "world_size": ctx.world_size, "rows": history}, tmp)
         ctx.barrier()  # every rank's resume file of this epoch exists before the epoch is logged
         if not ctx.is_main:
             continue
-        with open(out / METRICS, "a") as f:
-            f.write(json.dumps(row) + "\n")
+        _write_log(out / METRICS, history)
         for sink in sinks:
-            sink.log_scalars(epoch + 1, {k: v for k, v in row.items() if isinstance(v, int | float) and k != "epoch"})
+            sink.log_scalars(epoch + 1, _scalars(row))
     if ctx.is_main and not (out / BEST).exists():
         shutil.copyfile(out / LAST, out / BEST)
     if ctx.is_main:
@@ -336,6 +351,39 @@ def write_domain_model(out: Path, env: DashcamEnv, train: Sequence[Clip], held_e
     from drivex.explain.domain import DOMAIN, clip_features, fit_domain
 
     fit_domain(clip_features(env, train), clip_features(held_env, held)).save(out / DOMAIN)
+
+
+#: Files of a run folder (and of its G pretraining in RUN/saliency) that are written through a temporary file.
+RUN_FILES = (STATE, METRICS, LAST, BEST, SALIENCY, "recipe.yaml", HELD_OUT)
+SALIENCY_RUN_FILES = ("best.pt", "last.pt", "state.pt", "metrics.jsonl", "config.json")
+
+
+def remove_stale_temporaries(out: Path, also: Sequence[str] = ()) -> list[Path]:
+    """Delete the temporary files a killed run left beside its outputs (``.NAME.xxxx``); returns them.
+
+    A write goes to ``.NAME.<random>`` and is renamed to NAME when complete (:mod:`drivex.io.atomic`);
+    SIGKILL between the two leaves the temporary behind. Only such names of the run's own files go
+    (:data:`RUN_FILES` and ``also``; ``train.rrd`` is the CLI's to clean before it opens its logger).
+    """
+    removed = []
+    for folder, names in ((out, (*RUN_FILES, *also)), (out / "saliency", SALIENCY_RUN_FILES)):
+        if not folder.is_dir():
+            continue
+        for p in folder.iterdir():
+            if p.is_file() and any(p.name.startswith(f".{name}.") for name in names):
+                p.unlink(missing_ok=True)
+                removed.append(p)
+    return removed
+
+
+def _scalars(row: dict) -> dict[str, float]:
+    return {k: v for k, v in row.items() if isinstance(v, int | float) and k != "epoch"}
+
+
+def _write_log(path: Path, rows: Sequence[dict]) -> None:
+    """metrics.jsonl, one JSON line per epoch, replaced atomically (a kill never leaves half a line)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text("".join(json.dumps(r) + "\n" for r in rows))
 
 
 def _truncate_log(path: Path, epochs_done: int) -> None:
