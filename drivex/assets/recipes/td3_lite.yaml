@@ -2,6 +2,7 @@
 # drivex train --config train/td3_lite.yaml --data BENCH --out runs/td3_lite
 learner: td3
 seed: 0
+state: drivex         # DRIVE's pooled state plus where the saliency is, optical-flow motion and the gaze (drive: SPEC §3)
 saliency:
   model: lite          # 240x320 input, ~0.6 GFLOPs per frame
   weights: null        # null: first train G on the dataset's attention maps
