@@ -44,8 +44,15 @@ def test_save_load_round_trip_and_bad_files(tmp_path):
         load_domain(tmp_path / "nan.npz")
 
 
-def test_features_are_channel_means_and_maxima():
+def test_features_are_channel_means_and_maxima_then_image_statistics():
     v = torch.zeros(2, 3, 4, 5)
     v[0, 1, 2, 3] = 10.0
-    f = domain_features(v)
-    assert f.shape == (2, 6) and f[0].tolist() == [0, 0.5, 0, 0, 10, 0] and not f[1].any()
+    frames = np.zeros((2, 40, 64, 3), np.uint8)
+    frames[0, 10:30, :] = 255  # white inside the region (rows 10-30), black padding around it
+    frames[1, 10:30, ::2] = 255  # stripes: the same mean, much more texture
+    f = domain_features(v, frames, (10, 30, 0, 64))
+    assert f.shape == (2, 6 + 17)
+    assert f[0, :6].tolist() == [0, 0.5, 0, 0, 10, 0] and not f[1, :6].any()
+    stats = f[:, 6:]
+    assert stats[0, :3].tolist() == pytest.approx([1, 1, 1]) and stats[0, 13] == pytest.approx(0)  # flat white
+    assert stats[1, :3].tolist() == pytest.approx([0.5, 0.5, 0.5], abs=0.02) and stats[1, 13] > 0.5

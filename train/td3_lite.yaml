@@ -25,7 +25,8 @@ train:
   epochs: 12
 td3:
   critic_lr: 3.0e-4
-  actor_lr: 1.0e-4     # thesis 3e-5; the short CPU budget needs a faster actor
+  actor_lr: 3.0e-4     # thesis 3e-5; the short CPU budget needs a faster actor (as SL's 3e-4)
+  actor_q_normalise: true  # -Q1 / mean|Q1| (TD3+BC): the RL term no longer drowns the supervised losses
   explore_noise_std: 0.1
   explore_noise_clip: 0.3
   target_noise_std: 0.2

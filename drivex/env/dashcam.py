@@ -135,6 +135,10 @@ class DashcamEnv:
                                for v in stored]).to(self.device, torch.float32)
         return BottomUp(stacked[:, :1], stacked[:, 1:])
 
+    def frames_of(self, clip: Clip) -> np.ndarray:
+        """(T, H, W, 3) uint8 letterboxed frames of every step of one clip, through the frame cache."""
+        return self._load_frames(clip)
+
     def bottom_up_of(self, clip: Clip) -> BottomUp:
         """S_bu (T, 1, h, w) and V (T, C, h, w) of every step of one clip, through the caches."""
         self._bind_cache()

@@ -9,8 +9,9 @@ the training data stay under (the calibration):
 
 So about 1 % of held-out training-like steps score above 1; a clip whose steps score well above 1 on
 average is outside what the model was trained on, and its scores deserve little trust. The features are
-the spatial mean and maximum of each channel of G's feature volume V (2 x 64 numbers), which carry what
-the scene looks like to G, not where the agent looked.
+the spatial mean and maximum of each channel of G's feature volume V (2 x 64 numbers: what the scene
+looks like to G, not where the agent looked) and 17 colour, contrast and texture statistics of the
+frame itself (what a renderer gets wrong: flat shading, clean edges, saturated colour).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
@@ -31,10 +33,40 @@ DOMAIN = "domain.npz"
 CALIBRATION_QUANTILE = 0.99
 
 
-def domain_features(volume: torch.Tensor) -> np.ndarray:
-    """G's feature volume (B, C, h, w) -> (B, 2C) float64: per-channel spatial mean and max."""
+def domain_features(volume: torch.Tensor, frames: np.ndarray, region: tuple[int, int, int, int]) -> np.ndarray:
+    """What a frame looks like, (B, 2C + 17) float64: G's feature volume (B, C, h, w) summarised by each
+    channel's spatial mean and max, and :func:`image_statistics` of the letterboxed frames (B, H, W, 3)
+    uint8 inside ``region`` (y0, y1, x0, x1), the unpadded image."""
     v = volume.float()
-    return torch.cat([v.mean(dim=(2, 3)), v.amax(dim=(2, 3))], dim=1).cpu().double().numpy()
+    g = torch.cat([v.mean(dim=(2, 3)), v.amax(dim=(2, 3))], dim=1).cpu().double().numpy()
+    y0, y1, x0, x1 = region
+    return np.concatenate([g, image_statistics(np.asarray(frames)[:, y0:y1, x0:x1])], axis=1)
+
+
+def image_statistics(frames: np.ndarray) -> np.ndarray:
+    """(B, H, W, 3) uint8 RGB -> (B, 17): colour, contrast and texture statistics a renderer rarely gets right.
+
+    Colour mean and std per channel, saturation and brightness mean and std, colourfulness (Hasler and
+    Suesstrunk), the shares of near-black and near-white pixels, and the mean gradient and Laplacian
+    magnitude of the grey image at two scales (fine texture and noise versus flat shading).
+    """
+    out = []
+    for f in frames:
+        h, w = f.shape[:2]
+        small = cv2.resize(f, (192, max(8, round(192 * h / w))), interpolation=cv2.INTER_AREA).astype(np.float32)
+        rgb = small.reshape(-1, 3) / 255.0
+        hsv = cv2.cvtColor(small / 255.0, cv2.COLOR_RGB2HSV).reshape(-1, 3)
+        rg, yb = rgb[:, 0] - rgb[:, 1], 0.5 * (rgb[:, 0] + rgb[:, 1]) - rgb[:, 2]
+        colourful = np.hypot(rg.std(), yb.std()) + 0.3 * np.hypot(rg.mean(), yb.mean())
+        grey = cv2.cvtColor(small, cv2.COLOR_RGB2GRAY) / 255.0
+        texture = []
+        for g in (grey, cv2.resize(grey, (48, max(4, grey.shape[0] // 4)), interpolation=cv2.INTER_AREA)):
+            gx, gy = cv2.Sobel(g, cv2.CV_32F, 1, 0), cv2.Sobel(g, cv2.CV_32F, 0, 1)
+            texture += [float(np.hypot(gx, gy).mean()), float(np.abs(cv2.Laplacian(g, cv2.CV_32F)).mean())]
+        out.append([*rgb.mean(0), *rgb.std(0), hsv[:, 1].mean(), hsv[:, 1].std(), hsv[:, 2].mean(),
+                    hsv[:, 2].std(), colourful, float((grey < 16 / 255).mean()), float((grey > 240 / 255).mean()),
+                    *texture])
+    return np.asarray(out, dtype=np.float64).reshape(len(frames), 17)
 
 
 @dataclass(frozen=True)
@@ -102,7 +134,11 @@ def load_domain(path: str | Path) -> DomainModel | None:
     return model
 
 
-def clip_features(env, clips: Iterable, every: int = 1) -> np.ndarray:
-    """Domain features of every ``every``-th step of ``clips``, through ``env``'s frame and bottom-up caches."""
-    rows = [domain_features(env.bottom_up_of(clip).volume[::every]) for clip in clips]
+def clip_features(env, clips: Iterable) -> np.ndarray:
+    """Domain features of every step of ``clips``, through ``env``'s frame and bottom-up caches."""
+    rows = []
+    for clip in clips:
+        frames = env.frames_of(clip)
+        region = env.letterbox(clip).image_region(frames.shape[1:3])
+        rows.append(domain_features(env.bottom_up_of(clip).volume, frames, region))
     return np.concatenate(rows) if rows else np.zeros((0, 0))

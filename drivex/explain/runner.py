@@ -114,7 +114,8 @@ class VideoExplainer:
             x = model_input(padded, device)  # one host-to-device copy per chunk, of uint8
             bu = observer.bottom_up(x)
             domain = self.agent.domain
-            shifts = None if domain is None else domain.score(domain_features(bu.volume))
+            shifts = None if domain is None else domain.score(
+                domain_features(bu.volume, padded, lb.image_region(padded.shape[1:3])))
             for j, frame in enumerate(chunk):
                 bu_j = BottomUp(bu.saliency[j:j + 1], bu.volume[j:j + 1])
                 td = None if prev_fix is None else observer.top_down(x[j:j + 1], prev_fix)
