@@ -146,8 +146,7 @@ def run_with(base: Path, dst: Path, agent: Path | None = None, saliency: Path | 
 # Every invocation of the suite is listed here and started at once on a pool as wide as the machine
 # (most of their time is Python and torch starting up); each test then checks its own result.
 
-BAD_VIDEO_CASES = ["empty file", "text file named .mp4", "zero-frame video", "no frame-rate field",
-                   "truncated video"]
+BAD_VIDEO_CASES = ["empty file", "text file named .mp4", "zero-frame video", "no frame-rate field"]
 APP_VIDEO_CASES = ["text file named .mp4", "zero-frame video", "no frame-rate field"]
 ODD_CASES = ["one-channel video", "16-bit video", "16x16 frames", "4K frames"]
 
@@ -269,6 +268,7 @@ KEYS_OF_TEST = {
     "test_dataset_with_a_bad_video_is_refused": lambda p: [("data info bad video", p["case"])],
     "test_explain_handles_odd_but_valid_video": lambda p: [("odd",)],
     "test_explain_one_small_video_as_before": lambda p: [("one small video",)],
+    "test_explain_uses_the_good_frames_of_a_damaged_end": lambda p: [("damaged end",)],
     "test_explain_refuses_variable_frame_rate": lambda p: [("vfr",)],
     "test_data_info_names_the_bad_line": lambda p: [("data info bad line", p["case"])],
     "test_every_data_command_names_the_bad_line": lambda p: [("bad line", p["command"])],
@@ -339,6 +339,7 @@ def ran(request, work, videos, odd, good_video, data, run, blocker, spoilt) -> B
     for case in BAD_VIDEO_CASES:
         b.submit(("explain bad video", case), "explain", videos[case], "--rrd", work / f"explain-{case}.rrd",
                  out=work / f"explain-{case}.rrd")
+    b.submit(("damaged end",), "explain", videos["truncated video"], "--rrd", work / "damaged.rrd", "--json")
     for case in APP_VIDEO_CASES:
         b.submit(("app bad video", case), "app", videos[case], "--port", free_port(), timeout=60)
     for case in APP_VIDEO_CASES:
@@ -424,6 +425,17 @@ def refused(ran: Batch, key: tuple, *named: object) -> str:
 @pytest.mark.parametrize("case", BAD_VIDEO_CASES)
 def test_explain_refuses_a_bad_video(ran, videos, case):
     refused(ran, ("explain bad video", case), videos[case].name)
+
+
+def test_explain_uses_the_good_frames_of_a_damaged_end(ran, videos):
+    """A dashcam that lost power (as in a crash) leaves a file whose end does not decode: explain is not
+    refused but uses the frames before the damage, with one warning that says how many decoded."""
+    res = ran[("damaged end",)]
+    assert res.returncode == 0, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("drivex: warning:") and "cut.avi" in lines[0]
+    assert "of the 20 frames" in lines[0]
+    assert json.loads(res.stdout)["steps"] >= 1
 
 
 @pytest.mark.parametrize("case", APP_VIDEO_CASES)
