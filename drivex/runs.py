@@ -100,7 +100,7 @@ def resolve_checkpoint(run: str | Path, which: str = "best") -> tuple[Path, Path
 
 
 def load_run(run: str | Path, which: str = "best", device: str = "cpu", precision: str | None = None,
-             inference: bool = True) -> LoadedRun:
+             inference: bool = True, domain: bool = True) -> LoadedRun:
     """Load a run (folder or ``agent_*.pt``) for evaluation or explanation.
 
     ``precision`` (``auto``, ``fp32``, ``bf16``, ``fp16``) is what G runs in (:mod:`drivex.precision`);
@@ -139,7 +139,8 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
             learner.load_state_dict(state["learner"])
     except (KeyError, RuntimeError) as e:
         raise WeightsError(f"{ckpt.name}: does not fit a {recipe.learner} learner ({str(e).splitlines()[0]})") from None
-    return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta), load_domain(folder / DOMAIN))
+    return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta),
+                     load_domain(folder / DOMAIN) if domain else None)
 
 
 def save_agent(path: Path, learner: Learner, meta: dict) -> None:

@@ -38,7 +38,7 @@ def test_save_load_round_trip_and_bad_files(tmp_path):
     np.savez(tmp_path / "bad.npz", mean=np.zeros(3))
     with pytest.raises(WeightsError, match="not a drivex domain model"):
         load_domain(tmp_path / "bad.npz")
-    np.savez(tmp_path / "nan.npz", mean=np.zeros(2), precision=np.full((2, 2), np.nan), scale=1.0,
+    np.savez(tmp_path / "nan.npz", mean=np.zeros(2), std=np.ones(2), precision=np.full((2, 2), np.nan), scale=1.0,
              held_out_quantiles=np.ones(3), n_train=2, n_held_out=1)
     with pytest.raises(WeightsError, match="non-finite"):
         load_domain(tmp_path / "nan.npz")

@@ -27,7 +27,7 @@ def domain_fit(run: Path, data: Path, as_json: bool) -> None:
     from drivex.runs import load_run
     from drivex.training.agent import make_env, training_and_validation
 
-    agent = load_run(run)
+    agent = load_run(run, domain=False)  # the file it has, if any, is the one being replaced
     train, held, _ = training_and_validation(data, agent.recipe, agent.recipe.env.interval)
     if not train or not held:
         raise DrivexError(f"{data}: needs training and held-out clips to fit and calibrate a domain model")

@@ -1,9 +1,9 @@
 """Domain shift: how unlike the training inputs a frame looks to the model, said out loud.
 
-A run remembers what G's bottom-up features looked like on its training clips: their mean and a
-shrunk (Ledoit-Wolf) covariance, in ``RUN/domain.npz``. Every explained step is then scored by its
-Mahalanobis distance from them, divided by the distance that 99 % of the steps of *held-out* clips of
-the training data stay under (the calibration):
+A run remembers what its inputs looked like on its training clips: the features' mean, standard
+deviation and the shrunk (Ledoit-Wolf) covariance of the standardised features, in ``RUN/domain.npz``.
+Every explained step is then scored by its Mahalanobis distance from them, divided by the distance that
+99 % of the steps of *held-out* clips of the training data stay under (the calibration):
 
     domain_shift = mahalanobis(features) / q99(held-out distances)
 
@@ -75,8 +75,11 @@ class DomainModel:
 
     mean: np.ndarray
     """(D,) mean feature of the training steps."""
+    std: np.ndarray
+    """(D,) their standard deviation: features are standardised first, so that the shrinkage (towards a
+    multiple of the identity) treats G's activations and the image statistics alike."""
     precision: np.ndarray
-    """(D, D) inverse of the shrunk covariance."""
+    """(D, D) inverse of the shrunk covariance of the standardised features."""
     scale: float
     """Held-out distance at :data:`CALIBRATION_QUANTILE`: distances are divided by it."""
     held_out_quantiles: np.ndarray
@@ -86,7 +89,7 @@ class DomainModel:
 
     def distance(self, features: np.ndarray) -> np.ndarray:
         """(N, D) -> (N,) Mahalanobis distances."""
-        d = np.asarray(features, dtype=np.float64) - self.mean
+        d = (np.asarray(features, dtype=np.float64) - self.mean) / self.std
         return np.sqrt(np.maximum(np.einsum("nd,de,ne->n", d, self.precision, d), 0.0))
 
     def score(self, features: np.ndarray) -> np.ndarray:
@@ -95,7 +98,7 @@ class DomainModel:
 
     def save(self, path: str | Path) -> None:
         with atomic_path(Path(path), suffix=".npz") as tmp:
-            np.savez(tmp, mean=self.mean, precision=self.precision, scale=np.float64(self.scale),
+            np.savez(tmp, mean=self.mean, std=self.std, precision=self.precision, scale=np.float64(self.scale),
                      held_out_quantiles=self.held_out_quantiles, n_train=self.n_train, n_held_out=self.n_held_out)
 
 
@@ -107,13 +110,15 @@ def fit_domain(train: np.ndarray, held_out: np.ndarray) -> DomainModel:
     if len(train) < 2 or len(held_out) < 1:
         raise ValueError(f"domain model needs >= 2 training and >= 1 held-out steps, got {len(train)}, "
                          f"{len(held_out)}")
-    lw = LedoitWolf().fit(train)
-    model = DomainModel(lw.location_, lw.precision_, 1.0, np.ones(3), len(train), len(held_out))
+    mean, std = train.mean(axis=0), train.std(axis=0)
+    std = np.where(std > 1e-8, std, 1.0)  # a constant feature (e.g. a dead channel) counts as unit-scaled
+    lw = LedoitWolf(assume_centered=True).fit((train - mean) / std)
+    model = DomainModel(mean, std, lw.precision_, 1.0, np.ones(3), len(train), len(held_out))
     distances = model.distance(held_out)
     scale = float(np.quantile(distances, CALIBRATION_QUANTILE))
     scale = scale if scale > 0 else 1.0
     quantiles = np.quantile(distances, (0.5, 0.95, CALIBRATION_QUANTILE)) / scale
-    return DomainModel(lw.location_, lw.precision_, scale, quantiles, len(train), len(held_out))
+    return DomainModel(mean, std, lw.precision_, scale, quantiles, len(train), len(held_out))
 
 
 def load_domain(path: str | Path) -> DomainModel | None:
@@ -123,13 +128,14 @@ def load_domain(path: str | Path) -> DomainModel | None:
         return None
     try:
         with np.load(path, allow_pickle=False) as npz:
-            model = DomainModel(npz["mean"], npz["precision"], float(npz["scale"]), npz["held_out_quantiles"],
-                                int(npz["n_train"]), int(npz["n_held_out"]))
+            model = DomainModel(npz["mean"], npz["std"], npz["precision"], float(npz["scale"]),
+                                npz["held_out_quantiles"], int(npz["n_train"]), int(npz["n_held_out"]))
     except (KeyError, ValueError, OSError, EOFError) as e:
         raise WeightsError(f"{path}: not a drivex domain model ({type(e).__name__})") from None
     d = model.mean.shape[0]
-    if model.precision.shape != (d, d) or not (np.isfinite(model.precision).all() and np.isfinite(model.mean).all()
-                                               and np.isfinite(model.scale) and model.scale > 0):
+    finite = all(np.isfinite(a).all() for a in (model.mean, model.std, model.precision)) and np.isfinite(model.scale)
+    if model.precision.shape != (d, d) or model.std.shape != (d,) or not finite or model.scale <= 0 or (
+            model.std <= 0).any():
         raise WeightsError(f"{path}: domain model has wrong shapes or non-finite values")
     return model
 

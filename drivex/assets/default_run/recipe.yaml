@@ -1,6 +1,5 @@
 learner: td3
 seed: 0
-state: drivex
 saliency:
   model: lite
   input_shape: null
@@ -36,7 +35,7 @@ train:
   val_every: 1
   max_train_clips: null
   max_val_clips: null
-  threads: 1
+  threads: null
   device: cpu
   log_rerun: true
 td3:
@@ -62,11 +61,9 @@ td3:
   gamma: 0.99
   tau: 0.005
   critic_lr: 0.0003
-  actor_lr: 0.0003
+  actor_lr: 0.0001
   policy_weight_decay: 0.0
   policy_delay: 2
-  actor_q_weight: 1.0
-  actor_q_normalise: true
   explore_noise_std: 0.1
   explore_noise_std_final: 0.0
   explore_noise_clip: 0.3
