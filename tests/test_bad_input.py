@@ -410,6 +410,11 @@ def ran(request, work, videos, odd, good_video, data, run, blocker, spoilt) -> B
     b.pool.shutdown(wait=True, cancel_futures=True)
 
 
+def _without_domain_warning(stderr: str) -> list[str]:
+    """stderr's lines but the one that says a clip is far outside the model's training (see domain shift)."""
+    return [ln for ln in stderr.strip().splitlines() if "far outside what the model was trained on" not in ln]
+
+
 def refused(ran: Batch, key: tuple, *named: object) -> str:
     """:func:`assert_refused` on ``key``'s result, and nothing left at its output."""
     line = assert_refused(ran[key], *named)
@@ -432,7 +437,7 @@ def test_explain_uses_the_good_frames_of_a_damaged_end(ran, videos):
     refused but uses the frames before the damage, with one warning that says how many decoded."""
     res = ran[("damaged end",)]
     assert res.returncode == 0, res.stderr
-    lines = res.stderr.strip().splitlines()
+    lines = _without_domain_warning(res.stderr)
     assert len(lines) == 1 and lines[0].startswith("drivex: warning:") and "cut.avi" in lines[0]
     assert "of the 20 frames" in lines[0]
     assert json.loads(res.stdout)["steps"] >= 1
@@ -465,7 +470,9 @@ def test_explain_one_small_video_as_before(ran, work):
     assert res.returncode == 0, res.stderr[-1500:]
     summary = json.loads(res.stdout)
     assert summary["steps"] == 8 and summary["rrd"] == str(work / "tiny.rrd") and (work / "tiny.rrd").stat().st_size
-    assert "Traceback" not in res.stderr and not res.stderr.strip()
+    # a tiny clip of noise is nothing like the bundled model's training: the domain-shift warning is all
+    assert "Traceback" not in res.stderr and not _without_domain_warning(res.stderr)
+    assert summary["domain_shift"] > 1.5
 
 
 def test_explain_refuses_variable_frame_rate(ran, odd):

@@ -74,4 +74,5 @@ def test_demo_runs_end_to_end(tmp_path):
     assert (out / "eval" / "report.md").exists() and (out / "eval" / "metrics.json").exists()
     assert list(out.glob("explain_*.rrd")) and "rerun " in res.stdout and "drivex app" in res.stdout
     summary = json.loads((out / "demo.json").read_text())
-    assert set(summary["metrics"]) == {"drive", "classic"} and summary["explain"]["toa_s"] is not None
+    assert set(summary["metrics"]) == {"drive", "classic", "strict", "attention"}
+    assert summary["explain"]["toa_s"] is not None

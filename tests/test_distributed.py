@@ -78,8 +78,8 @@ def test_two_process_gloo_training_matches_one_process(tiny_data, tmp_path):  # 
     assert _rows(one)[-1]["dist/world_size"] == 1
     # rank 0 alone wrote the run; rank 1 only its resume file
     assert sorted(p.name for p in two.iterdir()) == sorted(
-        ["agent_best.pt", "agent_last.pt", "metrics.jsonl", "recipe.yaml", "saliency.pt", "state_last.pt",
-         "state_last.rank1.pt", "train.rrd"])
+        ["agent_best.pt", "agent_last.pt", "domain.npz", "metrics.jsonl", "recipe.yaml", "saliency.pt",
+         "state_last.pt", "state_last.rank1.pt", "train.rrd"])
     assert res.stdout.count("best epoch") == 1
 
     singles = [_rows(one)[-1], _rows(one_s1)[-1]]

@@ -57,7 +57,10 @@ def test_train_writes_a_complete_run(trained):
 
 def test_run_loads_and_acts(trained):
     run = load_run(trained)
-    action, _ = run.learner.act(torch.zeros(2, 128), __import__("drivex.agents", fromlist=["x"]).zero_lstm_state(2),
+    # the default recipe (td3_lite) observes drivex's state
+    dim = run.learner.config.network.dim_state
+    assert run.recipe.state == "drivex" and dim == 179
+    action, _ = run.learner.act(torch.zeros(2, dim), __import__("drivex.agents", fromlist=["x"]).zero_lstm_state(2),
                                 explore=False)
     assert action.shape == (2, 3) and action.abs().max() <= 1
 
