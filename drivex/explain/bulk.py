@@ -71,14 +71,11 @@ def clip_names(videos: Sequence[Path]) -> list[str]:
     def safe(text: str) -> str:
         return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("._") or "clip"
 
+    from drivex.report.compare import unique_names
+
     stems = [safe(v.stem) for v in videos]
     names = [safe(f"{v.parent.name}_{v.stem}") if stems.count(s) > 1 else s for v, s in zip(videos, stems, strict=True)]
-    taken: dict[str, int] = {}
-    out = []
-    for name in names:
-        taken[name] = taken.get(name, 0) + 1
-        out.append(name if taken[name] == 1 else f"{name}-{taken[name]}")
-    return out
+    return unique_names(names)
 
 
 @dataclass
