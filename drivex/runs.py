@@ -139,8 +139,11 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
             learner.load_state_dict(state["learner"])
     except (KeyError, RuntimeError) as e:
         raise WeightsError(f"{ckpt.name}: does not fit a {recipe.learner} learner ({str(e).splitlines()[0]})") from None
-    return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta),
-                     load_domain(folder / DOMAIN) if domain else None)
+    domain_model = load_domain(folder / DOMAIN) if domain else None
+    if domain_model is not None and not domain_model.fits(VOLUME_CHANNELS):
+        raise WeightsError(f"{folder / DOMAIN}: has {domain_model.mean.shape[0]} features, not what this run's G "
+                           f"gives; refit it with: drivex domain-fit {folder} --data DATA")
+    return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta), domain_model)
 
 
 def save_agent(path: Path, learner: Learner, meta: dict) -> None:

@@ -470,9 +470,9 @@ def test_explain_one_small_video_as_before(ran, work):
     assert res.returncode == 0, res.stderr[-1500:]
     summary = json.loads(res.stdout)
     assert summary["steps"] == 8 and summary["rrd"] == str(work / "tiny.rrd") and (work / "tiny.rrd").stat().st_size
-    # a tiny clip of noise is nothing like the bundled model's training: the domain-shift warning is all
+    # nothing on stderr but, perhaps, the domain-shift warning; the clip's shift is in the summary
     assert "Traceback" not in res.stderr and not _without_domain_warning(res.stderr)
-    assert summary["domain_shift"] > 1.5
+    assert isinstance(summary["domain_shift"], float) and summary["domain_shift"] > 0
 
 
 def test_explain_refuses_variable_frame_rate(ran, odd):

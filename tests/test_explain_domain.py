@@ -34,6 +34,15 @@ def test_save_load_round_trip_and_bad_files(tmp_path):
     loaded = load_domain(tmp_path / "domain.npz")
     x = gaussian(10, seed=4)
     np.testing.assert_allclose(loaded.score(x), model.score(x))
+    assert loaded.features == "g" and loaded.fits(4) and not loaded.fits(3)
+    # a file from before the feature set was recorded holds G's features and the 17 image statistics
+    legacy = {k: v for k, v in np.load(tmp_path / "domain.npz").items() if k != "features"}
+    np.savez(tmp_path / "legacy.npz", **legacy)
+    old = load_domain(tmp_path / "legacy.npz")
+    assert old.features == "g+image" and not old.fits(4)
+    np.savez(tmp_path / "future.npz", **legacy, features=np.str_("g+depth"))
+    with pytest.raises(WeightsError, match="unknown domain features"):
+        load_domain(tmp_path / "future.npz")
     assert load_domain(tmp_path / "missing.npz") is None
     np.savez(tmp_path / "bad.npz", mean=np.zeros(3))
     with pytest.raises(WeightsError, match="not a drivex domain model"):
@@ -44,13 +53,15 @@ def test_save_load_round_trip_and_bad_files(tmp_path):
         load_domain(tmp_path / "nan.npz")
 
 
-def test_features_are_channel_means_and_maxima_then_image_statistics():
+def test_features_are_channel_means_and_maxima_and_legacy_ones_add_image_statistics():
     v = torch.zeros(2, 3, 4, 5)
     v[0, 1, 2, 3] = 10.0
     frames = np.zeros((2, 40, 64, 3), np.uint8)
     frames[0, 10:30, :] = 255  # white inside the region (rows 10-30), black padding around it
     frames[1, 10:30, ::2] = 255  # stripes: the same mean, much more texture
-    f = domain_features(v, frames, (10, 30, 0, 64))
+    g = domain_features(v, frames, (10, 30, 0, 64))
+    assert g.shape == (2, 6) and g[0].tolist() == [0, 0.5, 0, 0, 10, 0] and not g[1].any()
+    f = domain_features(v, frames, (10, 30, 0, 64), "g+image")
     assert f.shape == (2, 6 + 17)
     assert f[0, :6].tolist() == [0, 0.5, 0, 0, 10, 0] and not f[1, :6].any()
     stats = f[:, 6:]

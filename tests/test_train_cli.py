@@ -3,6 +3,7 @@
 import json
 import os
 import subprocess
+import shutil
 import sys
 import time
 
@@ -285,4 +286,37 @@ def test_domain_shift_reaches_explain_and_domain_fit_refits(trained, tiny_data, 
     assert fit["n_train"] > 0 and fit["held_out_quantiles"][-1] == pytest.approx(1.0)
     after = np.load(trained / "domain.npz")
     for key, value in before.items():  # the same data and G give the same model
-        np.testing.assert_allclose(after[key], value, rtol=1e-6)
+        if key == "features":
+            assert str(after[key]) == str(value)
+        else:
+            np.testing.assert_allclose(after[key], value, rtol=1e-6)
+    assert str(after["features"]) == "g" and after["mean"].shape == (128,)  # G's channel means and maxima
+
+
+def test_a_domain_model_that_does_not_fit_the_run_is_refused_with_the_fix(trained, tiny_data, tmp_path):
+    from drivex.data.datasets import open_dataset
+
+    copy = tmp_path / "run"
+    shutil.copytree(trained, copy)
+    wrong = dict(np.load(copy / "domain.npz"))
+    wrong.update(mean=wrong["mean"][:10], std=wrong["std"][:10], precision=np.eye(10))
+    np.savez(copy / "domain.npz", **wrong)
+    video = next(iter(open_dataset(tiny_data, "testing"))).video.path
+    res = drivex("explain", video, "--run", copy, "--rrd", tmp_path / "x.rrd")
+    assert res.returncode == 2 and "drivex domain-fit" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_clip_far_outside_training_gets_one_warning(trained, tiny_data, tmp_path):
+    from drivex.data.datasets import open_dataset
+
+    copy = tmp_path / "run"
+    shutil.copytree(trained, copy)
+    strict = dict(np.load(copy / "domain.npz"))
+    strict["scale"] = np.float64(strict["scale"]) / 1000  # every frame is now 1000x the calibration distance
+    np.savez(copy / "domain.npz", **strict)
+    video = next(iter(open_dataset(tiny_data, "testing"))).video.path
+    res = drivex("explain", video, "--run", copy, "--rrd", tmp_path / "x.rrd", "--json")
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["domain_shift"] > 100
+    warnings = [ln for ln in res.stderr.splitlines() if "far outside what the model was trained on" in ln]
+    assert len(warnings) == 1 and "little trust" in warnings[0]

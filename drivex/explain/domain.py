@@ -10,8 +10,14 @@ Every explained step is then scored by its Mahalanobis distance from them, divid
 So about 1 % of held-out training-like steps score above 1; a clip whose steps score well above 1 on
 average is outside what the model was trained on, and its scores deserve little trust. The features are
 the spatial mean and maximum of each channel of G's feature volume V (2 x 64 numbers: what the scene
-looks like to G, not where the agent looked) and 17 colour, contrast and texture statistics of the
-frame itself (what a renderer gets wrong: flat shading, clean edges, saturated colour).
+looks like to G, not where the agent looked).
+
+Domain models fitted by earlier drivex versions also held 17 colour, contrast and texture statistics of the
+frame (``features = "g+image"``); they are still read and scored as fitted. The statistics were dropped
+because they measure what the synthetic world itself varies (night, rain, fog, exposure): on the bundled
+model's benchmark they put two held-out *synthetic* clips at 6.7 and 13 while the real clips of
+``../shared/data/real`` stayed below 1 on them, so the clip-level AUROC of real against held-out
+synthetic clips was 0.92 with them and 1.0 with G's features alone (1.0 either way on the current world).
 """
 
 from __future__ import annotations
@@ -29,16 +35,25 @@ from drivex.explain.records import DOMAIN_SHIFT_WARN  # noqa: F401  (re-exported
 from drivex.io.atomic import atomic_path
 
 DOMAIN = "domain.npz"
+#: What a domain model is fitted on: G's channel means and maxima (``g``, the default), or those and the
+#: 17 :func:`image_statistics` (``g+image``, domain models fitted by earlier versions).
+FEATURE_SETS = ("g", "g+image")
 #: Held-out quantile the distances are divided by.
 CALIBRATION_QUANTILE = 0.99
 
 
-def domain_features(volume: torch.Tensor, frames: np.ndarray, region: tuple[int, int, int, int]) -> np.ndarray:
-    """What a frame looks like, (B, 2C + 17) float64: G's feature volume (B, C, h, w) summarised by each
-    channel's spatial mean and max, and :func:`image_statistics` of the letterboxed frames (B, H, W, 3)
-    uint8 inside ``region`` (y0, y1, x0, x1), the unpadded image."""
+def domain_features(volume: torch.Tensor, frames: np.ndarray, region: tuple[int, int, int, int],
+                    features: str = "g") -> np.ndarray:
+    """What a frame looks like, (B, 2C) float64: G's feature volume (B, C, h, w) summarised by each
+    channel's spatial mean and max. With ``features="g+image"`` (B, 2C + 17): also the
+    :func:`image_statistics` of the letterboxed frames (B, H, W, 3) uint8 inside ``region``
+    (y0, y1, x0, x1), the unpadded image."""
+    if features not in FEATURE_SETS:
+        raise ValueError(f"domain features must be one of {', '.join(FEATURE_SETS)}, got {features!r}")
     v = volume.float()
     g = torch.cat([v.mean(dim=(2, 3)), v.amax(dim=(2, 3))], dim=1).cpu().double().numpy()
+    if features == "g":
+        return g
     y0, y1, x0, x1 = region
     return np.concatenate([g, image_statistics(np.asarray(frames)[:, y0:y1, x0:x1])], axis=1)
 
@@ -86,6 +101,12 @@ class DomainModel:
     """(3,) domain shift of held-out steps at the 50th, 95th and 99th percentile (the last is 1)."""
     n_train: int
     n_held_out: int
+    features: str = "g"
+    """Which :data:`FEATURE_SETS` entry the model was fitted on (what :func:`domain_features` must compute)."""
+
+    def fits(self, channels: int) -> bool:
+        """Whether the model was fitted on the features of a G with ``channels`` feature channels."""
+        return self.mean.shape[0] == 2 * channels + (17 if self.features == "g+image" else 0)
 
     def distance(self, features: np.ndarray) -> np.ndarray:
         """(N, D) -> (N,) Mahalanobis distances."""
@@ -99,11 +120,12 @@ class DomainModel:
     def save(self, path: str | Path) -> None:
         with atomic_path(Path(path), suffix=".npz") as tmp:
             np.savez(tmp, mean=self.mean, std=self.std, precision=self.precision, scale=np.float64(self.scale),
-                     held_out_quantiles=self.held_out_quantiles, n_train=self.n_train, n_held_out=self.n_held_out)
+                     held_out_quantiles=self.held_out_quantiles, n_train=self.n_train, n_held_out=self.n_held_out,
+                     features=np.str_(self.features))
 
 
-def fit_domain(train: np.ndarray, held_out: np.ndarray) -> DomainModel:
-    """Fit on training features (N, D) and calibrate on held-out ones (M, D)."""
+def fit_domain(train: np.ndarray, held_out: np.ndarray, features: str = "g") -> DomainModel:
+    """Fit on training features (N, D) and calibrate on held-out ones (M, D), both from ``features``."""
     from sklearn.covariance import LedoitWolf
 
     train, held_out = np.asarray(train, np.float64), np.asarray(held_out, np.float64)
@@ -113,12 +135,12 @@ def fit_domain(train: np.ndarray, held_out: np.ndarray) -> DomainModel:
     mean, std = train.mean(axis=0), train.std(axis=0)
     std = np.where(std > 1e-8, std, 1.0)  # a constant feature (e.g. a dead channel) counts as unit-scaled
     lw = LedoitWolf(assume_centered=True).fit((train - mean) / std)
-    model = DomainModel(mean, std, lw.precision_, 1.0, np.ones(3), len(train), len(held_out))
+    model = DomainModel(mean, std, lw.precision_, 1.0, np.ones(3), len(train), len(held_out), features)
     distances = model.distance(held_out)
     scale = float(np.quantile(distances, CALIBRATION_QUANTILE))
     scale = scale if scale > 0 else 1.0
     quantiles = np.quantile(distances, (0.5, 0.95, CALIBRATION_QUANTILE)) / scale
-    return DomainModel(mean, std, lw.precision_, scale, quantiles, len(train), len(held_out))
+    return DomainModel(mean, std, lw.precision_, scale, quantiles, len(train), len(held_out), features)
 
 
 def load_domain(path: str | Path) -> DomainModel | None:
@@ -128,10 +150,14 @@ def load_domain(path: str | Path) -> DomainModel | None:
         return None
     try:
         with np.load(path, allow_pickle=False) as npz:
+            # a file without "features" is from an earlier version: G's features and the image statistics
+            features = str(npz["features"]) if "features" in npz.files else "g+image"
             model = DomainModel(npz["mean"], npz["std"], npz["precision"], float(npz["scale"]),
-                                npz["held_out_quantiles"], int(npz["n_train"]), int(npz["n_held_out"]))
+                                npz["held_out_quantiles"], int(npz["n_train"]), int(npz["n_held_out"]), features)
     except (KeyError, ValueError, OSError, EOFError) as e:
         raise WeightsError(f"{path}: not a drivex domain model ({type(e).__name__})") from None
+    if model.features not in FEATURE_SETS:
+        raise WeightsError(f"{path}: unknown domain features {model.features!r} (a newer drivex wrote it?)")
     d = model.mean.shape[0]
     finite = all(np.isfinite(a).all() for a in (model.mean, model.std, model.precision)) and np.isfinite(model.scale)
     if model.precision.shape != (d, d) or model.std.shape != (d,) or not finite or model.scale <= 0 or (
@@ -140,11 +166,11 @@ def load_domain(path: str | Path) -> DomainModel | None:
     return model
 
 
-def clip_features(env, clips: Iterable) -> np.ndarray:
+def clip_features(env, clips: Iterable, features: str = "g") -> np.ndarray:
     """Domain features of every step of ``clips``, through ``env``'s frame and bottom-up caches."""
     rows = []
     for clip in clips:
         frames = env.frames_of(clip)
         region = env.letterbox(clip).image_region(frames.shape[1:3])
-        rows.append(domain_features(env.bottom_up_of(clip).volume, frames, region))
+        rows.append(domain_features(env.bottom_up_of(clip).volume, frames, region, features))
     return np.concatenate(rows) if rows else np.zeros((0, 0))

@@ -115,7 +115,7 @@ class VideoExplainer:
             bu = observer.bottom_up(x)
             domain = self.agent.domain
             shifts = None if domain is None else domain.score(
-                domain_features(bu.volume, padded, lb.image_region(padded.shape[1:3])))
+                domain_features(bu.volume, padded, lb.image_region(padded.shape[1:3]), domain.features))
             for j, frame in enumerate(chunk):
                 bu_j = BottomUp(bu.saliency[j:j + 1], bu.volume[j:j + 1])
                 td = None if prev_fix is None else observer.top_down(x[j:j + 1], prev_fix)
