@@ -85,6 +85,11 @@ class LoadedRun:
         return self.observer.input_shape
 
 
+def epoch_checkpoint(epoch: int) -> str:
+    """File name of epoch ``epoch``'s agent in a run trained with ``train.keep_epochs``."""
+    return f"agent_epoch{epoch}.pt"
+
+
 def resolve_checkpoint(run: str | Path, which: str = "best") -> tuple[Path, Path]:
     """(run folder, agent checkpoint) for a run folder or an agent checkpoint file."""
     run = Path(run)

@@ -191,3 +191,24 @@ def test_strict_edge_cases():
     # no negative clip: the smallest candidate, every accident clip with a segment is recalled
     only = strict_protocol(scores[:4], labels[:4], toa[:4], FPS)
     assert only.threshold == 0.0 and only.recall == 1.0 and only.far == 0.0
+
+
+def test_accident_loss_is_the_training_loss_over_every_real_step():
+    import torch
+
+    from drivex.agents.common import accident_exp_loss
+    from drivex.metrics.accident import accident_loss
+
+    rng = np.random.default_rng(0)
+    scores = rng.uniform(0.01, 0.99, (4, 7))
+    labels, toa, fps = np.array([1, 0, 1, 0]), np.array([0.6, -0.2, 0.9, -0.2]), 6.0
+    t = np.tile(np.arange(7) / fps, 4)
+    expected = accident_exp_loss(torch.tensor(2 * scores.reshape(-1) - 1), torch.tensor(t),
+                                 torch.tensor(np.repeat(toa, 7)), torch.tensor(np.repeat(labels, 7)))
+    assert accident_loss(scores, labels, toa, fps) == pytest.approx(float(expected))
+    # padding past a clip's last step does not count; a confident false alarm costs a lot
+    padded = np.concatenate([scores, np.full((4, 3), 0.999)], axis=1)
+    assert accident_loss(padded, labels, toa, fps, num_steps=np.full(4, 7)) == pytest.approx(float(expected))
+    alarm = scores.copy()
+    alarm[1, 3] = 0.999
+    assert accident_loss(alarm, labels, toa, fps) > accident_loss(scores, labels, toa, fps) + 0.1

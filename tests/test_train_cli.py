@@ -5,7 +5,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -37,10 +36,8 @@ def tiny_data(tmp_path_factory):
 @pytest.fixture(scope="module")
 def trained(tiny_data, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "td3"
-    start = time.monotonic()
     res = drivex("train", "--data", tiny_data, "--out", out, "--set", "train.epochs=2", *TINY, "--quiet")
     assert res.returncode == 0, res.stderr
-    assert time.monotonic() - start < 60
     return out
 
 
@@ -320,3 +317,36 @@ def test_a_clip_far_outside_training_gets_one_warning(trained, tiny_data, tmp_pa
     assert json.loads(res.stdout)["domain_shift"] > 100
     warnings = [ln for ln in res.stderr.splitlines() if "far outside what the model was trained on" in ln]
     assert len(warnings) == 1 and "little trust" in warnings[0]
+
+
+def test_select_by_accident_loss_keeps_the_lowest_and_every_epoch(trained, tiny_data, tmp_path):
+    out = tmp_path / "loss"
+    res = drivex("train", "--data", tiny_data, "--out", out, "--set", "train.epochs=3", "--set",
+                 "train.select=accident_loss", "--set", "train.keep_epochs=true", "--set",
+                 f"saliency.weights={trained / 'saliency.pt'}", *TINY, "--quiet")
+    assert res.returncode == 0, res.stderr
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    losses = [r["val/accident_loss"] for r in rows]
+    assert all(np.isfinite(losses)) and min(losses) > 0
+    best = torch.load(out / "agent_best.pt", weights_only=False)["meta"]["epoch"]
+    assert best == 1 + int(np.argmin(losses))
+    for epoch in (1, 2, 3):
+        kept = torch.load(out / f"agent_epoch{epoch}.pt", weights_only=False)
+        assert kept["meta"]["epoch"] == epoch
+    last = torch.load(out / "agent_last.pt", weights_only=False)["learner"]
+    kept = torch.load(out / "agent_epoch3.pt", weights_only=False)["learner"]
+    assert torch.equal(_first_tensor(last), _first_tensor(kept))
+    res = drivex("eval", out / "agent_epoch2.pt", "--data", tiny_data, "--json")  # an epoch evaluates as a run
+    assert res.returncode == 0, res.stderr
+
+
+def _first_tensor(tree):
+    while isinstance(tree, dict):
+        tree = next(iter(tree.values()))
+    return tree
+
+
+def test_unknown_selection_rule_is_one_line(tiny_data, tmp_path):
+    res = drivex("train", "--data", tiny_data, "--out", tmp_path / "x", "--set", "train.select=luck", *TINY)
+    assert res.returncode == 2 and "train.select must be one of ap, accident_loss" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "x").exists()

@@ -389,3 +389,25 @@ def strict_protocol(scores: np.ndarray, labels: np.ndarray, toa_s: np.ndarray, f
         recall=len(recalled) / max(1, int(is_accident.sum())),
         mtta=float(np.mean(leads)) if leads else 0.0,
     )
+
+
+def accident_loss(scores: np.ndarray, labels: np.ndarray, toa_s: np.ndarray, fps: float,
+                  num_steps: np.ndarray | None = None) -> float:
+    """DRIVE's exp_loss on predictions: the time-weighted cross-entropy every learner's accident head is
+    trained with (:func:`drivex.agents.common.accident_exp_loss`), averaged over all steps of all clips.
+
+    Step t (time t / fps) of an accident clip counts ``-exp(-max(0, toa - t/fps - 1)) * log(score)``, of a
+    normal clip ``-log(1 - score)``. ``num_steps`` (N,) masks the padding of shorter clips. Lower is better.
+    Unlike AP it scores every step's calibration, so a confident false alarm on one normal clip costs as
+    much as it hurts a user, and it is averaged over hundreds of steps rather than ranked over a few clips.
+    """
+    s = _as_rows(scores).astype(np.float64)
+    n, t_max = s.shape
+    y = np.asarray(labels, dtype=np.float64).reshape(n, 1)
+    toa = np.asarray(toa_s, dtype=np.float64).reshape(n, 1)
+    t = np.arange(t_max, dtype=np.float64)[None] / float(fps)
+    weight = np.where(toa > 0, np.exp(-np.clip(toa - t - 1.0, 0.0, None)), 1.0)
+    loss = y * -weight * np.log(s + 1e-6) + (1.0 - y) * -np.log(1.0 - s + 1e-6)
+    steps = np.full(n, t_max) if num_steps is None else np.asarray(num_steps).reshape(n)
+    mask = np.arange(t_max)[None] < steps[:, None]
+    return float(loss[mask].mean()) if mask.any() else math.nan

@@ -4,8 +4,8 @@ Per epoch the training clips are shuffled into batches of B episodes; at each en
 learner acts (with exploration), the transition of every active clip is stored, and once the replay
 holds a batch the learner runs ``updates_per_step`` updates. After each epoch the agent is validated
 with the ``drive`` protocol; ``agent_last.pt`` and ``state_last.pt`` are written atomically, and
-``agent_best.pt`` when validation AP improves. ``--resume`` restarts from the last finished epoch and
-reproduces an uninterrupted run exactly on CPU.
+``agent_best.pt`` when the validation figure ``train.select`` names improves (AP by default).
+``--resume`` restarts from the last finished epoch and reproduces an uninterrupted run exactly on CPU.
 
 Under ``torchrun`` (see :mod:`drivex.distributed`) each process trains on its shard of the clips with
 its own environment, cache and replay, gradients are averaged at every optimiser step, and rank 0
@@ -39,11 +39,21 @@ from drivex.env.dashcam import DashcamEnv, EnvConfig
 from drivex.env.observer import AttentionObserver
 from drivex.errors import DrivexError
 from drivex.io.atomic import atomic_path
+from drivex.metrics.accident import accident_loss
 from drivex.metrics.evaluation import score
 from drivex.precision import resolve_precision
-from drivex.runs import BEST, LAST, SALIENCY, learner_config_for, make_observer, save_agent, save_recipe
+from drivex.runs import (
+    BEST,
+    LAST,
+    SALIENCY,
+    epoch_checkpoint,
+    learner_config_for,
+    make_observer,
+    save_agent,
+    save_recipe,
+)
 from drivex.training.progress import Progress
-from drivex.training.recipe import Recipe
+from drivex.training.recipe import SELECT_RULES, Recipe
 from drivex.training.rollout import Predictions, predict, train_episode
 from drivex.weights_check import require_finite
 
@@ -175,7 +185,16 @@ def validation_row(pred: Predictions) -> dict[str, float | None]:
     row = {f"val/{k}": v for k, v in metrics["drive"].to_dict().items()}
     row["val/classic_ap"] = metrics["classic"].to_dict()["ap"]
     row["val/hazard_attention"] = pred.hazard_ratio
+    r = pred.results
+    row["val/accident_loss"] = accident_loss(r.scores, r.labels, r.toa_s, pred.step_fps, pred.num_steps)
     return row
+
+
+def better(value: float | None, best: float, higher_is_better: bool) -> bool:
+    """Whether a validation ``value`` (None or NaN: not measured) beats ``best`` (-inf or +inf: none yet)."""
+    if value is None or math.isnan(value):
+        return False
+    return value > best if higher_is_better else value < best
 
 
 def _rng_state(rng: np.random.Generator) -> str:
@@ -230,7 +249,8 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     buffer = ReplayBuffer(r.capacity, dim_state=net.dim_state, dim_lstm=net.hidden, device=device,
                           states_fp16=r.states_fp16, seed=recipe.seed + ctx.rank)
     rng = np.random.default_rng(recipe.seed + ctx.rank)
-    start_epoch, best_ap, best_row = 0, -math.inf, {}
+    select_key, higher_is_better = SELECT_RULES[recipe.train.select]
+    start_epoch, best_value, best_row = 0, -math.inf if higher_is_better else math.inf, {}
     history: list[dict] = []  # metrics.jsonl's rows, kept in the resume state too
 
     state_file = out / rank_state(ctx.rank)
@@ -252,7 +272,9 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         buffer.load_state_dict(state["buffer"])
         rng.bit_generator.state = json.loads(state["rng"])
         torch.set_rng_state(state["torch_rng"])
-        start_epoch, best_ap, best_row = state["epoch"], state["best_ap"], state["best_row"]
+        # resume files from before train.select kept the best AP as "best_ap"
+        start_epoch, best_row = state["epoch"], state["best_row"]
+        best_value = state["best_value"] if "best_value" in state else state["best_ap"]
         if len(set(ctx.gather(start_epoch))) > 1:  # killed between two ranks' saves of one epoch
             raise DrivexError(f"{out}: the ranks' resume files are from different epochs; start afresh with --force")
         if ctx.is_main:
@@ -297,9 +319,10 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
                 "val": {k: v for k, v in row.items() if k.startswith("val/")}}
         if ctx.is_main:
             save_agent(out / LAST, learner, meta)
-        ap = row.get("val/ap")
-        if ctx.is_main and ap is not None and ap > best_ap:
-            best_ap, best_row = ap, row
+            if recipe.train.keep_epochs:
+                save_agent(out / epoch_checkpoint(epoch + 1), learner, meta)
+        if ctx.is_main and better(row.get(select_key), best_value, higher_is_better):
+            best_value, best_row = row[select_key], row
             shutil.copyfile(out / LAST, out / f".{BEST}.tmp")
             (out / f".{BEST}.tmp").replace(out / BEST)
         # The resume state goes first and holds the log's rows: a logged epoch always has its checkpoint, and
@@ -307,7 +330,7 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         history.append(row)
         with atomic_path(state_file) as tmp:
             torch.save({"learner": learner.state_dict(), "buffer": buffer.state_dict(), "rng": _rng_state(rng),
-                        "torch_rng": torch.get_rng_state(), "epoch": epoch + 1, "best_ap": best_ap,
+                        "torch_rng": torch.get_rng_state(), "epoch": epoch + 1, "best_value": best_value,
                         "best_row": best_row, "world_size": ctx.world_size, "rows": history}, tmp)
         ctx.barrier()  # every rank's resume file of this epoch exists before the epoch is logged
         if not ctx.is_main:

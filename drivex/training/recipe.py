@@ -74,6 +74,10 @@ class EnvSection:
             raise ValueError("env.batch_size must be >= 1")
 
 
+#: train.select's rules: the validation row's key, and whether higher is better.
+SELECT_RULES = {"ap": ("val/ap", True), "accident_loss": ("val/accident_loss", False)}
+
+
 @dataclass(frozen=True)
 class TrainSection:
     """The outer loop."""
@@ -81,7 +85,14 @@ class TrainSection:
     epochs: int = 20
     """Passes over the training clips."""
     val_split: str = "validation"
-    """Split used to pick the best checkpoint (by the drive protocol's AP)."""
+    """Split used to pick the best checkpoint (by ``select``)."""
+    select: str = "ap"
+    """What picks ``agent_best.pt`` on the validation split: ``ap`` (the drive protocol's AP, highest wins:
+    DRIVE's rule) or ``accident_loss`` (the accident head's own time-weighted cross-entropy averaged over
+    every validation step, lowest wins: it scores calibration, so confident false alarms count, and it is
+    an average over hundreds of steps rather than a ranking of a dozen clips)."""
+    keep_epochs: bool = False
+    """Also keep every epoch's agent as ``agent_epoch<N>.pt`` (to compare selection rules afterwards)."""
     val_every: int = 1
     """Validate every this many epochs (and always after the last)."""
     max_train_clips: int | None = None
@@ -102,6 +113,8 @@ class TrainSection:
     def __post_init__(self) -> None:
         from drivex.precision import PRECISIONS
 
+        if self.select not in SELECT_RULES:
+            raise ValueError(f"train.select must be one of {', '.join(SELECT_RULES)}, got {self.select!r}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"train.precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}")
 

@@ -82,6 +82,8 @@ class Predictions:
     step_fps: float
     hazard_ratio: float | None = None
     """Mean share of fused attention inside the hazard box over its share of the frame (1 = chance)."""
+    num_steps: np.ndarray | None = None
+    """(N,) steps of each clip (the rest of a row of ``results.scores`` is padding)."""
 
 
 def _hazard_maps(env: DashcamEnv, clip: Clip, fused: np.ndarray) -> np.ndarray:
@@ -137,4 +139,5 @@ def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size
                           pred_fixations=pred_fix, gt_fixations=gt_fix,
                           vids=np.array([c.clip_id for c in clips]), input_hw=tuple(env.input_shape))
     step_fps = float(np.median([c.step_fps for c in clips]))
-    return Predictions(results, step_fps, float(np.mean(ratios)) if ratios else None)
+    return Predictions(results, step_fps, float(np.mean(ratios)) if ratios else None,
+                       np.array([c.num_steps for c in clips], np.int64))
