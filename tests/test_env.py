@@ -120,3 +120,20 @@ def test_cache_keeps_reduced_precision_apart(clips, observer):
     bf16 = AttentionObserver(build_saliency_model("lite", INPUT), INPUT, precision="bf16")
     DashcamEnv(clips, bf16, bottom_up_cache=cache).reset(options={"clips": clips[:1]})
     assert cache.model_key != fp32_key and "bf16" in cache.model_key and "bf16" not in fp32_key
+
+
+def test_optical_flow_stays_within_the_cache_budget_and_recomputes_the_same(clips):
+    torch.manual_seed(0)
+    motion = AttentionObserver(build_saliency_model("lite", INPUT), INPUT, state="drivex")
+    roomy = DashcamEnv(clips, motion, bottom_up_cache=BottomUpCache())  # both round bottom-up to fp16
+    one_clip = roomy._flow(clips[0], roomy._load_frames(clips[0]))
+    budget = int(1.5 * one_clip.numel() * 2)  # room for one clip's fp16 flow, not two
+    tight = DashcamEnv(clips, motion, bottom_up_cache=BottomUpCache(max_bytes=budget))
+    first = run_episode(roomy, clips)[0]
+    second = run_episode(tight, clips)[0]
+    assert tight._flows.bytes <= budget and len(tight._flows._items) == 1
+    for a, b in zip(first, second, strict=True):
+        torch.testing.assert_close(a, b)
+    again = run_episode(tight, clips)[0]  # evicted flows are recomputed identically
+    for a, b in zip(first, again, strict=True):
+        torch.testing.assert_close(a, b)

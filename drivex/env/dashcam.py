@@ -22,7 +22,7 @@ import torch
 
 from drivex.data.clip import Clip
 from drivex.data.preprocess import Letterbox
-from drivex.env.cache import BottomUpCache, FrameCache, video_key
+from drivex.env.cache import BottomUpCache, FrameCache, LRUStore, video_key
 from drivex.env.observer import AttentionObserver, BottomUp, Observation, model_input
 from drivex.io.video import read_frames
 from drivex.rewards import Reward, RewardConfig, step_reward
@@ -65,6 +65,10 @@ class StepInfo(dict):
     """``info`` of reset/step: plain dict with documented keys (see :meth:`DashcamEnv.step`)."""
 
 
+#: Memory budget of the per-clip optical flow when the environment has no bottom-up cache to share it with.
+FLOW_CACHE_BYTES = 1 << 30
+
+
 @dataclass
 class DashcamEnv:
     """B clips at a time; ``reset(seed, options={"clips": [...]})`` and ``step(actions (B, 3))``."""
@@ -87,8 +91,10 @@ class DashcamEnv:
         self._letterboxes: dict[tuple[int, int], Letterbox] = {}  # by video (width, height)
         self.episode: EpisodeData | None = None
         self.batch_clips: list[Clip] = []
-        # Flow depends on the frames only: computed once per clip (fp16, a few MB per hundred clips).
-        self._flows: dict[tuple, torch.Tensor] = {}
+        # Flow depends on the frames only: computed once per clip (fp16, about 0.15 MB per 30-step clip at
+        # 240x320), kept under the bottom-up cache's budget (least recently used clips go first).
+        budget = self.bottom_up_cache.memory.max_bytes if self.bottom_up_cache is not None else FLOW_CACHE_BYTES
+        self._flows = LRUStore(budget)
 
     # -- data --------------------------------------------------------------------------------------
     def letterbox(self, clip: Clip) -> Letterbox:
@@ -185,9 +191,11 @@ class DashcamEnv:
 
     def _flow(self, clip: Clip, frames: np.ndarray) -> torch.Tensor:
         key = (str(clip.video.path), tuple(clip.frame_indices))
-        if key not in self._flows:
-            self._flows[key] = self.observer.sequence_motion(frames).half()
-        return self._flows[key].float()
+        flow = self._flows.get(key)
+        if flow is None:
+            flow = self.observer.sequence_motion(frames).half()
+            self._flows.put(key, flow, flow.numel() * flow.element_size())
+        return flow.float()
 
     def _flow_at(self, t: int, rows: torch.Tensor | None = None) -> torch.Tensor | None:
         flow = self.episode.flow
