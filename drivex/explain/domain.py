@@ -38,6 +38,8 @@ DOMAIN = "domain.npz"
 #: What a domain model is fitted on: G's channel means and maxima (``g``, the default), or those and the
 #: 17 :func:`image_statistics` (``g+image``, domain models fitted by earlier versions).
 FEATURE_SETS = ("g", "g+image")
+#: How many numbers :func:`image_statistics` gives a frame.
+IMAGE_STATISTICS = 17
 #: Held-out quantile the distances are divided by.
 CALIBRATION_QUANTILE = 0.99
 
@@ -81,7 +83,7 @@ def image_statistics(frames: np.ndarray) -> np.ndarray:
         out.append([*rgb.mean(0), *rgb.std(0), hsv[:, 1].mean(), hsv[:, 1].std(), hsv[:, 2].mean(),
                     hsv[:, 2].std(), colourful, float((grey < 16 / 255).mean()), float((grey > 240 / 255).mean()),
                     *texture])
-    return np.asarray(out, dtype=np.float64).reshape(len(frames), 17)
+    return np.asarray(out, dtype=np.float64).reshape(len(frames), IMAGE_STATISTICS)
 
 
 @dataclass(frozen=True)
@@ -106,7 +108,7 @@ class DomainModel:
 
     def fits(self, channels: int) -> bool:
         """Whether the model was fitted on the features of a G with ``channels`` feature channels."""
-        return self.mean.shape[0] == 2 * channels + (17 if self.features == "g+image" else 0)
+        return self.mean.shape[0] == 2 * channels + (IMAGE_STATISTICS if self.features == "g+image" else 0)
 
     def distance(self, features: np.ndarray) -> np.ndarray:
         """(N, D) -> (N,) Mahalanobis distances."""

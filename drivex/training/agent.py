@@ -197,6 +197,13 @@ def better(value: float | None, best: float, higher_is_better: bool) -> bool:
     return value > best if higher_is_better else value < best
 
 
+def _copy_atomic(src: Path, dst: Path) -> None:
+    """Copy ``src`` to ``dst`` through a temporary beside it, so ``dst`` is never half written."""
+    tmp = dst.with_name(f".{dst.name}.tmp")
+    shutil.copyfile(src, tmp)
+    tmp.replace(dst)
+
+
 def _rng_state(rng: np.random.Generator) -> str:
     return json.dumps(rng.bit_generator.state)
 
@@ -320,11 +327,10 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         if ctx.is_main:
             save_agent(out / LAST, learner, meta)
             if recipe.train.keep_epochs:
-                save_agent(out / epoch_checkpoint(epoch + 1), learner, meta)
+                _copy_atomic(out / LAST, out / epoch_checkpoint(epoch + 1))
         if ctx.is_main and better(row.get(select_key), best_value, higher_is_better):
             best_value, best_row = row[select_key], row
-            shutil.copyfile(out / LAST, out / f".{BEST}.tmp")
-            (out / f".{BEST}.tmp").replace(out / BEST)
+            _copy_atomic(out / LAST, out / BEST)
         # The resume state goes first and holds the log's rows: a logged epoch always has its checkpoint, and
         # a kill between the two leaves a log that --resume rewrites from the state.
         history.append(row)
