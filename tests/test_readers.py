@@ -8,7 +8,7 @@ from dada_fixture import make_dada, write_video
 
 from drivex.data.dad import DadDataset
 from drivex.data.dada import DadaDataset
-from drivex.data.datasets import detect_kind, open_dataset
+from drivex.data.datasets import detect_kind, open_dataset, phase_variants
 from drivex.data.preprocess import Letterbox
 from drivex.errors import DataError
 
@@ -59,6 +59,35 @@ def test_attention_maps_and_input_fixations(tiny_dada):
     assert fix[0].tolist() == [0, 0] and fix[1].tolist() == [15, 8 + 25]
 
 
+def test_offset_samples_the_same_stretch_later_with_its_own_frames_and_fixations(tiny_dada):
+    base, later = DadaDataset(tiny_dada, "training", interval=5), DadaDataset(tiny_dada, "training", interval=5, offset=3)
+    clip = later[0]
+    assert clip.clip_id == base[0].clip_id and list(clip.frame_indices) == [3, 8, 13, 18, 23, 28]
+    assert (clip.end, clip.toa_frame, clip.toa_step) == (29, 20, (20 - 3) // 5)
+    for step, frame in enumerate(clip.frames()):
+        k = frame.index
+        assert abs(int(frame.rgb.mean()) - 8 * k % 256) <= 2
+        assert clip.fixations[step].tolist() == ([0, 0] if k % 7 == 0 else [10 + k, 20 + k])
+    with pytest.raises(DataError, match=r"offset must lie in \[0, 4\]"):
+        DadaDataset(tiny_dada, "training", interval=5, offset=5)
+
+
+def test_offset_leaves_out_clips_it_would_empty_or_push_past_their_accident(tmp_path):
+    root = make_dada(tmp_path / "d", {"training": ["1/001 1 0 29 2", "2/002 0 10 11 -1", "3/003 0 0 29 -1"]})
+    assert [c.clip_id for c in open_dataset(root, "training", interval=5, offset=2)] == ["1/001", "3/003"]
+    assert [c.clip_id for c in open_dataset(root, "training", interval=5, offset=3)] == ["3/003"]
+
+
+def test_phase_variants_group_every_phase_of_each_clip_itself_first(tmp_path):
+    root = make_dada(tmp_path / "d", {"training": ["1/001 1 0 29 2", "3/003 0 0 29 -1"]})
+    clips = list(open_dataset(root, "training", interval=5))
+    groups = phase_variants(root, "training", clips[1:], interval=5)
+    assert len(groups) == 1 and [c.start for c in groups[0]] == [0, 1, 2, 3, 4]
+    assert groups[0][0] is clips[1] and {c.clip_id for c in groups[0]} == {"3/003"}
+    assert [c.start for c in phase_variants(root, "training", clips, interval=5)[0]] == [0, 1, 2]
+    assert [len(g) for g in phase_variants(root, "training", clips, interval=1)] == [1, 1]
+
+
 def test_full_size_video_size_read_from_the_video(tmp_path):
     root = make_dada(tmp_path / "big", {"testing": ["5/010 1 0 9 4"]}, n_frames=10, size_wh=(158, 66))
     assert DadaDataset(root, "testing")[0].video_size == (158, 66)
@@ -73,6 +102,8 @@ def test_dad_reader(tmp_path):
     assert (pos.label, pos.toa_frame, pos.toa_step, pos.num_steps) == (1, 90, 90, 100)
     assert (neg.label, neg.toa_step) == (0, -1) and pos.fixations is None
     assert open_dataset(tmp_path / "dad", "testing", interval=5)[0].toa_step == 18
+    shifted = open_dataset(tmp_path / "dad", "testing", interval=5, offset=4)[0]
+    assert (shifted.start, shifted.toa_step) == (4, (90 - 4) // 5)
 
 
 def test_data_info_json(tiny_dada):

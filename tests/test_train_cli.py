@@ -350,3 +350,28 @@ def test_unknown_selection_rule_is_one_line(tiny_data, tmp_path):
     res = drivex("train", "--data", tiny_data, "--out", tmp_path / "x", "--set", "train.select=luck", *TINY)
     assert res.returncode == 2 and "train.select must be one of ap, accident_loss" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "x").exists()
+
+
+def test_phase_jitter_plays_every_clip_at_random_phases_and_validates_at_phase_zero(trained, tiny_data, tmp_path,
+                                                                                    monkeypatch):
+    import drivex.training.agent as agent_module
+    from drivex.training.agent import train_agent
+
+    played: list[tuple[str, int]] = []
+    real = agent_module.train_episode
+
+    def recording(env, learner, clips, *args, **kw):
+        played.extend((c.clip_id, c.start) for c in clips)
+        return real(env, learner, clips, *args, **kw)
+
+    monkeypatch.setattr(agent_module, "train_episode", recording)
+    common = [o for o in TINY if o != "--set"] + ["train.log_rerun=false", f"saliency.weights={trained / 'saliency.pt'}"]
+    row = train_agent(load_recipe(None, common + ["train.epochs=3", "train.phase_jitter=true"]), tiny_data,
+                      tmp_path / "pj", progress=False)
+    assert np.isfinite(row["val/ap"])
+    assert len(played) == 3 * 6 and {c for c, _ in played} == {f"{1 + i % 2}/{i:03d}" for i in range(6)}
+    assert all(0 <= start < 5 for _, start in played) and len({s for _, s in played}) > 1  # phases vary
+    # off (the default), every clip plays from its own first frame, as DRIVE's loop does
+    played.clear()
+    train_agent(load_recipe(None, common + ["train.epochs=1"]), tiny_data, tmp_path / "off", progress=False)
+    assert len(played) == 6 and {s for _, s in played} == {0}

@@ -21,6 +21,21 @@ from drivex.errors import DataError
 from drivex.io.video import Frame, VideoInfo, read_frames
 
 
+def check_offset(offset: int, interval: int) -> None:
+    """A sampling phase must lie in ``[0, interval)``: larger offsets repeat a phase with a frame fewer."""
+    if not 0 <= offset < interval:
+        raise DataError(f"frame offset must lie in [0, {interval - 1}] for interval {interval}, got {offset}")
+
+
+def shifted_start(start: int, end: int, toa: int | None, offset: int) -> int | None:
+    """First frame of a clip sampled ``offset`` frames later, or None when that passes its end or, for an
+    accident (``toa`` its first frame), the accident itself."""
+    shifted = start + offset
+    if shifted > end or (toa is not None and toa < shifted):
+        return None
+    return shifted
+
+
 @dataclass(frozen=True)
 class Clip:
     """One clip. Frame indices are 0-based and inclusive; steps are sampled frames.

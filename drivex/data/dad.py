@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from drivex.data.clip import Clip, ClipSet
+from drivex.data.clip import Clip, ClipSet, check_offset, shifted_start
 from drivex.errors import DataError
 from drivex.io.video import probe
 
@@ -22,10 +22,11 @@ class DadDataset(ClipSet):
 
     name = "dad"
 
-    def __init__(self, root: str | Path, split: str = "training", interval: int = 1):
-        self.root, self.split, self.interval = Path(root), split, interval
+    def __init__(self, root: str | Path, split: str = "training", interval: int = 1, offset: int = 0):
+        self.root, self.split, self.interval, self.offset = Path(root), split, interval, offset
         if interval < 1:
             raise DataError(f"frame interval must be >= 1, got {interval}")
+        check_offset(offset, interval)
         split_dir = self.root / split
         if not split_dir.is_dir():
             raise DataError(f"DAD split folder '{split}' not found (expected {' or '.join(DAD_SPLITS)})",
@@ -38,8 +39,10 @@ class DadDataset(ClipSet):
                 if label == 1 and toa >= info.frame_count:
                     raise DataError(f"positive clip has {info.frame_count} frames, DAD's accident frame is "
                                     f"{DAD_TOA_FRAME}", video)
+                if shifted_start(0, info.frame_count - 1, toa if label == 1 else None, offset) is None:
+                    continue
                 self.clips.append(Clip(dataset=self.name, split=split, clip_id=f"{folder}/{video.stem}",
-                                       label=label, start=0, end=info.frame_count - 1, toa_frame=toa,
+                                       label=label, start=offset, end=info.frame_count - 1, toa_frame=toa,
                                        interval=interval, video=info))
         if not self.clips:
             raise DataError("no videos in positive/ or negative/", split_dir)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drivex.data.clip import Clip, ClipSet
+from drivex.data.clip import Clip, ClipSet, check_offset, shifted_start
 from drivex.errors import DataError, VideoError
 from drivex.io.video import VideoInfo, probe
 
@@ -120,12 +120,14 @@ class DadaDataset(ClipSet):
     name = "dada"
 
     def __init__(self, root: str | Path, split: str = "training", interval: int = 5, deduplicate_lines: bool = True,
-                 need_fixations: bool = True):
+                 need_fixations: bool = True, offset: int = 0):
         self.root = Path(root)
         self.split = split
         self.interval = interval
+        self.offset = offset
         if interval < 1:
             raise DataError(f"frame interval must be >= 1, got {interval}")
+        check_offset(offset, interval)
         split_dir = self.root / split
         if not self.root.is_dir():
             raise DataError("dataset root not found", self.root)
@@ -135,7 +137,9 @@ class DadaDataset(ClipSet):
         lines = parse_phase_file(phase)
         if deduplicate_lines:
             lines = deduplicate(lines)
-        self.clips = [self._clip(split_dir, phase, line, need_fixations) for line in lines]
+        # an offset start can pass a short clip's end or an accident's first frame: those lines have no such phase
+        self.clips = [self._clip(split_dir, phase, line, need_fixations) for line in lines
+                      if shifted_start(line.start, line.end, line.toa if line.label == 1 else None, offset) is not None]
 
     def _clip(self, split_dir: Path, phase: Path, line: PhaseLine, need_fixations: bool) -> Clip:
         video_path = split_dir / "rgb_videos" / line.acc / f"{line.vid}.avi"
@@ -144,12 +148,13 @@ class DadaDataset(ClipSet):
             raise DataError(f"clip end frame {line.end} is beyond the video's last frame {info.frame_count - 1} "
                             f"({video_path})", phase, line.line)
         coord_path = split_dir / "coordinate" / line.acc / f"{line.vid}_coordinate.txt"
+        start = line.start + self.offset
         fixations = None
         if coord_path.exists() or need_fixations:
-            fixations = read_coordinates(coord_path, info.frame_count)[line.start:line.end + 1:self.interval]
+            fixations = read_coordinates(coord_path, info.frame_count)[start:line.end + 1:self.interval]
         salmap = split_dir / "salmap_videos" / line.acc / f"{line.vid}.avi"
         return Clip(
-            dataset=self.name, split=self.split, clip_id=line.clip_id, label=line.label, start=line.start,
+            dataset=self.name, split=self.split, clip_id=line.clip_id, label=line.label, start=start,
             end=line.end, toa_frame=line.toa, interval=self.interval, video=info, fixations=fixations,
             salmap_path=salmap if salmap.exists() else None,
             annotation_path=split_dir / "annotations" / line.acc / f"{line.vid}.json",

@@ -31,7 +31,7 @@ import torch
 from drivex.agents import ReplayBuffer, make_learner
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights, save_saliency_weights
 from drivex.data.clip import Clip
-from drivex.data.datasets import detect_kind, open_dataset
+from drivex.data.datasets import detect_kind, open_dataset, phase_variants
 from drivex.distributed import DistContext, parameter_checksum
 from drivex.distributed import setup as setup_distributed
 from drivex.env.cache import BottomUpCache, FrameCache
@@ -239,6 +239,8 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     image_hw = (train[0].video_size[1], train[0].video_size[0])
     step_fps = train[0].step_fps
     train = ctx.shard(train)
+    # each clip's sampling phases (itself first); None plays every clip at phase 0 as DRIVE does
+    phases = phase_variants(data, "training", train, interval) if recipe.train.phase_jitter else None
     progress = progress and ctx.is_main
     precision = resolve_precision(recipe.train.precision, device)
     observer = make_observer(recipe, model, precision).to(device)
@@ -301,7 +303,8 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     for epoch in range(start_epoch, epochs):
         t0 = time.monotonic()
         order = rng.permutation(len(train))
-        batches = [[train[i] for i in order[k:k + recipe.env.batch_size]]
+        played = train if phases is None else [group[rng.integers(len(group))] for group in phases]
+        batches = [[played[i] for i in order[k:k + recipe.env.batch_size]]
                    for k in range(0, len(order), recipe.env.batch_size)]
         bar = Progress(batches, f"epoch {epoch + 1}/{epochs}", enabled=progress)
         losses: dict[str, list[float]] = {}

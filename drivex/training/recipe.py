@@ -93,6 +93,10 @@ class TrainSection:
     an average over hundreds of steps rather than a ranking of a dozen clips)."""
     keep_epochs: bool = False
     """Also keep every epoch's agent as ``agent_epoch<N>.pt`` (to compare selection rules afterwards)."""
+    phase_jitter: bool = False
+    """Each epoch, play every training clip from a random phase of the frame interval (its first frame
+    0 to ``env.interval - 1`` frames later): the same event seen through other frames, up to ``interval``
+    times as many distinct episodes for no extra annotation. Validation and testing keep phase 0."""
     val_every: int = 1
     """Validate every this many epochs (and always after the last)."""
     max_train_clips: int | None = None
