@@ -23,6 +23,8 @@ replay:
   updates_per_step: 4
 train:
   epochs: 12
+  phase_jitter: true   # each epoch plays every clip from a random phase of the 5-frame interval: up to 5x the
+                       # distinct episodes; TD3's head overfits less (fresh seeds: AP +0.03 to +0.08 on 60 clips)
 td3:
   critic_lr: 3.0e-4
   actor_lr: 3.0e-4     # thesis 3e-5; the short CPU budget needs a faster actor (as SL's 3e-4)
