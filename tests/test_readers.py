@@ -60,7 +60,8 @@ def test_attention_maps_and_input_fixations(tiny_dada):
 
 
 def test_offset_samples_the_same_stretch_later_with_its_own_frames_and_fixations(tiny_dada):
-    base, later = DadaDataset(tiny_dada, "training", interval=5), DadaDataset(tiny_dada, "training", interval=5, offset=3)
+    base = DadaDataset(tiny_dada, "training", interval=5)
+    later = DadaDataset(tiny_dada, "training", interval=5, offset=3)
     clip = later[0]
     assert clip.clip_id == base[0].clip_id and list(clip.frame_indices) == [3, 8, 13, 18, 23, 28]
     assert (clip.end, clip.toa_frame, clip.toa_step) == (29, 20, (20 - 3) // 5)

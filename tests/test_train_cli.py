@@ -365,7 +365,8 @@ def test_phase_jitter_plays_every_clip_at_random_phases_and_validates_at_phase_z
         return real(env, learner, clips, *args, **kw)
 
     monkeypatch.setattr(agent_module, "train_episode", recording)
-    common = [o for o in TINY if o != "--set"] + ["train.log_rerun=false", f"saliency.weights={trained / 'saliency.pt'}"]
+    common = [o for o in TINY if o != "--set"]
+    common += ["train.log_rerun=false", f"saliency.weights={trained / 'saliency.pt'}"]
     row = train_agent(load_recipe(None, common + ["train.epochs=3", "train.phase_jitter=true"]), tiny_data,
                       tmp_path / "pj", progress=False)
     assert np.isfinite(row["val/ap"])

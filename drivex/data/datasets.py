@@ -54,7 +54,8 @@ def open_dataset(root: str | Path, split: str, interval: int | None = None, kind
     return DadaDataset(root, split, interval=interval, deduplicate_lines=deduplicate_lines, offset=offset)
 
 
-def phase_variants(root: str | Path, split: str, clips: Sequence[Clip], interval: int | None = None) -> list[list[Clip]]:
+def phase_variants(root: str | Path, split: str, clips: Sequence[Clip],
+                   interval: int | None = None) -> list[list[Clip]]:
     """For each of ``clips`` (read from ``root``'s ``split`` at offset 0): the clip itself, then the same
     stretch sampled 1, 2, ... interval - 1 frames later, where the clip allows it.
 
