@@ -11,7 +11,9 @@ The 30 % floor: over three single-process and two 2-process runs of this config 
 ranged 0.29-0.38 (27 % of its mean), the reward 3.21-3.63 and the accident loss 0.70-0.76; two seeds
 can agree closely by chance, and the floor keeps that from failing a correct run. A broken
 all-reduce shows elsewhere and exactly: every epoch logs ``dist/replicas_differ``, the spread of a
-parameter checksum over ranks, which must be 0 (the replicas stay bit-identical).
+parameter checksum over ranks, which must be 0 (the replicas stay bit-identical). The runs play every
+clip at phase 0 (``train.phase_jitter=false``): the band was measured that way, and random phases are
+a second source of run-to-run spread that has nothing to do with the process count.
 """
 
 from __future__ import annotations
@@ -23,11 +25,13 @@ import sys
 
 import pytest
 import torch
-from test_train_cli import TINY, drivex, tiny_data  # noqa: F401  (tiny_data is a fixture)
+from test_train_cli import TINY as TINY_CLI
+from test_train_cli import drivex, tiny_data  # noqa: F401  (tiny_data is a fixture)
 
 from drivex.distributed import DistContext, average_gradients, env_rank, is_distributed
 
 METRICS = ("train/reward", "losses/critic", "losses/accident_aux")
+TINY = [*TINY_CLI, "--set", "train.phase_jitter=false"]
 
 
 def test_shard_pads_and_splits_like_distributed_sampler():
