@@ -23,6 +23,8 @@ replay:
   updates_per_step: 4
 train:
   epochs: 12
+  phase_jitter: true   # each epoch plays every clip from a random phase of the 5-frame interval (fresh seeds,
+                       # three training seeds: drive AP +0.01 to +0.03)
 sac:
   lr: 3.0e-4
   lr_alpha: 5.0e-5
