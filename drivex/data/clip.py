@@ -27,13 +27,11 @@ def check_offset(offset: int, interval: int) -> None:
         raise DataError(f"frame offset must lie in [0, {interval - 1}] for interval {interval}, got {offset}")
 
 
-def shifted_start(start: int, end: int, toa: int | None, offset: int) -> int | None:
-    """First frame of a clip sampled ``offset`` frames later, or None when that passes its end or, for an
-    accident (``toa`` its first frame), the accident itself."""
+def phase_fits(start: int, end: int, toa: int | None, offset: int) -> bool:
+    """Whether a clip can start ``offset`` frames later: not past its end nor, for an accident (``toa``
+    its first frame), past the accident."""
     shifted = start + offset
-    if shifted > end or (toa is not None and toa < shifted):
-        return None
-    return shifted
+    return shifted <= end and (toa is None or shifted <= toa)
 
 
 @dataclass(frozen=True)

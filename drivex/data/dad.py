@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from drivex.data.clip import Clip, ClipSet, check_offset, shifted_start
+from drivex.data.clip import Clip, ClipSet, check_offset, phase_fits
 from drivex.errors import DataError
 from drivex.io.video import probe
 
@@ -39,7 +39,7 @@ class DadDataset(ClipSet):
                 if label == 1 and toa >= info.frame_count:
                     raise DataError(f"positive clip has {info.frame_count} frames, DAD's accident frame is "
                                     f"{DAD_TOA_FRAME}", video)
-                if shifted_start(0, info.frame_count - 1, toa if label == 1 else None, offset) is None:
+                if not phase_fits(0, info.frame_count - 1, toa if label == 1 else None, offset):
                     continue
                 self.clips.append(Clip(dataset=self.name, split=split, clip_id=f"{folder}/{video.stem}",
                                        label=label, start=offset, end=info.frame_count - 1, toa_frame=toa,

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drivex.data.clip import Clip, ClipSet, check_offset, shifted_start
+from drivex.data.clip import Clip, ClipSet, check_offset, phase_fits
 from drivex.errors import DataError, VideoError
 from drivex.io.video import VideoInfo, probe
 
@@ -139,7 +139,7 @@ class DadaDataset(ClipSet):
             lines = deduplicate(lines)
         # an offset start can pass a short clip's end or an accident's first frame: those lines have no such phase
         self.clips = [self._clip(split_dir, phase, line, need_fixations) for line in lines
-                      if shifted_start(line.start, line.end, line.toa if line.label == 1 else None, offset) is not None]
+                      if phase_fits(line.start, line.end, line.toa if line.label == 1 else None, offset)]
 
     def _clip(self, split_dir: Path, phase: Path, line: PhaseLine, need_fixations: bool) -> Clip:
         video_path = split_dir / "rgb_videos" / line.acc / f"{line.vid}.avi"
