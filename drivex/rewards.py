@@ -10,6 +10,13 @@ in [0, 1] and ``(0, 0)`` means "no ground-truth fixation at this step".
     w_t = (exp(max(0, t_a - t)) - 1) / (exp(t_a) - 1)          earliness weight, 1 at t = 0, 0 at t >= t_a
     r_F = exp(-eta * ||p_hat - p||^2)  where p exists           sparse fixation reward
     r   = r_A + r_F
+
+drivex's anticipation horizon H (``horizon_s``, off by default, which is DRIVE's and the thesis' reward) labels
+an accident clip's steps more than H seconds before the accident as non-accident steps (y_t = 0, scored as a
+normal clip's step) and spreads the earliness weight over the last H seconds only:
+    y_t = y * 1[t_a - t <= H],   w_t = (exp(min(H, max(0, t_a - t))) - 1) / (exp(min(H, t_a)) - 1)
+Without it the weight is largest at t = 0, so the reward pays most for alarming at the start of every
+accident clip, long before anything can be seen, where those steps look like normal clips.
 """
 
 from __future__ import annotations
@@ -43,8 +50,14 @@ class RewardConfig:
     """eta in r_F = exp(-eta * ||p_hat - p||^2), with points normalised to [0, 1]."""
     use_fixation_reward: bool = True
     """Add the sparse fixation reward (off for datasets without fixations, e.g. DAD)."""
+    horizon_s: float | None = None
+    """drivex's anticipation horizon H in seconds: an accident clip's steps more than H before the accident
+    are scored as a normal clip's steps, and the earliness weight spans the last H seconds. None (DRIVE and
+    the thesis): every step of an accident clip is an accident step, weighted from t = 0."""
 
     def __post_init__(self) -> None:
+        if self.horizon_s is not None and not self.horizon_s > 0:
+            raise ValueError(f"horizon_s must be a positive number of seconds or null, got {self.horizon_s}")
         if self.negative_weight not in NEGATIVE_WEIGHTS:
             raise ValueError(f"negative_weight must be one of {sorted(NEGATIVE_WEIGHTS)}, "
                              f"got {self.negative_weight!r}")
@@ -58,18 +71,32 @@ class Reward(NamedTuple):
     fixation: Tensor
 
 
-def earliness_weight(time_s: Tensor, toa_s: Tensor) -> Tensor:
+def earliness_weight(time_s: Tensor, toa_s: Tensor, horizon_s: float | None = None) -> Tensor:
     """w_t = (exp(max(0, t_a - t)) - 1) / (exp(t_a) - 1), shape (B,).
 
     It is 1 at t = 0, decays to 0 at the accident and stays 0 after it. When t_a <= 0 there is no time
     left to anticipate (t_a = 0: the accident is already under way at the first frame; t_a < 0: a
     non-accident clip) and the weight is defined as 0, which also avoids the 0/0 at t_a = 0.
+    With a horizon H both lead times are capped at H: the weight is 1 from H seconds before the accident
+    back to t = 0 (those steps are scored as normal ones, see :func:`step_labels`).
     """
-    numerator = torch.expm1(torch.clamp(toa_s - time_s, min=0.0))
-    denominator = torch.expm1(toa_s)
+    lead = torch.clamp(toa_s - time_s, min=0.0)
+    span = toa_s
+    if horizon_s is not None:
+        lead, span = lead.clamp(max=horizon_s), span.clamp(max=horizon_s)
+    numerator = torch.expm1(lead)
+    denominator = torch.expm1(span)
     has_time = toa_s > 0
     return torch.where(has_time, numerator / torch.where(has_time, denominator, torch.ones_like(denominator)),
                        torch.zeros_like(numerator))
+
+
+def step_labels(time_s: Tensor, toa_s: Tensor, is_accident: Tensor, horizon_s: float | None = None) -> Tensor:
+    """y_t, (B,): the clip label, or with a horizon H only where the accident is at most H seconds ahead."""
+    y = is_accident.to(torch.get_default_dtype())
+    if horizon_s is None:
+        return y
+    return y * (toa_s - time_s <= horizon_s).to(y.dtype)
 
 
 def xnor(predicted_positive: Tensor, is_accident: Tensor) -> Tensor:
@@ -94,12 +121,14 @@ def anticipation_reward(score: Tensor, time_s: Tensor, toa_s: Tensor, is_acciden
     Returns:
         (B,) r_A.
     """
-    y = is_accident.to(score.dtype)
-    correct = xnor(score > config.score_threshold, is_accident).to(score.dtype)
-    weight = earliness_weight(time_s.to(score.dtype), toa_s.to(score.dtype))
+    time_s, toa_s = time_s.to(score.dtype), toa_s.to(score.dtype)
+    y = step_labels(time_s, toa_s, is_accident, config.horizon_s).to(score.dtype)
+    correct = xnor(score > config.score_threshold, y).to(score.dtype)
+    weight = earliness_weight(time_s, toa_s, config.horizon_s)
+    # normal steps: DRIVE's formula gives 0 on normal clips ("drive"), or a constant; the same value
+    # serves an accident clip's steps before the horizon
     negative_weight = NEGATIVE_WEIGHTS[config.negative_weight]
-    if negative_weight is not None:
-        weight = torch.where(y > 0, weight, torch.full_like(weight, negative_weight))
+    weight = torch.where(y > 0, weight, torch.full_like(weight, negative_weight or 0.0))
     wrong = 1.0 - correct
     # false negative: accident clip predicted negative → - lambda_fn * (1 - score)
     # false positive: normal clip predicted positive   → - lambda_fp * score

@@ -123,6 +123,21 @@ def test_exp_loss_hand_computed():
     assert accident_exp_loss(action, time, toa, y).item() == pytest.approx(expected, rel=1e-5)
 
 
+def test_exp_loss_with_a_horizon_trains_early_accident_steps_as_normal_ones():
+    action = torch.tensor([[0.0], [0.6], [0.6]])  # scores 0.5, 0.8, 0.8
+    time = torch.tensor([0.0, 2.5, 1.0])
+    toa = torch.tensor([3.0, 3.0, -0.2])
+    y = torch.tensor([1.0, 1.0, 0.0])
+    # horizon 1 s: the step at t = 0 (3 s ahead) is a negative of weight 1; t = 2.5 stays a positive
+    expected = (-math.log(0.5 + 1e-6) - math.log(0.8 + 1e-6) - math.log(0.2 + 1e-6)) / 3
+    assert accident_exp_loss(action, time, toa, y, horizon_s=1.0).item() == pytest.approx(expected, rel=1e-5)
+    # a horizon longer than every lead time is DRIVE's loss
+    assert accident_exp_loss(action, time, toa, y, horizon_s=5.0).item() == pytest.approx(
+        accident_exp_loss(action, time, toa, y).item(), rel=1e-6)
+    with pytest.raises(ValueError, match="horizon_s"):
+        AuxLossConfig(horizon_s=0.0)
+
+
 def test_scales_to_point_matches_drive_fixture():
     section = json.loads((FIXTURES / "drive_compat.json").read_text())["scales_to_point"]
     points = scales_to_normalised_point(torch.tensor(section["scales"]), tuple(section["image_shape"]),

@@ -103,3 +103,62 @@ def test_step_reward_total_is_sum():
 def test_unknown_negative_weight_rejected():
     with pytest.raises(ValueError):
         RewardConfig(negative_weight="ones")
+
+
+# ---------------------------------------------------------------- drivex's anticipation horizon
+THESIS = RewardConfig(negative_weight="one", lambda_fn=1.0, lambda_fp=0.0)
+
+
+def horizon(h, **kw):
+    return RewardConfig(**{"negative_weight": "one", "lambda_fn": 1.0, "lambda_fp": 0.0, **kw, "horizon_s": h})
+
+
+def test_horizon_scores_early_accident_steps_as_normal_ones():
+    # accident at 4 s, horizon 1.5 s: at t = 0 and t = 2 the accident is more than 1.5 s ahead
+    toa, y = t(4.0, 4.0, 4.0, 4.0), t(1, 1, 1, 1)
+    score, time = t(0.2, 0.9, 0.2, 0.9), t(0.0, 0.0, 2.0, 2.0)
+    r = anticipation_reward(score, time, toa, y, horizon(1.5))
+    # quiet earns the normal clips' weight (1 with "one"); an alarm earns nothing and no FN penalty
+    assert r.tolist() == pytest.approx([1.0, 0.0, 1.0, 0.0])
+    # without a horizon the same steps reward the alarm (weight largest at t = 0) and punish quiet
+    r0 = anticipation_reward(score, time, toa, y, THESIS)
+    assert r0[1].item() == pytest.approx(1.0) and r0[0].item() == pytest.approx(-0.8)
+    # with DRIVE's zero weight for normal clips, the early steps earn 0 when quiet too
+    r_drive = anticipation_reward(score, time, toa, y, horizon(1.5, negative_weight="drive"))
+    assert r_drive.tolist() == pytest.approx([0.0, 0.0, 0.0, 0.0])
+    # a false-positive penalty applies to them as to a normal clip's alarm
+    r_fp = anticipation_reward(t(0.9), t(0.0), t(4.0), t(1), horizon(1.5, lambda_fp=1.0))
+    assert r_fp.item() == pytest.approx(-0.9)
+
+
+def test_horizon_spreads_the_earliness_weight_over_its_last_seconds():
+    h, toa = 1.5, 4.0
+    times = t(toa - h, toa - 0.5, toa, toa + 1.0)
+    w = earliness_weight(times, t(*[toa] * 4), h)
+    assert w.tolist() == pytest.approx([1.0, math.expm1(0.5) / math.expm1(h), 0.0, 0.0], rel=1e-6)
+    # inside the window an alarm earns w_t, a miss costs the FN penalty; after contact y stays 1
+    r = anticipation_reward(t(0.9, 0.2, 0.2), t(toa - 0.5, toa - 0.5, toa + 1.0), t(toa, toa, toa), t(1, 1, 1),
+                            horizon(h))
+    assert r.tolist() == pytest.approx([math.expm1(0.5) / math.expm1(h), -0.8, -0.8], rel=1e-6)
+
+
+def test_horizon_longer_than_the_lead_changes_nothing():
+    time, toa, y = t(0.0, 0.5, 1.0), t(1.2, 1.2, 1.2), t(1, 1, 1)
+    score = t(0.9, 0.3, 0.7)
+    assert anticipation_reward(score, time, toa, y, horizon(2.0)).tolist() == pytest.approx(
+        anticipation_reward(score, time, toa, y, THESIS).tolist())
+    # normal clips are untouched by it
+    neg = (t(0.9, 0.1), t(0.0, 3.0), t(-1 / 30, -1 / 30), t(0, 0))
+    assert anticipation_reward(*neg, horizon(1.0)).tolist() == anticipation_reward(*neg, THESIS).tolist()
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0])
+def test_horizon_must_be_positive(bad):
+    with pytest.raises(ValueError, match="horizon_s"):
+        RewardConfig(horizon_s=bad)
+
+
+def test_recipes_carry_the_horizon_and_old_ones_go_without():
+    from drivex.training.recipe import load_recipe
+    assert load_recipe(None).reward.horizon_s is None  # a recipe (or an old run's) that does not say: DRIVE's
+    assert load_recipe(None, ["reward.horizon_s=1.5"]).reward.horizon_s == 1.5

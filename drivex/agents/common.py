@@ -12,7 +12,7 @@ from torch import Tensor, nn
 from drivex.agents.config import AutoencoderConfig, AuxLossConfig
 from drivex.agents.networks import ActorCritic, StateDecoder, StateEncoder, accident_score
 from drivex.distributed import average_gradients
-from drivex.rewards import has_fixation
+from drivex.rewards import has_fixation, step_labels
 
 
 @torch.no_grad()
@@ -71,14 +71,18 @@ def scales_to_normalised_point(scales: Tensor, image_hw: tuple[int, int], input_
     return torch.stack([x / input_w, y / input_h], dim=-1)
 
 
-def accident_exp_loss(accident_action: Tensor, time_s: Tensor, toa_s: Tensor, is_accident: Tensor) -> Tensor:
+def accident_exp_loss(accident_action: Tensor, time_s: Tensor, toa_s: Tensor, is_accident: Tensor,
+                      horizon_s: float | None = None) -> Tensor:
     """DRIVE's exp_loss: time-weighted binary cross-entropy of the score (a + 1) / 2, averaged over (B,).
 
         positives: -exp(-max(0, toa - t - 1)) * log(score + 1e-6)
         negatives: -log(1 - score + 1e-6)
+
+    With drivex's horizon H, an accident clip's steps more than H seconds before the accident count as
+    negatives (:func:`drivex.rewards.step_labels`).
     """
     score = accident_score(accident_action.reshape(-1))
-    y = is_accident.to(score.dtype)
+    y = step_labels(time_s, toa_s, is_accident, horizon_s).to(score.dtype)
     weight = torch.exp(-torch.clamp(toa_s - time_s - 1.0, min=0.0))
     weight = torch.where(toa_s > 0, weight, torch.ones_like(weight))
     positive = -weight * torch.log(score + 1e-6)

@@ -38,10 +38,18 @@ class AuxLossConfig:
     """Weight of the accident exp_loss in the accident policy's loss."""
     beta_fixation: float = 10.0
     """Weight of the fixation loss in the fixation policy's loss."""
+    horizon_s: float | None = None
+    """drivex's anticipation horizon H for the accident loss: an accident clip's steps more than H seconds
+    before the accident are trained as a normal clip's (target 0, weight 1). None: DRIVE's exp_loss, which
+    asks for a high score at every step of an accident clip, weighted exp(-max(0, toa - t - 1))."""
     image_hw: tuple[int, int] = (330, 792)
     """Height, width of the source video frames (only their aspect ratio matters for the padding)."""
     input_hw: tuple[int, int] = (480, 640)
     """Height, width of the model input that fixation points are normalised by."""
+
+    def __post_init__(self) -> None:
+        if self.horizon_s is not None and not self.horizon_s > 0:
+            raise ValueError(f"horizon_s must be a positive number of seconds or null, got {self.horizon_s}")
 
 
 @dataclass(frozen=True)
