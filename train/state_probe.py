@@ -1,16 +1,20 @@
 """What each part of the observation is worth, measured with linear probes (the README's ablation table).
 
-    python train/state_probe.py BENCH --saliency RUN/saliency.pt [--json]
+    python train/state_probe.py BENCH --saliency RUN/saliency.pt [--test-bench OTHER] [--horizon H]
+                                [--model linear|trees] [--json]
 
 Every step of every clip is observed as the agent would see it when it looks at the centre and has
 scored 0 (so the fused map is the bottom-up one and the gaze part is constant: the probe measures what
 the *frames* tell through each part). On the training split a logistic regression learns the accident
 score (targets and weights as DRIVE's exp_loss: accident steps weighted exp(-max(0, toa - t - 1)), the
 others 1) and a ridge regression the next human fixation, each from the step's state and the mean of the
-previous three steps' states (a crude memory). They are scored on the testing split with the drive
-protocol (AP, f-AUC) and the strict protocol (recall), and the fixation distance at 480x640. A probe is
-not the agent: the numbers say how much of the answer a part makes linearly available, not what RL makes
-of it.
+previous three steps' states (a crude memory). They are scored on the testing split (of BENCH, or of
+``--test-bench``) with the drive protocol (AP, f-AUC) and the strict protocol (recall), and the fixation
+distance at 480x640. ``--horizon H`` trains the score on drivex's horizon labels instead (accident steps
+more than H s before the accident are negatives, every step weighted 1: ``aux.horizon_s``), and
+``--model trees`` swaps the logistic regression for gradient-boosted trees (a non-linear read-out). A
+probe is not the agent: the numbers say how much of the answer a part makes available, not what RL
+makes of it.
 """
 
 from __future__ import annotations
@@ -71,25 +75,43 @@ def with_memory(states: np.ndarray) -> np.ndarray:
     return np.concatenate([states, past], axis=1)
 
 
-def design(clips: list, cols: np.ndarray) -> tuple[np.ndarray, ...]:
+def design(clips: list, cols: np.ndarray, horizon: float | None = None) -> tuple[np.ndarray, ...]:
     x = np.concatenate([with_memory(c[0][:, cols]) for c in clips])
     y = np.concatenate([np.full(len(c[0]), c[1]) for c in clips])
     t = np.concatenate([np.arange(len(c[0])) / c[3] for c in clips])
     toa = np.concatenate([np.full(len(c[0]), c[2]) for c in clips])
     fix = np.concatenate([c[4] for c in clips])
-    weight = np.where(y > 0, np.exp(-np.maximum(0.0, toa - t - 1.0)), 1.0)
-    return x, y, weight, fix
+    if horizon is None:  # DRIVE's exp_loss
+        weight = np.where(y > 0, np.exp(-np.maximum(0.0, toa - t - 1.0)), 1.0)
+    else:  # drivex's horizon labels
+        y, weight = (y > 0) & (toa - t <= horizon), np.ones(len(y))
+    return x, y.astype(int), weight, fix
 
 
-def probe(train: list, test: list, variant: str, input_hw: np.ndarray) -> dict:
-    from sklearn.linear_model import LogisticRegression, Ridge
+def score_model(kind: str):
+    """The score read-out and the name of its sample-weight argument in ``fit``."""
+    from sklearn.ensemble import HistGradientBoostingClassifier
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    if kind == "trees":
+        return HistGradientBoostingClassifier(max_iter=200, learning_rate=0.05, max_leaf_nodes=15,
+                                              random_state=0), "sample_weight"
+    return make_pipeline(StandardScaler(), LogisticRegression(C=0.1, max_iter=2000)), \
+        "logisticregression__sample_weight"
+
+
+def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: float | None = None,
+          model: str = "linear") -> dict:
+    from sklearn.linear_model import Ridge
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
     cols = columns(variant)
-    x, y, w, fix = design(train, cols)
-    clf = make_pipeline(StandardScaler(), LogisticRegression(C=0.1, max_iter=2000))
-    clf.fit(x, y, logisticregression__sample_weight=w)
+    x, y, w, fix = design(train, cols, horizon)
+    clf, weight_arg = score_model(model)
+    clf.fit(x, y, **{weight_arg: w})
     seen = fix[:, 0] > 0
     reg = make_pipeline(StandardScaler(), Ridge(alpha=10.0)).fit(x[seen], fix[seen])
     t_max = max(len(c[0]) for c in test)
@@ -117,12 +139,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("bench", type=Path)
     parser.add_argument("--saliency", type=Path, required=True, help="G's weights (a run's saliency.pt)")
+    parser.add_argument("--test-bench", type=Path, default=None,
+                        help="score on this benchmark's testing split (default: BENCH's own)")
+    parser.add_argument("--horizon", type=float, default=None,
+                        help="train the score on horizon labels of H seconds (default: DRIVE's exp_loss)")
+    parser.add_argument("--model", choices=("linear", "trees"), default="linear",
+                        help="score read-out: logistic regression or gradient-boosted trees")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    if args.horizon is not None and not args.horizon > 0:
+        parser.error("--horizon must be a positive number of seconds")
     train, input_hw = observe(args.bench, "training", args.saliency, args.threads)
-    test, _ = observe(args.bench, "testing", args.saliency, args.threads)
-    rows = [probe(train, test, v, input_hw) for v in VARIANTS]
+    test, _ = observe(args.test_bench or args.bench, "testing", args.saliency, args.threads)
+    rows = [probe(train, test, v, input_hw, args.horizon, args.model) for v in VARIANTS]
     if args.json:
         print(json.dumps(rows))
         return
