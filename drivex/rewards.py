@@ -33,6 +33,12 @@ from torch import Tensor
 NEGATIVE_WEIGHTS: dict[str, float | None] = {"drive": None, "one": 1.0}
 
 
+def check_horizon(horizon_s: float | None) -> None:
+    """ValueError unless the anticipation horizon is None or a positive number of seconds."""
+    if horizon_s is not None and not horizon_s > 0:
+        raise ValueError(f"horizon_s must be a positive number of seconds or null, got {horizon_s}")
+
+
 @dataclass(frozen=True)
 class RewardConfig:
     """Hyperparameters of the reward (SPEC §5)."""
@@ -56,8 +62,7 @@ class RewardConfig:
     the thesis): every step of an accident clip is an accident step, weighted from t = 0."""
 
     def __post_init__(self) -> None:
-        if self.horizon_s is not None and not self.horizon_s > 0:
-            raise ValueError(f"horizon_s must be a positive number of seconds or null, got {self.horizon_s}")
+        check_horizon(self.horizon_s)
         if self.negative_weight not in NEGATIVE_WEIGHTS:
             raise ValueError(f"negative_weight must be one of {sorted(NEGATIVE_WEIGHTS)}, "
                              f"got {self.negative_weight!r}")

@@ -33,6 +33,7 @@ from drivex.data.datasets import open_dataset
 from drivex.env.dashcam import DashcamEnv
 from drivex.env.observer import AttentionObserver
 from drivex.metrics.accident import DRIVE_INPUT_HW, drive_protocol, fixation_distance, strict_protocol
+from drivex.rewards import check_horizon, step_labels
 
 VARIANTS = ("pooled", "pooled+where", "pooled+motion", "pooled+where+motion", "drivex")
 
@@ -84,7 +85,8 @@ def design(clips: list, cols: np.ndarray, horizon: float | None = None) -> tuple
     if horizon is None:  # DRIVE's exp_loss
         weight = np.where(y > 0, np.exp(-np.maximum(0.0, toa - t - 1.0)), 1.0)
     else:  # drivex's horizon labels
-        y, weight = (y > 0) & (toa - t <= horizon), np.ones(len(y))
+        y = step_labels(torch.from_numpy(t), torch.from_numpy(toa), torch.from_numpy(y), horizon).numpy()
+        weight = np.ones(len(y))
     return x, y.astype(int), weight, fix
 
 
@@ -148,8 +150,10 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    if args.horizon is not None and not args.horizon > 0:
-        parser.error("--horizon must be a positive number of seconds")
+    try:
+        check_horizon(args.horizon)
+    except ValueError as e:
+        parser.error(f"--horizon: {e}")
     train, input_hw = observe(args.bench, "training", args.saliency, args.threads)
     test, _ = observe(args.test_bench or args.bench, "testing", args.saliency, args.threads)
     rows = [probe(train, test, v, input_hw, args.horizon, args.model) for v in VARIANTS]

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from drivex.rewards import check_horizon
+
 
 @dataclass(frozen=True)
 class NetworkConfig:
@@ -48,8 +50,7 @@ class AuxLossConfig:
     """Height, width of the model input that fixation points are normalised by."""
 
     def __post_init__(self) -> None:
-        if self.horizon_s is not None and not self.horizon_s > 0:
-            raise ValueError(f"horizon_s must be a positive number of seconds or null, got {self.horizon_s}")
+        check_horizon(self.horizon_s)
 
 
 @dataclass(frozen=True)
