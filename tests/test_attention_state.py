@@ -15,7 +15,14 @@ from drivex.attention.motion import (
     input_to_uint8,
     sequence_flow,
 )
-from drivex.attention.state import DRIVEX_PARTS, StateInputs, StateSpec, attention_state, state_dim
+from drivex.attention.state import (
+    DRIVEX_PARTS,
+    GLANCE_RADII,
+    StateInputs,
+    StateSpec,
+    attention_state,
+    state_dim,
+)
 from drivex.env.observer import model_input
 
 
@@ -44,6 +51,56 @@ def test_drivex_parts_dims_and_names():
         ("pooled", 0, 128), ("where", 128, 144), ("motion", 144, 175), ("gaze", 175, 179)]
     with pytest.raises(ValueError, match="unknown state 'pooled\\+colour'"):
         StateSpec("pooled+colour")
+
+
+def test_glance_is_named_apart_from_drivex():
+    spec = StateSpec("drivex+glance")
+    assert spec.parts == (*DRIVEX_PARTS, "glance") and spec.dim() == StateSpec("drivex").dim() + 6
+    assert StateSpec("glance+drive").parts == ("pooled", "glance") and StateSpec("glance+drive").needs_motion
+    # the drivex state (and so every run made with it) keeps its size
+    assert StateSpec("drivex").dim() == 179 and "glance" not in StateSpec("drivex").parts
+    assert spec.slices()["glance"] == slice(179, 185)
+
+
+def _blob_flow(h, w, cx, cy, k=0.1, radius=4):
+    """Flow (1, 2, h, w) in widths per step: a patch of cells round (cx, cy) expands by k per step."""
+    xs = ((torch.arange(w) + 0.5) / w).view(1, w).expand(h, w)
+    ys = ((torch.arange(h) + 0.5) / w).view(h, 1).expand(h, w)
+    x0, y0 = (cx + 0.5) / w, (cy + 0.5) / w
+    inside = ((torch.arange(w).view(1, w) - cx).abs() <= radius) & ((torch.arange(h).view(h, 1) - cy).abs() <= radius)
+    return torch.stack([k * (xs - x0), k * (ys - y0)])[None] * inside
+
+
+def test_glance_reads_the_motion_where_the_agent_looks():
+    h, w = 30, 40
+    assert round(GLANCE_RADII[0] * w) == 2  # the small window spans the blob below
+    flow = _blob_flow(h, w, cx=30, cy=20, radius=4)
+    flat = torch.ones(1, 1, h, w)
+    at = lambda x, y: StateSpec("glance")(StateInputs(flat, torch.zeros(1, 64, h, w), flow,
+                                                      fixation=torch.tensor([[x, y]])))[0].tolist()
+    on = at((30 + 0.5) / w, (20 + 0.5) / h)
+    off = at(0.1, 0.1)
+    # the small window lies inside the looming blob (divergence 2k), the large one takes in its edges
+    assert on[0] == pytest.approx(0.2, rel=0.05) and on[0] > on[1] > 0.0
+    assert on[2] == pytest.approx(on[0] - divergence(flow).mean().item(), abs=1e-6)
+    assert max(map(abs, off[:3])) < 1e-6  # nothing looms there (and the blob's divergence sums to ~0 over the frame)
+    # a patch that slides right against a still scene: its flow relative to the frame's is to the right
+    slide = torch.zeros(1, 2, h, w)
+    slide[0, 0, 18:23, 28:33] = 0.02
+    moved = StateSpec("glance")(StateInputs(flat, torch.zeros(1, 64, h, w), slide,
+                                            fixation=torch.tensor([[30.5 / w, 20.5 / h]])))[0].tolist()
+    assert moved[3] > 0.1 and moved[4] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_glance_without_fixation_or_flow_looks_at_the_centre():
+    h, w = 30, 40
+    s = torch.full((1, 1, h, w), 0.1)
+    s[0, 0, 14:17, 19:22] = 1.0  # salient at the centre
+    out = StateSpec("glance")(StateInputs(s, torch.zeros(1, 64, h, w)))[0].tolist()
+    assert out[:5] == [0.0] * 5
+    assert out[5] > 1.0  # the centre window is much more salient than the map on average
+    uniform = StateSpec("glance")(StateInputs(torch.ones(1, 1, h, w), torch.zeros(1, 64, h, w)))[0]
+    assert uniform[5].item() == pytest.approx(0.0, abs=1e-6)
 
 
 def test_where_finds_the_saliency_mass():

@@ -17,6 +17,15 @@ naming the parts: ``pooled+where+gaze``):
 - ``gaze``    (4) the fixation the top-down pass used (x, y in [-1, 1]), whether there was one, and the
   previous accident score (the fusion weight's source).
 
+One more part is not in ``drivex`` (runs made with it keep their state size); add it by name, e.g.
+``drivex+glance``:
+
+- ``glance``  (6) motion *where the agent looks*: the mean divergence in a small and a large window round
+  the fixation (the centre before the first one), the small window's divergence and flow (x, y) less the
+  whole frame's (what moves unlike the scene), and how salient the window is against the whole map.
+  Whether the looked-at thing looms, and how it moves, is what tells a crash from a near miss late in a
+  clip; pooled over the frame it is lost in the scene's own expansion.
+
 Positions are in [-1, 1] over the whole model input (x right, y down).
 """
 
@@ -34,6 +43,10 @@ GRID = (3, 4)
 _CELLS = GRID[0] * GRID[1]
 #: What ``state: drivex`` is made of.
 DRIVEX_PARTS = ("pooled", "where", "motion", "gaze")
+#: Every part, in the order they are concatenated.
+ALL_PARTS = (*DRIVEX_PARTS, "glance")
+#: Half-sizes of ``glance``'s windows as shares of the map width (2 and 4 cells of the lite model's 40).
+GLANCE_RADII = (0.05, 0.1)
 # Flow is in widths per step (a few hundredths for traffic); scaled so typical values are about 1.
 _FLOW_SCALE = 10.0
 
@@ -117,6 +130,34 @@ def _motion(inp: StateInputs) -> torch.Tensor:
     return torch.cat([_grid(div), _grid(speed) * _FLOW_SCALE, weighted * _FLOW_SCALE, where_looming], dim=1)
 
 
+def _windows(fixation: torch.Tensor | None, b: int, h: int, w: int, device: torch.device) -> list[torch.Tensor]:
+    """(B, 1, h, w) 0/1 masks of :data:`GLANCE_RADII`'s square windows round ``fixation`` (B, 2) in [0, 1]
+    (the map centre where it is None); each holds at least the fixation's cell."""
+    centre = torch.full((b, 2), 0.5, device=device) if fixation is None else fixation.to(device).float().clamp(0, 1)
+    ys = torch.arange(h, device=device).view(1, 1, h, 1) + 0.5
+    xs = torch.arange(w, device=device).view(1, 1, 1, w) + 0.5
+    cx, cy = (centre[:, 0] * w).view(-1, 1, 1, 1), (centre[:, 1] * h).view(-1, 1, 1, 1)
+    return [(((xs - cx).abs() <= max(r * w, 0.5)) & ((ys - cy).abs() <= max(r * w, 0.5))).float()
+            for r in GLANCE_RADII]
+
+
+def _glance(inp: StateInputs) -> torch.Tensor:
+    s = inp.saliency
+    b, _, h, w = s.shape
+    flow = inp.flow if inp.flow is not None else torch.zeros((b, 2, h, w), device=s.device)
+    div = divergence(flow)
+    small, large = _windows(inp.fixation, b, h, w, s.device)
+
+    def mean_in(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        return (x * mask).sum(dim=(2, 3)) / mask.sum(dim=(2, 3)).clamp(min=1.0)  # (B, channels)
+
+    frame_div, frame_flow = div.mean(dim=(2, 3)), flow.mean(dim=(2, 3))
+    div_small = mean_in(div, small)
+    salient = torch.log((mean_in(s.clamp(min=0), small) + 1e-3) / (s.clamp(min=0).mean(dim=(2, 3)) + 1e-3))
+    return torch.cat([div_small, mean_in(div, large), div_small - frame_div,
+                      (mean_in(flow, small) - frame_flow) * _FLOW_SCALE, salient], dim=1)
+
+
 def _gaze(inp: StateInputs) -> torch.Tensor:
     b, device = inp.saliency.shape[0], inp.saliency.device
     if inp.fixation is None:
@@ -128,16 +169,17 @@ def _gaze(inp: StateInputs) -> torch.Tensor:
 
 
 _PART_FNS: dict[str, Callable[[StateInputs], torch.Tensor]] = {
-    "pooled": _pooled, "where": _where, "motion": _motion, "gaze": _gaze}
+    "pooled": _pooled, "where": _where, "motion": _motion, "gaze": _gaze, "glance": _glance}
 _PART_DIMS: dict[str, Callable[[int], int]] = {
     "pooled": lambda c: 2 * c, "where": lambda c: 4 + _CELLS, "motion": lambda c: 2 * _CELLS + 4 + 3,
-    "gaze": lambda c: 4}
+    "gaze": lambda c: 4, "glance": lambda c: 6}
 _NAMED = {"drive": ("pooled",), "drivex": DRIVEX_PARTS}
 
 
 @dataclass(frozen=True)
 class StateSpec:
-    """A named observation: ``drive`` (SPEC §3 exactly), ``drivex``, or parts joined by ``+``."""
+    """A named observation: ``drive`` (SPEC §3 exactly), ``drivex``, or parts joined by ``+`` (a name
+    among them stands for its parts: ``drivex+glance``)."""
 
     name: str = "drive"
 
@@ -148,16 +190,16 @@ class StateSpec:
     def parts(self) -> tuple[str, ...]:
         if self.name in _NAMED:
             return _NAMED[self.name]
-        parts = tuple(p.strip() for p in self.name.split("+"))
+        parts = [q for p in self.name.split("+") for q in _NAMED.get(p.strip(), (p.strip(),))]
         unknown = [p for p in parts if p not in _PART_FNS]
         if unknown or not parts:
             raise ValueError(f"unknown state {self.name!r}: use drive, drivex or parts joined by '+' from "
-                             f"{', '.join(_PART_FNS)}")
-        return tuple(p for p in DRIVEX_PARTS if p in parts)  # canonical order
+                             f"{', '.join(_PART_FNS)} (drive and drivex stand for their parts)")
+        return tuple(p for p in ALL_PARTS if p in parts)  # canonical order
 
     @property
     def needs_motion(self) -> bool:
-        return "motion" in self.parts
+        return "motion" in self.parts or "glance" in self.parts
 
     def dim(self, channels: int = 64) -> int:
         """Length of the state vector for a ``channels``-deep feature volume."""
