@@ -76,8 +76,11 @@ def test_glance_reads_the_motion_where_the_agent_looks():
     assert round(GLANCE_RADII[0] * w) == 2  # the small window spans the blob below
     flow = _blob_flow(h, w, cx=30, cy=20, radius=4)
     flat = torch.ones(1, 1, h, w)
-    at = lambda x, y: StateSpec("glance")(StateInputs(flat, torch.zeros(1, 64, h, w), flow,
-                                                      fixation=torch.tensor([[x, y]])))[0].tolist()
+
+    def at(x, y):
+        inputs = StateInputs(flat, torch.zeros(1, 64, h, w), flow, fixation=torch.tensor([[x, y]]))
+        return StateSpec("glance")(inputs)[0].tolist()
+
     on = at((30 + 0.5) / w, (20 + 0.5) / h)
     off = at(0.1, 0.1)
     # the small window lies inside the looming blob (divergence 2k), the large one takes in its edges

@@ -1,0 +1,46 @@
+"""train/perception_ceiling.py end to end on a tiny synthetic benchmark, and its refusal of other data."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from drivex.attention.saliency import build_saliency_model, save_saliency_weights
+
+SCRIPT = Path(__file__).resolve().parents[1] / "train" / "perception_ceiling.py"
+
+
+def run(*args):
+    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    path = tmp_path_factory.mktemp("g") / "saliency.pt"
+    save_saliency_weights(build_saliency_model("lite"), path)
+    return path
+
+
+def test_reads_out_every_feature_set(tmp_path, weights):
+    bench = tmp_path / "bench"
+    res = subprocess.run([sys.executable, "-m", "drivex.cli.main", "synth", str(bench), "--clips", "16", "--seconds",
+                          "3", "--size", "160x68", "--fps", "10", "--splits", "0.5,0.1,0.4", "--quiet"],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    res = run(bench, "--saliency", weights, "--json")
+    assert res.returncode == 0, res.stderr
+    rows = json.loads(res.stdout)
+    assert [r["read-out"] for r in rows] == [
+        "hazard box (annotations)", "flow in the hazard box", "glance at the driver's gaze",
+        "glance at the gaze, 5% of the width off", "glance at the gaze, 10% of the width off", "glance at G's peak"]
+    for r in rows:
+        assert 0.0 <= r["drive_ap"] <= 1.0 and 0.0 <= r["f_auc"] <= 1.0 and 0.0 <= r["strict_recall"] <= 1.0
+
+
+def test_needs_the_synthetic_annotations(tiny_dada, weights):
+    res = run(tiny_dada, "--saliency", weights)
+    assert res.returncode != 0
+    assert res.stderr.strip().splitlines()[-1].startswith("error: ") and "drivex synth" in res.stderr
+    assert "Traceback" not in res.stderr

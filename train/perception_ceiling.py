@@ -1,0 +1,204 @@
+"""How far perception limits anticipation: read-outs of what is seen at the hazard, at the driver's gaze
+and at G's peak, scored like an agent (the README's perception-ceiling table).
+
+    python train/perception_ceiling.py BENCH --saliency RUN/saliency.pt [--test-bench OTHER] [--json]
+
+Needs drivex's synthetic benchmark (its annotations hold the hazard boxes and the frame from which an
+accident's motion differs from every near miss's, ``distinct_frame``). For every step of every clip a
+read-out (gradient-boosted trees) is trained on the training split to score the phase the oracle scores:
+an accident clip's steps from ``distinct_frame`` on are positives, every other step a negative. Each
+read-out sees one set of per-step features together with the same features of the previous three steps:
+
+- ``hazard box (annotations)``: the hazard's box size, position, log growth and movement, as a perfect
+  detector and tracker would give them;
+- ``flow in the hazard box``: the mean Farneback divergence inside the annotated box and the box's
+  movement (where the hazard is, but its growth only through the flow);
+- ``glance at the driver's gaze``: the ``glance`` part of the state (motion in windows round a point)
+  at the driver's fixation of the step, and the point; then with that point moved by Gaussian noise of
+  5 % and 10 % of the frame width (an agent whose gaze is that far off);
+- ``glance at G's peak``: the same at the bottom-up saliency maximum.
+
+They are scored on the testing split with the drive protocol (AP, f-AUC) and the strict protocol
+(recall and mTTA at the threshold where at most 10 % of the harmless clips alarm). A read-out is not the
+agent: the numbers say what the features make available when a perfect learner reads them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from drivex.attention.motion import divergence
+from drivex.attention.saliency import build_saliency_model, load_saliency_weights
+from drivex.attention.state import StateInputs, StateSpec
+from drivex.data.datasets import open_dataset
+from drivex.env.dashcam import DashcamEnv
+from drivex.env.observer import AttentionObserver
+from drivex.metrics.accident import drive_protocol, strict_protocol
+
+LAGS = 4
+GAZE_NOISE = (0.05, 0.1)
+
+
+@dataclass
+class ClipView:
+    """What one clip shows, step by step."""
+
+    label: int
+    toa_s: float
+    step_fps: float
+    phase: np.ndarray  # (T,) 1 from the distinct frame of an accident on
+    boxes: np.ndarray  # (T, 4) hazard box x0, y0, x1, y1 normalised by the input; nan where none
+    gaze: np.ndarray  # (T, 2) driver's fixation normalised by the input; nan where none
+    flow: torch.Tensor  # (T, 2, h, w)
+    saliency: torch.Tensor  # (T, 1, h, w) bottom-up, normalised
+
+
+def view_split(bench: Path, split: str, saliency: Path, threads: int) -> list[ClipView]:
+    torch.set_num_threads(threads)
+    model = build_saliency_model("lite")
+    load_saliency_weights(model, saliency)
+    observer = AttentionObserver(model, model.input_shape, state="drivex+glance")
+    clips = list(open_dataset(bench, split))
+    env = DashcamEnv(clips, observer)
+    h_in, w_in = observer.input_shape
+    out = []
+    for k, clip in enumerate(clips):
+        ann = clip.annotation
+        if ann is None or "distinct_frame" not in ann:
+            sys.exit(f"error: {clip.clip_id} has no synthetic annotation (distinct_frame): "
+                     "the ceiling needs a benchmark made by `drivex synth`")
+        lb = env.letterbox(clip)
+        steps = clip.num_steps
+        frames = np.asarray(clip.frame_indices)
+        phase = (frames >= ann["distinct_frame"]).astype(int) if clip.label == 1 and ann["distinct_frame"] else \
+            np.zeros(steps, int)
+        boxes = np.full((steps, 4), np.nan)
+        for t, b in enumerate(clip.hazard_boxes() or []):
+            if b is not None:
+                corners = lb.to_input(np.array([[b[0], b[1]], [b[2], b[3]]], np.float64))
+                boxes[t] = (corners / [w_in, h_in]).reshape(-1)
+        gaze = np.full((steps, 2), np.nan)
+        fix = clip.fixations_input(lb)
+        if fix is not None:
+            seen = clip.has_fixation
+            gaze[seen] = fix[seen] / [w_in, h_in]
+        bu = env.bottom_up_of(clip)
+        out.append(ClipView(clip.label, clip.toa_s, clip.step_fps, phase, boxes, gaze,
+                            observer.sequence_motion(env.frames_of(clip)), bu.saliency.float()))
+        print(f"\r{split}: {k + 1}/{len(clips)} clips", end="", file=sys.stderr)
+    print(file=sys.stderr)
+    return out
+
+
+def _with_lags(x: np.ndarray) -> np.ndarray:
+    lagged = [x] + [np.concatenate([np.repeat(x[:1], k, 0), x[:-k]]) for k in range(1, LAGS)]
+    return np.concatenate(lagged, axis=1)
+
+
+def _moves(xy: np.ndarray) -> np.ndarray:
+    return np.nan_to_num(np.diff(xy, axis=0, prepend=xy[:1]))
+
+
+def box_features(v: ClipView) -> np.ndarray:
+    b = v.boxes
+    size = np.stack([b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]], 1)
+    where = np.stack([(b[:, 0] + b[:, 2]) / 2, b[:, 3]], 1)  # centre x, bottom edge
+    growth = np.log(np.clip(size, 1e-3, None))
+    growth = np.diff(growth, axis=0, prepend=growth[:1])
+    seen = np.isfinite(b[:, :1]).astype(float)
+    return np.nan_to_num(np.concatenate([seen, size, where, growth, _moves(where)], 1))
+
+
+def box_flow_features(v: ClipView) -> np.ndarray:
+    div = divergence(v.flow)[:, 0].numpy()
+    h, w = div.shape[1:]
+    inside = np.zeros(len(div))
+    for t, b in enumerate(v.boxes):
+        if np.isfinite(b).all():
+            x0, x1 = int(b[0] * w), max(int(np.ceil(b[2] * w)), int(b[0] * w) + 1)
+            y0, y1 = int(b[1] * h), max(int(np.ceil(b[3] * h)), int(b[1] * h) + 1)
+            inside[t] = div[t, max(y0, 0):y1, max(x0, 0):x1].mean()
+    where = np.stack([(v.boxes[:, 0] + v.boxes[:, 2]) / 2, v.boxes[:, 3]], 1)
+    return np.concatenate([np.nan_to_num(inside)[:, None], _moves(where)], 1)
+
+
+def glance_features(v: ClipView, points: np.ndarray) -> np.ndarray:
+    """The ``glance`` part at ``points`` (T, 2) in [0, 1] (nan: the centre), beside the points."""
+    pts = np.where(np.isfinite(points), points, 0.5).astype(np.float32)
+    volume = torch.zeros((len(pts), 1, *v.saliency.shape[2:]))
+    inputs = StateInputs(v.saliency, volume, v.flow, fixation=torch.from_numpy(pts))
+    return np.concatenate([StateSpec("glance")(inputs).numpy(), pts], 1)
+
+
+def saliency_peaks(v: ClipView) -> np.ndarray:
+    t, _, h, w = v.saliency.shape
+    k = v.saliency.view(t, -1).argmax(1).numpy()
+    return np.stack([(k % w + 0.5) / w, (k // w + 0.5) / h], 1)
+
+
+def readouts(v: ClipView, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    out = {"hazard box (annotations)": box_features(v), "flow in the hazard box": box_flow_features(v),
+           "glance at the driver's gaze": glance_features(v, v.gaze)}
+    for sigma in GAZE_NOISE:
+        noisy = v.gaze + rng.normal(0.0, sigma, v.gaze.shape) * [1.0, v.flow.shape[3] / v.flow.shape[2]]
+        out[f"glance at the gaze, {sigma:.0%} of the width off"] = glance_features(v, np.clip(noisy, 0, 1))
+    out["glance at G's peak"] = glance_features(v, saliency_peaks(v))
+    return {k: _with_lags(x) for k, x in out.items()}
+
+
+def ceiling(train: list[ClipView], test: list[ClipView]) -> list[dict]:
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    rng = np.random.default_rng(0)
+    train_x = [readouts(v, rng) for v in train]
+    test_x = [readouts(v, rng) for v in test]
+    labels = np.array([v.label for v in test])
+    toa = np.array([v.toa_s for v in test])
+    fps = float(np.median([v.step_fps for v in test]))
+    y = np.concatenate([v.phase for v in train])
+    rows = []
+    for name in train_x[0]:
+        clf = HistGradientBoostingClassifier(max_iter=300, learning_rate=0.05, max_leaf_nodes=15, random_state=0)
+        clf.fit(np.concatenate([x[name] for x in train_x]), y)
+        t_max = max(len(v.phase) for v in test)
+        scores = np.zeros((len(test), t_max), np.float32)
+        for i, x in enumerate(test_x):
+            s = clf.predict_proba(x[name])[:, 1]
+            scores[i, : len(s)], scores[i, len(s):] = s, s[-1]
+        drive, strict = drive_protocol(scores, labels, toa, fps), strict_protocol(scores, labels, toa, fps)
+        rows.append({"read-out": name, "drive_ap": drive.ap, "f_auc": drive.f_auc, "strict_recall": strict.recall,
+                     "strict_mtta": strict.mtta})
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("bench", type=Path, help="a `drivex synth` benchmark (its training split trains)")
+    parser.add_argument("--saliency", type=Path, required=True, help="G's weights (a run's saliency.pt)")
+    parser.add_argument("--test-bench", type=Path, default=None,
+                        help="score on this benchmark's testing split (default: BENCH's own)")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    train = view_split(args.bench, "training", args.saliency, args.threads)
+    test = view_split(args.test_bench or args.bench, "testing", args.saliency, args.threads)
+    rows = ceiling(train, test)
+    if args.json:
+        print(json.dumps(rows))
+        return
+    print("| read-out (with the previous three steps) | drive AP | f-AUC | strict recall | strict mTTA (s) |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        mtta = "-" if r["strict_mtta"] is None else f"{r['strict_mtta']:.2f}"
+        print(f"| {r['read-out']} | {r['drive_ap']:.2f} | {r['f_auc']:.2f} | {r['strict_recall']:.2f} | {mtta} |")
+
+
+if __name__ == "__main__":
+    main()
