@@ -31,10 +31,13 @@ def test_reads_out_every_feature_set(tmp_path, weights):
     assert res.returncode == 0, res.stderr
     res = run(bench, "--saliency", weights, "--json")
     assert res.returncode == 0, res.stderr
-    rows = json.loads(res.stdout)
+    out = json.loads(res.stdout)
+    rows = out["readouts"]
+    assert 0.0 <= out["g_peak_in_hazard_box"] <= 1.0
     assert [r["read-out"] for r in rows] == [
         "hazard box (annotations)", "flow in the hazard box", "glance at the driver's gaze",
-        "glance at the gaze, 5% of the width off", "glance at the gaze, 10% of the width off", "glance at G's peak"]
+        "glance at the gaze, 5% of the width off", "glance at the gaze, 10% of the width off", "glance at G's peak",
+        "drivex state"]
     for r in rows:
         assert 0.0 <= r["drive_ap"] <= 1.0 and 0.0 <= r["f_auc"] <= 1.0 and 0.0 <= r["strict_recall"] <= 1.0
 

@@ -16,7 +16,9 @@ read-out sees one set of per-step features together with the same features of th
 - ``glance at the driver's gaze``: the ``glance`` part of the state (motion in windows round a point)
   at the driver's fixation of the step, and the point; then with that point moved by Gaussian noise of
   5 % and 10 % of the frame width (an agent whose gaze is that far off);
-- ``glance at G's peak``: the same at the bottom-up saliency maximum.
+- ``glance at G's peak``: the same at the bottom-up saliency maximum;
+- ``drivex state``: the whole ``state: drivex`` vector, observed as ``state_probe.py`` does (looking at
+  the centre, previous score 0).
 
 They are scored on the testing split with the drive protocol (AP, f-AUC) and the strict protocol
 (recall and mTTA at the threshold where at most 10 % of the harmless clips alarm). A read-out is not the
@@ -35,12 +37,11 @@ import numpy as np
 import torch
 
 from drivex.attention.motion import divergence
-from drivex.attention.saliency import build_saliency_model, load_saliency_weights
 from drivex.attention.state import StateInputs, StateSpec
-from drivex.data.datasets import open_dataset
-from drivex.env.dashcam import DashcamEnv
-from drivex.env.observer import AttentionObserver
 from drivex.metrics.accident import drive_protocol, strict_protocol
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from state_probe import observe, probe_env  # noqa: E402 -- a sibling script
 
 LAGS = 4
 GAZE_NOISE = (0.05, 0.1)
@@ -54,20 +55,18 @@ class ClipView:
     toa_s: float
     step_fps: float
     phase: np.ndarray  # (T,) 1 from the distinct frame of an accident on
+    dangerous: np.ndarray  # (T,) bool, from the hazard's onset on (accidents and near misses)
     boxes: np.ndarray  # (T, 4) hazard box x0, y0, x1, y1 normalised by the input; nan where none
     gaze: np.ndarray  # (T, 2) driver's fixation normalised by the input; nan where none
     flow: torch.Tensor  # (T, 2, h, w)
     saliency: torch.Tensor  # (T, 1, h, w) bottom-up, normalised
+    state: np.ndarray  # (T, D) the drivex state, looking at the centre
 
 
 def view_split(bench: Path, split: str, saliency: Path, threads: int) -> list[ClipView]:
-    torch.set_num_threads(threads)
-    model = build_saliency_model("lite")
-    load_saliency_weights(model, saliency)
-    observer = AttentionObserver(model, model.input_shape, state="drivex+glance")
-    clips = list(open_dataset(bench, split))
-    env = DashcamEnv(clips, observer)
+    clips, observer, env = probe_env(bench, split, saliency, threads, state="drivex+glance")
     h_in, w_in = observer.input_shape
+    states = [c[0] for c in observe(bench, split, saliency, threads)[0]]
     out = []
     for k, clip in enumerate(clips):
         ann = clip.annotation
@@ -79,6 +78,8 @@ def view_split(bench: Path, split: str, saliency: Path, threads: int) -> list[Cl
         frames = np.asarray(clip.frame_indices)
         phase = (frames >= ann["distinct_frame"]).astype(int) if clip.label == 1 and ann["distinct_frame"] else \
             np.zeros(steps, int)
+        onset = ann.get("hazard_onset_frame")
+        dangerous = frames >= onset if onset is not None else np.zeros(steps, bool)
         boxes = np.full((steps, 4), np.nan)
         for t, b in enumerate(clip.hazard_boxes() or []):
             if b is not None:
@@ -90,8 +91,8 @@ def view_split(bench: Path, split: str, saliency: Path, threads: int) -> list[Cl
             seen = clip.has_fixation
             gaze[seen] = fix[seen] / [w_in, h_in]
         bu = env.bottom_up_of(clip)
-        out.append(ClipView(clip.label, clip.toa_s, clip.step_fps, phase, boxes, gaze,
-                            observer.sequence_motion(env.frames_of(clip)), bu.saliency.float()))
+        out.append(ClipView(clip.label, clip.toa_s, clip.step_fps, phase, dangerous, boxes, gaze,
+                            observer.sequence_motion(env.frames_of(clip)), bu.saliency.float(), states[k]))
         print(f"\r{split}: {k + 1}/{len(clips)} clips", end="", file=sys.stderr)
     print(file=sys.stderr)
     return out
@@ -143,6 +144,17 @@ def saliency_peaks(v: ClipView) -> np.ndarray:
     return np.stack([(k % w + 0.5) / w, (k // w + 0.5) / h], 1)
 
 
+def peak_in_box(views: list[ClipView]) -> float:
+    """Share of the steps from a hazard's onset on (where its box is seen) whose bottom-up peak is inside it."""
+    hits = []
+    for v in views:
+        peaks = saliency_peaks(v)
+        for t in np.flatnonzero(v.dangerous & np.isfinite(v.boxes[:, 0])):
+            (x, y), b = peaks[t], v.boxes[t]
+            hits.append(b[0] <= x <= b[2] and b[1] <= y <= b[3])
+    return float(np.mean(hits)) if hits else float("nan")
+
+
 def readouts(v: ClipView, rng: np.random.Generator) -> dict[str, np.ndarray]:
     out = {"hazard box (annotations)": box_features(v), "flow in the hazard box": box_flow_features(v),
            "glance at the driver's gaze": glance_features(v, v.gaze)}
@@ -150,6 +162,7 @@ def readouts(v: ClipView, rng: np.random.Generator) -> dict[str, np.ndarray]:
         noisy = v.gaze + rng.normal(0.0, sigma, v.gaze.shape) * [1.0, v.flow.shape[3] / v.flow.shape[2]]
         out[f"glance at the gaze, {sigma:.0%} of the width off"] = glance_features(v, np.clip(noisy, 0, 1))
     out["glance at G's peak"] = glance_features(v, saliency_peaks(v))
+    out["drivex state"] = v.state
     return {k: _with_lags(x) for k, x in out.items()}
 
 
@@ -189,15 +202,16 @@ def main() -> None:
     args = parser.parse_args()
     train = view_split(args.bench, "training", args.saliency, args.threads)
     test = view_split(args.test_bench or args.bench, "testing", args.saliency, args.threads)
-    rows = ceiling(train, test)
+    rows, in_box = ceiling(train, test), peak_in_box(test)
     if args.json:
-        print(json.dumps(rows))
+        print(json.dumps({"readouts": rows, "g_peak_in_hazard_box": in_box}))
         return
     print("| read-out (with the previous three steps) | drive AP | f-AUC | strict recall | strict mTTA (s) |")
     print("|---|---|---|---|---|")
     for r in rows:
         mtta = "-" if r["strict_mtta"] is None else f"{r['strict_mtta']:.2f}"
         print(f"| {r['read-out']} | {r['drive_ap']:.2f} | {r['f_auc']:.2f} | {r['strict_recall']:.2f} | {mtta} |")
+    print(f"\nG's bottom-up peak is inside the hazard's box on {in_box:.0%} of the testing steps from its onset on.")
 
 
 if __name__ == "__main__":

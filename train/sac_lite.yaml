@@ -34,3 +34,8 @@ sac:
   policy_weight_decay: 1.0e-5
   target_entropy: -3.0
   alpha_min: 1.0e-4
+  aux:
+    horizon_s: 1.5         # drivex's anticipation horizon for the supervised score loss: an accident clip's steps
+                           # more than 1.5 s before it are trained as a normal clip's (null: DRIVE's exp_loss).
+                           # Fresh seeds 7 / 8, three training seeds: drive AP 0.80 / 0.87 -> 0.87 / 0.87 with
+                           # mTTA@0.5 0.50 / 0.53 s (1.0 s: AP 0.84 / 0.88 but mTTA 0.25 / 0.37 s)

@@ -38,14 +38,20 @@ from drivex.rewards import check_horizon, step_labels
 VARIANTS = ("pooled", "pooled+where", "pooled+motion", "pooled+where+motion", "drivex")
 
 
-def observe(bench: Path, split: str, saliency: Path, threads: int) -> tuple[list, np.ndarray]:
-    """Per clip: (states (T, D) of the full drivex state, label, toa_s, step_fps, next fixation (T, 2))."""
+def probe_env(bench: Path, split: str, saliency: Path, threads: int,
+              state: str = "drivex") -> tuple[list, AttentionObserver, DashcamEnv]:
+    """The split's clips, an observer with G of ``saliency`` (lite) and ``state``, and an environment on them."""
     torch.set_num_threads(threads)
     model = build_saliency_model("lite")
     load_saliency_weights(model, saliency)
-    observer = AttentionObserver(model, model.input_shape, state="drivex")
+    observer = AttentionObserver(model, model.input_shape, state=state)
     clips = list(open_dataset(bench, split))
-    env = DashcamEnv(clips, observer)
+    return clips, observer, DashcamEnv(clips, observer)
+
+
+def observe(bench: Path, split: str, saliency: Path, threads: int) -> tuple[list, np.ndarray]:
+    """Per clip: (states (T, D) of the full drivex state, label, toa_s, step_fps, next fixation (T, 2))."""
+    clips, observer, env = probe_env(bench, split, saliency, threads)
     out = []
     for k in range(0, len(clips), 5):
         batch = clips[k:k + 5]
