@@ -33,3 +33,7 @@ td3:
   explore_noise_clip: 0.3
   target_noise_std: 0.2
   target_noise_clip: 0.5
+  aux:
+    horizon_s: 1.5     # drivex's anticipation horizon for the supervised score loss: an accident clip's steps more
+                       # than 1.5 s before it are trained as a normal clip's (null: DRIVE's exp_loss). Fresh seeds
+                       # 7 / 8, three training seeds: drive AP 0.76 / 0.76 -> 0.80 / 0.83, mTTA@0.5 0.88 / 0.77 s

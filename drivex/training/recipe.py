@@ -2,7 +2,7 @@
 
     learner: td3            # td3 | sac | sl
     seed: 0
-    state: drivex           # drive (SPEC §3, DRIVE's 128-d) | drivex (with position and motion) | parts a+b (drivex+glance)
+    state: drivex           # drive (SPEC §3, 128-d) | drivex (position and motion) | parts a+b (drivex+glance)
     saliency: {model: lite, weights: null, pretrain_epochs: 6}
     env: {batch_size: 5, interval: 5, fusion: dynamic}
     reward: {lambda_fn: 1.0}
