@@ -41,7 +41,7 @@ from drivex.attention.state import StateInputs, StateSpec
 from drivex.metrics.accident import drive_protocol, strict_protocol
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from state_probe import observe, probe_env  # noqa: E402 -- a sibling script
+from state_probe import observe_clips, probe_env  # noqa: E402 -- a sibling script
 
 LAGS = 4
 GAZE_NOISE = (0.05, 0.1)
@@ -64,9 +64,9 @@ class ClipView:
 
 
 def view_split(bench: Path, split: str, saliency: Path, threads: int) -> list[ClipView]:
-    clips, observer, env = probe_env(bench, split, saliency, threads, state="drivex+glance")
+    clips, observer, env = probe_env(bench, split, saliency, threads)
     h_in, w_in = observer.input_shape
-    states = [c[0] for c in observe(bench, split, saliency, threads)[0]]
+    states = [c[0] for c in observe_clips(clips, env, split)]  # the drivex state, as state_probe observes it
     out = []
     for k, clip in enumerate(clips):
         ann = clip.annotation
@@ -107,10 +107,15 @@ def _moves(xy: np.ndarray) -> np.ndarray:
     return np.nan_to_num(np.diff(xy, axis=0, prepend=xy[:1]))
 
 
+def _box_foot(boxes: np.ndarray) -> np.ndarray:
+    """(T, 4) boxes -> (T, 2) centre x and bottom edge (where the thing stands on the road)."""
+    return np.stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]], 1)
+
+
 def box_features(v: ClipView) -> np.ndarray:
     b = v.boxes
     size = np.stack([b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]], 1)
-    where = np.stack([(b[:, 0] + b[:, 2]) / 2, b[:, 3]], 1)  # centre x, bottom edge
+    where = _box_foot(b)
     growth = np.log(np.clip(size, 1e-3, None))
     growth = np.diff(growth, axis=0, prepend=growth[:1])
     seen = np.isfinite(b[:, :1]).astype(float)
@@ -126,8 +131,7 @@ def box_flow_features(v: ClipView) -> np.ndarray:
             x0, x1 = int(b[0] * w), max(int(np.ceil(b[2] * w)), int(b[0] * w) + 1)
             y0, y1 = int(b[1] * h), max(int(np.ceil(b[3] * h)), int(b[1] * h) + 1)
             inside[t] = div[t, max(y0, 0):y1, max(x0, 0):x1].mean()
-    where = np.stack([(v.boxes[:, 0] + v.boxes[:, 2]) / 2, v.boxes[:, 3]], 1)
-    return np.concatenate([np.nan_to_num(inside)[:, None], _moves(where)], 1)
+    return np.concatenate([np.nan_to_num(inside)[:, None], _moves(_box_foot(v.boxes))], 1)
 
 
 def glance_features(v: ClipView, points: np.ndarray) -> np.ndarray:

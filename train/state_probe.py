@@ -52,6 +52,11 @@ def probe_env(bench: Path, split: str, saliency: Path, threads: int,
 def observe(bench: Path, split: str, saliency: Path, threads: int) -> tuple[list, np.ndarray]:
     """Per clip: (states (T, D) of the full drivex state, label, toa_s, step_fps, next fixation (T, 2))."""
     clips, observer, env = probe_env(bench, split, saliency, threads)
+    return observe_clips(clips, env, split), np.asarray(observer.input_shape)
+
+
+def observe_clips(clips: list, env: DashcamEnv, split: str) -> list:
+    """:func:`observe`'s per-clip tuples, through an environment already built on ``clips``."""
     out = []
     for k in range(0, len(clips), 5):
         batch = clips[k:k + 5]
@@ -67,7 +72,7 @@ def observe(bench: Path, split: str, saliency: Path, threads: int) -> tuple[list
             out.append((seq[b, : clip.num_steps], clip.label, clip.toa_s, clip.step_fps, next_fix))
         print(f"\r{split}: {min(k + 5, len(clips))}/{len(clips)} clips", end="", file=sys.stderr)
     print(file=sys.stderr)
-    return out, np.asarray(observer.input_shape)
+    return out
 
 
 def columns(variant: str) -> np.ndarray:
