@@ -155,6 +155,30 @@ def test_fixation_loss_masks_missing_fixations():
     assert fixation_loss(action, torch.zeros(3, 2), aux).item() == 0.0
 
 
+def test_fixation_distance_loss_is_the_pixel_distance_over_the_width_and_pulls_to_the_median():
+    aux = AuxLossConfig(image_hw=(480, 640), input_hw=(480, 640), fixation_metric="distance")
+    action = torch.tensor([[0.0, 0.0], [0.0, 0.0]])  # the centre (320, 240)
+    truth = torch.tensor([[0.5 + 64 / 640, 0.5], [0.5, 0.5 + 48 / 480]])  # 64 px right, 48 px down
+    assert fixation_loss(action, truth, aux).item() == pytest.approx((64 + 48) / 2 / 640, rel=1e-4)
+    # one point fitted to three gaze targets, two of them together: the distance loss settles on the pair
+    # (their geometric median), the squared loss on the mean between them
+    targets = torch.tensor([[0.2, 0.5], [0.2, 0.5], [0.8, 0.5]])
+    fitted = {}
+    for metric in ("squared", "distance"):
+        cfg = AuxLossConfig(image_hw=(480, 640), input_hw=(480, 640), fixation_metric=metric)
+        scales = torch.zeros(1, 2, requires_grad=True)
+        opt = torch.optim.Adam([scales], lr=0.02)
+        for _ in range(600):
+            opt.zero_grad()
+            fixation_loss(scales.expand(3, 2), targets, cfg).backward()
+            opt.step()
+        fitted[metric] = float(scales_to_normalised_point(scales.detach(), cfg.image_hw, cfg.input_hw)[0, 0])
+    assert fitted["squared"] == pytest.approx(0.4, abs=0.01)
+    assert fitted["distance"] == pytest.approx(0.2, abs=0.02)
+    with pytest.raises(ValueError, match="fixation_metric"):
+        AuxLossConfig(fixation_metric="l1")
+
+
 def test_autoencoder_loss_is_mse_plus_latent_penalty():
     encoder, decoder = StateEncoder(8, 6), StateDecoder(6, 8)
     state = torch.randn(4, 8)

@@ -1,4 +1,5 @@
-"""train/perception_ceiling.py end to end on a tiny synthetic benchmark, and its refusal of other data."""
+"""train/perception_ceiling.py and train/state_probe.py end to end on a tiny synthetic benchmark, and the
+ceiling's refusal of other data."""
 
 import json
 import subprocess
@@ -9,11 +10,12 @@ import pytest
 
 from drivex.attention.saliency import build_saliency_model, save_saliency_weights
 
-SCRIPT = Path(__file__).resolve().parents[1] / "train" / "perception_ceiling.py"
+TRAIN = Path(__file__).resolve().parents[1] / "train"
+SCRIPT = TRAIN / "perception_ceiling.py"
 
 
-def run(*args):
-    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True, timeout=600)
+def run(*args, script=SCRIPT):
+    return subprocess.run([sys.executable, str(script), *map(str, args)], capture_output=True, text=True, timeout=600)
 
 
 @pytest.fixture(scope="module")
@@ -23,12 +25,17 @@ def weights(tmp_path_factory):
     return path
 
 
-def test_reads_out_every_feature_set(tmp_path, weights):
-    bench = tmp_path / "bench"
-    res = subprocess.run([sys.executable, "-m", "drivex.cli.main", "synth", str(bench), "--clips", "16", "--seconds",
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory):
+    path = tmp_path_factory.mktemp("synth") / "bench"
+    res = subprocess.run([sys.executable, "-m", "drivex.cli.main", "synth", str(path), "--clips", "16", "--seconds",
                           "3", "--size", "160x68", "--fps", "10", "--splits", "0.5,0.1,0.4", "--quiet"],
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
+    return path
+
+
+def test_reads_out_every_feature_set(bench, weights):
     res = run(bench, "--saliency", weights, "--json")
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
@@ -40,6 +47,16 @@ def test_reads_out_every_feature_set(tmp_path, weights):
         "drivex state"]
     for r in rows:
         assert 0.0 <= r["drive_ap"] <= 1.0 and 0.0 <= r["f_auc"] <= 1.0 and 0.0 <= r["strict_recall"] <= 1.0
+
+
+def test_state_probe_scores_every_variant(bench, weights):
+    res = run(bench, "--saliency", weights, "--json", script=TRAIN / "state_probe.py")
+    assert res.returncode == 0, res.stderr
+    rows = json.loads(res.stdout)
+    assert rows[-1]["state"] == "drivex" and rows[0]["dim"] < rows[-1]["dim"]
+    for r in rows:
+        assert 0.0 <= r["drive_ap"] <= 1.0 and 0.0 <= r["strict_recall"] <= 1.0
+        assert 0.0 < r["fixation_distance_480x640"] < 800.0  # padded steps carry no fixation and are not scored
 
 
 def test_needs_the_synthetic_annotations(tiny_dada, weights):

@@ -41,7 +41,7 @@ from drivex.attention.state import StateInputs, StateSpec
 from drivex.metrics.accident import drive_protocol, strict_protocol
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from state_probe import observe_clips, probe_env  # noqa: E402 -- a sibling script
+from state_probe import observe_clips, padded, probe_env  # noqa: E402 -- a sibling script
 
 LAGS = 4
 GAZE_NOISE = (0.05, 0.1)
@@ -184,11 +184,7 @@ def ceiling(train: list[ClipView], test: list[ClipView]) -> list[dict]:
     for name in train_x[0]:
         clf = HistGradientBoostingClassifier(max_iter=300, learning_rate=0.05, max_leaf_nodes=15, random_state=0)
         clf.fit(np.concatenate([x[name] for x in train_x]), y)
-        t_max = max(len(v.phase) for v in test)
-        scores = np.zeros((len(test), t_max), np.float32)
-        for i, x in enumerate(test_x):
-            s = clf.predict_proba(x[name])[:, 1]
-            scores[i, : len(s)], scores[i, len(s):] = s, s[-1]
+        scores = padded([clf.predict_proba(x[name])[:, 1].astype(np.float32) for x in test_x])
         drive, strict = drive_protocol(scores, labels, toa, fps), strict_protocol(scores, labels, toa, fps)
         rows.append({"read-out": name, "drive_ap": drive.ap, "f_auc": drive.f_auc, "strict_recall": strict.recall,
                      "strict_mtta": strict.mtta})

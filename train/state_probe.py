@@ -115,6 +115,17 @@ def score_model(kind: str):
         "logisticregression__sample_weight"
 
 
+def padded(per_clip: list[np.ndarray], fill: float | None = None) -> np.ndarray:
+    """Per-clip sequences of different lengths (each (T_i, ...)) -> one (N, T_max, ...) array, each clip
+    padded with its last value (as the evaluation rollout pads scores and predicted fixations) or with
+    ``fill`` (0 for true fixations: no fixation, not scored)."""
+    t_max = max(len(x) for x in per_clip)
+    def pad(x: np.ndarray) -> np.ndarray:
+        tail = np.repeat(x[-1:], t_max - len(x), axis=0)
+        return np.concatenate([x, tail if fill is None else np.full_like(tail, fill)])
+    return np.stack([pad(x) for x in per_clip])
+
+
 def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: float | None = None,
           model: str = "linear") -> dict:
     from sklearn.linear_model import Ridge
@@ -127,17 +138,11 @@ def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: 
     clf.fit(x, y, **{weight_arg: w})
     seen = fix[:, 0] > 0
     reg = make_pipeline(StandardScaler(), Ridge(alpha=10.0)).fit(x[seen], fix[seen])
-    t_max = max(len(c[0]) for c in test)
-    scores = np.zeros((len(test), t_max), np.float32)
-    pred_fix = np.zeros((len(test), t_max, 2), np.float32)
-    gt_fix = np.zeros((len(test), t_max, 2), np.float32)
     h, w_in = input_hw
-    for i, c in enumerate(test):
-        xi = with_memory(c[0][:, cols])
-        s = clf.predict_proba(xi)[:, 1]
-        scores[i, : len(s)], scores[i, len(s):] = s, s[-1]
-        pred_fix[i, : len(s)] = reg.predict(xi) * [w_in, h]
-        gt_fix[i, : len(s)] = c[4] * [w_in, h]
+    inputs = [with_memory(c[0][:, cols]) for c in test]
+    scores = padded([clf.predict_proba(xi)[:, 1].astype(np.float32) for xi in inputs])
+    pred_fix = padded([reg.predict(xi) * [w_in, h] for xi in inputs])
+    gt_fix = padded([c[4] * [w_in, h] for c in test], fill=0.0)
     labels = np.array([c[1] for c in test])
     toa = np.array([c[2] for c in test])
     fps = float(np.median([c[3] for c in test]))

@@ -91,14 +91,21 @@ def accident_exp_loss(accident_action: Tensor, time_s: Tensor, toa_s: Tensor, is
 
 
 def fixation_loss(fixation_action: Tensor, next_fixation_xy: Tensor, aux: AuxLossConfig) -> Tensor:
-    """Mean squared distance of the normalised predicted and true fixation over the steps that have one.
+    """Mean over the steps that have a fixation of how far the predicted one is from the true one.
 
+    ``aux.fixation_metric`` ``squared`` (DRIVE): the squared distance of the points normalised by the
+    input (w, h); ``distance``: the Euclidean distance in input pixels over the input width.
     0 (still a graph-connected scalar) when no step of the batch has a fixation.
     """
     mask = has_fixation(next_fixation_xy)
     predicted = scales_to_normalised_point(fixation_action, aux.image_hw, aux.input_hw)
-    squared = (predicted - next_fixation_xy).pow(2).sum(dim=-1)
-    return (squared * mask).sum() / mask.sum().clamp(min=1)
+    if aux.fixation_metric == "distance":
+        input_h, input_w = aux.input_hw
+        aspect = torch.tensor([1.0, input_h / input_w], device=predicted.device, dtype=predicted.dtype)
+        per_step = ((predicted - next_fixation_xy) * aspect).pow(2).sum(dim=-1).add(1e-8).sqrt()
+    else:
+        per_step = (predicted - next_fixation_xy).pow(2).sum(dim=-1)
+    return (per_step * mask).sum() / mask.sum().clamp(min=1)
 
 
 def autoencoder_loss(encoder: StateEncoder, decoder: StateDecoder, state: Tensor, latent_lambda: float) -> Tensor:

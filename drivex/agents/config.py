@@ -10,6 +10,9 @@ from dataclasses import dataclass, field
 
 from drivex.rewards import check_horizon
 
+#: What the fixation loss may average (:attr:`AuxLossConfig.fixation_metric`).
+FIXATION_METRICS = ("squared", "distance")
+
 
 @dataclass(frozen=True)
 class NetworkConfig:
@@ -40,6 +43,12 @@ class AuxLossConfig:
     """Weight of the accident exp_loss in the accident policy's loss."""
     beta_fixation: float = 10.0
     """Weight of the fixation loss in the fixation policy's loss."""
+    fixation_metric: str = "squared"
+    """What the fixation loss averages: ``squared``, DRIVE's squared distance of the points normalised by
+    the input's width and height; or drivex's ``distance``, the Euclidean distance in input pixels over the
+    input width, the quantity the ``drive`` protocol's fixation distance averages. A squared loss is
+    minimised by the mean of the gaze points a state is followed by, a distance by their (geometric)
+    median, which is nearer to most of them when the gaze jumps between far-apart targets."""
     horizon_s: float | None = None
     """drivex's anticipation horizon H for the accident loss: an accident clip's steps more than H seconds
     before the accident are trained as a normal clip's (target 0, weight 1). None: DRIVE's exp_loss, which
@@ -51,6 +60,9 @@ class AuxLossConfig:
 
     def __post_init__(self) -> None:
         check_horizon(self.horizon_s)
+        if self.fixation_metric not in FIXATION_METRICS:
+            raise ValueError(f"aux.fixation_metric must be one of {', '.join(FIXATION_METRICS)}, "
+                             f"not {self.fixation_metric!r}")
 
 
 @dataclass(frozen=True)
