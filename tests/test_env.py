@@ -126,7 +126,7 @@ def test_optical_flow_stays_within_the_cache_budget_and_recomputes_the_same(clip
     torch.manual_seed(0)
     motion = AttentionObserver(build_saliency_model("lite", INPUT), INPUT, state="drivex")
     roomy = DashcamEnv(clips, motion, bottom_up_cache=BottomUpCache())  # both round bottom-up to fp16
-    one_clip = roomy.flow_of(clips[0])
+    one_clip = roomy._flow(clips[0], roomy._load_frames(clips[0]))
     budget = int(1.5 * one_clip.numel() * 2)  # room for one clip's fp16 flow, not two
     tight = DashcamEnv(clips, motion, bottom_up_cache=BottomUpCache(max_bytes=budget))
     first = run_episode(roomy, clips)[0]
@@ -137,7 +137,3 @@ def test_optical_flow_stays_within_the_cache_budget_and_recomputes_the_same(clip
     again = run_episode(tight, clips)[0]  # evicted flows are recomputed identically
     for a, b in zip(first, again, strict=True):
         torch.testing.assert_close(a, b)
-    roomy.reset(options={"clips": clips[:1]})  # flow_of gives what the episodes hold
-    torch.testing.assert_close(roomy.flow_of(clips[0]), roomy.episode.flow[0, : clips[0].num_steps].cpu())
-    pooled = AttentionObserver(build_saliency_model("lite", INPUT), INPUT, state="drive")
-    assert DashcamEnv(clips, pooled).flow_of(clips[0]) is None

@@ -92,7 +92,7 @@ def view_split(bench: Path, split: str, saliency: Path, threads: int) -> list[Cl
             gaze[seen] = fix[seen] / [w_in, h_in]
         bu = env.bottom_up_of(clip)
         out.append(ClipView(clip.label, clip.toa_s, clip.step_fps, phase, dangerous, boxes, gaze,
-                            env.flow_of(clip), bu.saliency.float(), states[k]))
+                            observer.sequence_motion(env.frames_of(clip)), bu.saliency.float(), states[k]))
         print(f"\r{split}: {k + 1}/{len(clips)} clips", end="", file=sys.stderr)
     print(file=sys.stderr)
     return out

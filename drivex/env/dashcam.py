@@ -145,11 +145,6 @@ class DashcamEnv:
         """(T, H, W, 3) uint8 letterboxed frames of every step of one clip, through the frame cache."""
         return self._load_frames(clip)
 
-    def flow_of(self, clip: Clip) -> torch.Tensor | None:
-        """(T, 2, h, w) optical flow into every step of one clip, as the episodes hold it (through the flow
-        cache); None when the state uses no motion."""
-        return self._flow(clip, self._load_frames(clip)) if self.observer.needs_motion else None
-
     def bottom_up_of(self, clip: Clip) -> BottomUp:
         """S_bu (T, 1, h, w) and V (T, C, h, w) of every step of one clip, through the caches."""
         self._bind_cache()
