@@ -90,10 +90,21 @@ def test_force_replaces(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("args", [["--seconds", "2"], ["--size", "12"], ["--splits", "1,2"],
-                                  ["--accident-ratio", "1.5"], ["--sensor", "-1"]])
+                                  ["--accident-ratio", "1.5"], ["--near-miss-ratio", "2"],
+                                  ["--sensor", "-1"]])
 def test_bad_options_are_one_line_errors(tmp_path: Path, args: list[str]) -> None:
     r = run_cli(str(tmp_path / "x"), *args)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+
+
+def test_near_miss_ratio_sets_the_share_of_plain_drives() -> None:
+    from drivex.synth import SynthConfig
+    from drivex.synth.generate import plan_clips
+
+    for ratio in (0.0, 0.5, 1.0):
+        negatives = [p for p in plan_clips(SynthConfig(clips=400, near_miss_ratio=ratio)) if p.label == 0]
+        share = sum(p.near_miss for p in negatives) / len(negatives)
+        assert abs(share - ratio) < 0.08, (ratio, share)
 
 
 def test_every_split_gets_both_labels() -> None:
@@ -176,7 +187,7 @@ def test_help_lists_knobs() -> None:
     r = run_cli("--help")
     for knob in ("--clips", "--seconds", "--fps", "--size", "--splits", "--seed", "--weather", "--light",
                  "--density", "--shake", "--scene", "--sensor", "--fixed-camera", "--accident-ratio",
-                 "--full-fixations", "--force"):
+                 "--near-miss-ratio", "--full-fixations", "--force"):
         assert knob in r.stdout
 
 

@@ -49,17 +49,20 @@ def _shares(text: str) -> tuple[float, float, float]:
 @click.option("--fixed-camera", is_flag=True,
               help="One camera for every clip (default: field of view, mount height and pitch vary per clip).")
 @click.option("--accident-ratio", default=0.5, show_default=True, help="Share of accident clips per split.")
+@click.option("--near-miss-ratio", default=0.75, show_default=True,
+              help="Share of the non-accident clips that are near misses; the rest are plain drives with no hazard.")
 @click.option("--full-fixations", is_flag=True,
               help="Write a fixation for every frame (default: DADA's sparse window around the hazard).")
 @click.option("--force", is_flag=True, help="Replace a non-empty OUT.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: str, seed: int, weather: str,
           light: str, density: float, shake: float, scene: str, sensor: float, fixed_camera: bool,
-          accident_ratio: float, full_fixations: bool, force: bool, quiet: bool) -> None:
+          accident_ratio: float, near_miss_ratio: float, full_fixations: bool, force: bool, quiet: bool) -> None:
     """Generate a synthetic dashcam accident benchmark in the DADA-2000-small layout under OUT.
 
     Scenario folders: 1 rear-end, 2 cut-in, 3 junction crossing, 4 pedestrian/cyclist crossing,
-    5 oncoming drift. Non-accident clips share the distributions; most are near misses.
+    5 oncoming drift. Non-accident clips share the distributions; most are near misses
+    (--near-miss-ratio), the others plain drives without a hazard.
     """
     from drivex.synth import SynthConfig, generate
 
@@ -67,7 +70,7 @@ def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: st
     cfg = SynthConfig(clips=clips, seconds=seconds, fps=fps, width=width, height=height, splits=_shares(splits),
                       seed=seed, weather=weather, light=light, density=density, shake=shake, scene=scene,
                       sensor=sensor, vary_camera=not fixed_camera, accident_ratio=accident_ratio,
-                      full_fixations=full_fixations)
+                      near_miss_ratio=near_miss_ratio, full_fixations=full_fixations)
     metas = generate(out, cfg, progress=not quiet, force=force)
     n_acc = sum(m.label for m in metas)
     click.echo(f"wrote {len(metas)} clips ({n_acc} accidents, {sum(m.near_miss for m in metas)} near misses) to {out}")
