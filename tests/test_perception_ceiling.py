@@ -64,3 +64,29 @@ def test_needs_the_synthetic_annotations(tiny_dada, weights):
     assert res.returncode != 0
     assert res.stderr.strip().splitlines()[-1].startswith("error: ") and "drivex synth" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_state_probe_centres_and_scores_benign_footage(bench, weights, tmp_path):
+    videos = sorted((bench / "testing" / "rgb_videos").rglob("*.avi"))[:2]
+    res = run(bench, "--saliency", weights, "--json", "--variants", "pooled,motion+gaze", "--centre",
+              "--real", *videos, script=TRAIN / "state_probe.py")
+    assert res.returncode == 0, res.stderr
+    rows = json.loads(res.stdout)
+    assert [(r["state"], r["centred"]) for r in rows] == [
+        ("pooled", False), ("pooled", True), ("motion+gaze", False), ("motion+gaze", True)]
+    for r in rows:
+        assert set(r["real_max"]) == {v.stem for v in videos}
+        assert all(0.0 <= p <= 1.0 for p in r["real_max"].values())
+    assert rows[0]["real_max"] != rows[1]["real_max"]  # centring changes what the read-out sees
+    bad = run(bench, "--saliency", weights, "--real", tmp_path, script=TRAIN / "state_probe.py")
+    assert bad.returncode != 0 and "no videos" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_centred_states_are_each_step_less_the_mean_of_the_earlier_ones():
+    import numpy as np
+
+    sys.path.insert(0, str(TRAIN))
+    from state_probe import centred
+
+    x = np.array([[1.0, 2.0], [3.0, 2.0], [5.0, 8.0]], np.float32)
+    np.testing.assert_allclose(centred(x), [[0, 0], [2, 0], [3, 6]])

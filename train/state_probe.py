@@ -1,7 +1,8 @@
 """What each part of the observation is worth, measured with linear probes (the README's ablation table).
 
     python train/state_probe.py BENCH --saliency RUN/saliency.pt [--test-bench OTHER] [--horizon H]
-                                [--model linear|trees] [--json]
+                                [--model linear|trees] [--variants V,...] [--centre]
+                                [--real VIDEO_OR_DIR ...] [--json]
 
 Every step of every clip is observed as the agent would see it when it looks at the centre and has
 scored 0 (so the fused map is the bottom-up one and the gaze part is constant: the probe measures what
@@ -15,6 +16,14 @@ more than H s before the accident are negatives, every step weighted 1: ``aux.ho
 ``--model trees`` swaps the logistic regression for gradient-boosted trees (a non-linear read-out). A
 probe is not the agent: the numbers say how much of the answer a part makes available, not what RL
 makes of it.
+
+``--variants`` names the states to probe (parts joined by ``+``, comma-separated; default the README's
+table). ``--centre`` also probes each one *centred per clip*: every step's state less the mean of the
+clip's earlier steps (what changed since the clip began; the first step is all zeros), which takes out
+what a clip looks like throughout. ``--real VIDEO_OR_DIR ...`` also scores footage known to be benign
+(e.g. ``../shared/data/real``) and reports each clip's highest score and how many reach 0.5: whether what
+the probe learnt on synthetic clips stays quiet on real ones. Videos are stepped at about 6 per second
+and read up to their last decodable frame.
 """
 
 from __future__ import annotations
@@ -22,16 +31,21 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights
-from drivex.attention.state import StateSpec
+from drivex.attention.state import DRIVEX_PARTS, StateSpec
+from drivex.data.clip import Clip
 from drivex.data.datasets import open_dataset
 from drivex.env.dashcam import DashcamEnv
 from drivex.env.observer import AttentionObserver
+from drivex.errors import TruncatedVideoWarning, VideoError
+from drivex.explain.bulk import VIDEO_SUFFIXES
+from drivex.io.video import VideoReader
 from drivex.metrics.accident import DRIVE_INPUT_HW, drive_protocol, fixation_distance, strict_protocol
 from drivex.rewards import check_horizon, step_labels
 
@@ -49,8 +63,30 @@ def probe_env(bench: Path, split: str, saliency: Path, threads: int,
     return clips, observer, DashcamEnv(clips, observer)
 
 
+def benign_clips(paths: list[Path]) -> list[Clip]:
+    """Label-0 clips of whole videos (``paths``: files, or folders searched for .mp4 / .avi / .mov / .mkv),
+    stepped at about 6 steps per second, each up to its last frame that decodes."""
+    videos = [v for p in paths for v in (sorted(q for q in p.rglob("*") if q.suffix.lower() in VIDEO_SUFFIXES)
+                                          if p.is_dir() else [p])]
+    if not videos:
+        raise SystemExit(f"state_probe.py: error: no videos in {', '.join(map(str, paths))}")
+    clips = []
+    for path in videos:
+        try:
+            reader = VideoReader(path, partial_ok=True)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", TruncatedVideoWarning)
+                frames = sum(1 for _ in reader)
+            info = reader.info
+        except VideoError as e:
+            raise SystemExit(f"state_probe.py: error: {e}") from None
+        clips.append(Clip(dataset="video", split="real", clip_id=path.stem, label=0, start=0, end=frames - 1,
+                          toa_frame=-1, interval=max(1, round(info.fps / 6)), video=info))
+    return clips
+
+
 def observe(bench: Path, split: str, saliency: Path, threads: int) -> tuple[list, np.ndarray]:
-    """Per clip: (states (T, D) of the full drivex state, label, toa_s, step_fps, next fixation (T, 2))."""
+    """Per clip: (states (T, D) of the full drivex state, label, toa_s, step_fps, next fixation (T, 2), clip id)."""
     clips, observer, env = probe_env(bench, split, saliency, threads)
     return observe_clips(clips, env, split), np.asarray(observer.input_shape)
 
@@ -69,7 +105,7 @@ def observe_clips(clips: list, env: DashcamEnv, split: str) -> list:
         for b, clip in enumerate(batch):
             fix = env.episode.fixations[b].numpy()
             next_fix = np.concatenate([fix[1:], np.zeros((1, 2), np.float32)])[: clip.num_steps]
-            out.append((seq[b, : clip.num_steps], clip.label, clip.toa_s, clip.step_fps, next_fix))
+            out.append((seq[b, : clip.num_steps], clip.label, clip.toa_s, clip.step_fps, next_fix, clip.clip_id))
         print(f"\r{split}: {min(k + 5, len(clips))}/{len(clips)} clips", end="", file=sys.stderr)
     print(file=sys.stderr)
     return out
@@ -81,14 +117,28 @@ def columns(variant: str) -> np.ndarray:
     return np.concatenate([np.arange(layout[p].start, layout[p].stop) for p in StateSpec(variant).parts])
 
 
+def centred(states: np.ndarray) -> np.ndarray:
+    """(T, D) -> (T, D): each step less the mean of the clip's earlier steps (zeros at the first step)."""
+    past = np.cumsum(states, axis=0) - states
+    counts = np.arange(len(states)).reshape(-1, 1)
+    return np.where(counts > 0, states - past / np.maximum(counts, 1), 0.0).astype(states.dtype)
+
+
 def with_memory(states: np.ndarray) -> np.ndarray:
     """(T, D) -> (T, 2D): each step beside the mean of its previous three (itself at the start)."""
     past = np.stack([states[max(0, t - 3):t].mean(0) if t else states[0] for t in range(len(states))])
     return np.concatenate([states, past], axis=1)
 
 
-def design(clips: list, cols: np.ndarray, horizon: float | None = None) -> tuple[np.ndarray, ...]:
-    x = np.concatenate([with_memory(c[0][:, cols]) for c in clips])
+def features(states: np.ndarray, cols: np.ndarray, centre: bool = False) -> np.ndarray:
+    """A clip's (T, D) full states -> the probe's (T, 2d) input for the variant's columns."""
+    x = states[:, cols]
+    return with_memory(centred(x) if centre else x)
+
+
+def design(clips: list, cols: np.ndarray, horizon: float | None = None,
+           centre: bool = False) -> tuple[np.ndarray, ...]:
+    x = np.concatenate([features(c[0], cols, centre) for c in clips])
     y = np.concatenate([np.full(len(c[0]), c[1]) for c in clips])
     t = np.concatenate([np.arange(len(c[0])) / c[3] for c in clips])
     toa = np.concatenate([np.full(len(c[0]), c[2]) for c in clips])
@@ -127,19 +177,19 @@ def padded(per_clip: list[np.ndarray], fill: float | None = None) -> np.ndarray:
 
 
 def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: float | None = None,
-          model: str = "linear") -> dict:
+          model: str = "linear", centre: bool = False, real: list | None = None) -> dict:
     from sklearn.linear_model import Ridge
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
     cols = columns(variant)
-    x, y, w, fix = design(train, cols, horizon)
+    x, y, w, fix = design(train, cols, horizon, centre)
     clf, weight_arg = score_model(model)
     clf.fit(x, y, **{weight_arg: w})
     seen = fix[:, 0] > 0
     reg = make_pipeline(StandardScaler(), Ridge(alpha=10.0)).fit(x[seen], fix[seen])
     h, w_in = input_hw
-    inputs = [with_memory(c[0][:, cols]) for c in test]
+    inputs = [features(c[0], cols, centre) for c in test]
     scores = padded([clf.predict_proba(xi)[:, 1].astype(np.float32) for xi in inputs])
     pred_fix = padded([reg.predict(xi) * [w_in, h] for xi in inputs])
     gt_fix = padded([c[4] * [w_in, h] for c in test], fill=0.0)
@@ -148,9 +198,12 @@ def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: 
     fps = float(np.median([c[3] for c in test]))
     drive = drive_protocol(scores, labels, toa, fps)
     scale = (DRIVE_INPUT_HW[1] / w_in, DRIVE_INPUT_HW[0] / h)
-    return {"state": variant, "dim": int(len(cols)), "drive_ap": drive.ap, "f_auc": drive.f_auc,
-            "strict_recall": strict_protocol(scores, labels, toa, fps).recall,
-            "fixation_distance_480x640": fixation_distance(pred_fix, gt_fix, scale)}
+    row = {"state": variant, "centred": centre, "dim": int(len(cols)), "drive_ap": drive.ap, "f_auc": drive.f_auc,
+           "strict_recall": strict_protocol(scores, labels, toa, fps).recall,
+           "fixation_distance_480x640": fixation_distance(pred_fix, gt_fix, scale)}
+    if real is not None:
+        row["real_max"] = {c[5]: float(clf.predict_proba(features(c[0], cols, centre))[:, 1].max()) for c in real}
+    return row
 
 
 def main() -> None:
@@ -163,6 +216,12 @@ def main() -> None:
                         help="train the score on horizon labels of H seconds (default: DRIVE's exp_loss)")
     parser.add_argument("--model", choices=("linear", "trees"), default="linear",
                         help="score read-out: logistic regression or gradient-boosted trees")
+    parser.add_argument("--variants", default=",".join(VARIANTS),
+                        help="states to probe, comma-separated (parts joined by '+'; default: the README's table)")
+    parser.add_argument("--centre", action="store_true",
+                        help="also probe each state centred per clip (each step less the mean of the earlier ones)")
+    parser.add_argument("--real", type=Path, nargs="+", default=None, metavar="VIDEO_OR_DIR",
+                        help="benign footage to score: each clip's highest score (a quiet probe stays below 0.5)")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -170,17 +229,36 @@ def main() -> None:
         check_horizon(args.horizon)
     except ValueError as e:
         parser.error(f"--horizon: {e}")
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    try:
+        for v in variants:
+            if not set(StateSpec(v).parts) <= set(DRIVEX_PARTS):
+                raise ValueError(f"{v!r}: the probe observes drivex's parts only ({', '.join(DRIVEX_PARTS)})")
+    except ValueError as e:
+        parser.error(f"--variants: {e}")
+    real_clips = benign_clips(args.real) if args.real else None
     train, input_hw = observe(args.bench, "training", args.saliency, args.threads)
     test, _ = observe(args.test_bench or args.bench, "testing", args.saliency, args.threads)
-    rows = [probe(train, test, v, input_hw, args.horizon, args.model) for v in VARIANTS]
+    real = None
+    if real_clips is not None:
+        _, observer, _ = probe_env(args.bench, "training", args.saliency, args.threads)
+        real = observe_clips(real_clips, DashcamEnv(real_clips, observer), "real")
+    rows = [probe(train, test, v, input_hw, args.horizon, args.model, centre, real)
+            for v in variants for centre in ((False, True) if args.centre else (False,))]
     if args.json:
         print(json.dumps(rows))
         return
-    print("| state | size | drive AP | f-AUC | strict recall | fixation at 480x640 (px) |")
-    print("|---|---|---|---|---|---|")
+    extra = " | real clips: highest scores (>= 0.5) |" if real is not None else " |"
+    print("| state | size | drive AP | f-AUC | strict recall | fixation at 480x640 (px)" + extra)
+    print("|---|---|---|---|---|---|" + ("---|" if real is not None else ""))
     for r in rows:
-        print(f"| `{r['state']}` | {r['dim']} | {r['drive_ap']:.2f} | {r['f_auc']:.2f} | {r['strict_recall']:.2f} "
-              f"| {r['fixation_distance_480x640']:.1f} |")
+        name = f"`{r['state']}`" + (", centred" if r["centred"] else "")
+        line = (f"| {name} | {r['dim']} | {r['drive_ap']:.2f} | {r['f_auc']:.2f} | {r['strict_recall']:.2f} "
+                f"| {r['fixation_distance_480x640']:.1f} |")
+        if real is not None:
+            peaks = list(r["real_max"].values())
+            line += f" {min(peaks):.2f}-{max(peaks):.2f} ({sum(p >= 0.5 for p in peaks)} of {len(peaks)}) |"
+        print(line)
 
 
 if __name__ == "__main__":
