@@ -23,7 +23,7 @@ clip's earlier steps (what changed since the clip began; the first step is all z
 what a clip looks like throughout. ``--real VIDEO_OR_DIR ...`` also scores footage known to be benign
 (e.g. ``../shared/data/real``) and reports each clip's highest score and how many reach 0.5: whether what
 the probe learnt on synthetic clips stays quiet on real ones. Videos are stepped at about 6 per second
-and read up to their last decodable frame.
+and read up to their last decodable step.
 """
 
 from __future__ import annotations
@@ -43,9 +43,10 @@ from drivex.data.clip import Clip
 from drivex.data.datasets import open_dataset
 from drivex.env.dashcam import DashcamEnv
 from drivex.env.observer import AttentionObserver
-from drivex.errors import TruncatedVideoWarning, VideoError
-from drivex.explain.bulk import VIDEO_SUFFIXES
+from drivex.errors import DrivexError, TruncatedVideoWarning
+from drivex.explain.bulk import find_videos
 from drivex.io.video import VideoReader
+from drivex.io.video import probe as probe_video
 from drivex.metrics.accident import DRIVE_INPUT_HW, drive_protocol, fixation_distance, strict_protocol
 from drivex.rewards import check_horizon, step_labels
 
@@ -63,36 +64,26 @@ def probe_env(bench: Path, split: str, saliency: Path, threads: int,
     return clips, observer, DashcamEnv(clips, observer)
 
 
-def benign_clips(paths: list[Path]) -> list[Clip]:
-    """Label-0 clips of whole videos (``paths``: files, or folders searched for .mp4 / .avi / .mov / .mkv),
-    stepped at about 6 steps per second, each up to its last frame that decodes."""
-    videos = [v for p in paths for v in (sorted(q for q in p.rglob("*") if q.suffix.lower() in VIDEO_SUFFIXES)
-                                          if p.is_dir() else [p])]
-    if not videos:
-        raise SystemExit(f"state_probe.py: error: no videos in {', '.join(map(str, paths))}")
+def benign_clips(paths: list[Path], step_fps: float) -> list[Clip]:
+    """Label-0 clips of whole videos (``paths``: files, or folders searched as ``drivex explain`` searches
+    them), stepped at about ``step_fps`` steps per second, each up to its last step that decodes."""
     clips = []
-    for path in videos:
-        try:
-            reader = VideoReader(path, partial_ok=True)
+    try:
+        for path in find_videos(paths):
+            reader = VideoReader(path, interval=max(1, round(probe_video(path).fps / step_fps)), partial_ok=True)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", TruncatedVideoWarning)
-                frames = sum(1 for _ in reader)
-            info = reader.info
-        except VideoError as e:
-            raise SystemExit(f"state_probe.py: error: {e}") from None
-        clips.append(Clip(dataset="video", split="real", clip_id=path.stem, label=0, start=0, end=frames - 1,
-                          toa_frame=-1, interval=max(1, round(info.fps / 6)), video=info))
+                last = max(frame.index for frame in reader)  # stepped frames only: the ones the probe will read
+            clips.append(Clip(dataset="video", split="real", clip_id=path.stem, label=0, start=0, end=last,
+                              toa_frame=-1, interval=reader.interval, video=reader.info))
+    except DrivexError as e:
+        raise SystemExit(f"state_probe.py: error: {e}") from None
     return clips
 
 
-def observe(bench: Path, split: str, saliency: Path, threads: int) -> tuple[list, np.ndarray]:
-    """Per clip: (states (T, D) of the full drivex state, label, toa_s, step_fps, next fixation (T, 2), clip id)."""
-    clips, observer, env = probe_env(bench, split, saliency, threads)
-    return observe_clips(clips, env, split), np.asarray(observer.input_shape)
-
-
 def observe_clips(clips: list, env: DashcamEnv, split: str) -> list:
-    """:func:`observe`'s per-clip tuples, through an environment already built on ``clips``."""
+    """Per clip of ``clips``, through an environment built on them: (states (T, D) of the full drivex state,
+    label, toa_s, step_fps, next fixation (T, 2), clip id)."""
     out = []
     for k in range(0, len(clips), 5):
         batch = clips[k:k + 5]
@@ -236,13 +227,13 @@ def main() -> None:
                 raise ValueError(f"{v!r}: the probe observes drivex's parts only ({', '.join(DRIVEX_PARTS)})")
     except ValueError as e:
         parser.error(f"--variants: {e}")
-    real_clips = benign_clips(args.real) if args.real else None
-    train, input_hw = observe(args.bench, "training", args.saliency, args.threads)
-    test, _ = observe(args.test_bench or args.bench, "testing", args.saliency, args.threads)
-    real = None
-    if real_clips is not None:
-        _, observer, _ = probe_env(args.bench, "training", args.saliency, args.threads)
-        real = observe_clips(real_clips, DashcamEnv(real_clips, observer), "real")
+    train_clips, observer, train_env = probe_env(args.bench, "training", args.saliency, args.threads)
+    real_clips = benign_clips(args.real, float(np.median([c.step_fps for c in train_clips]))) if args.real else None
+    test_clips = list(open_dataset(args.test_bench or args.bench, "testing"))
+    train = observe_clips(train_clips, train_env, "training")
+    test = observe_clips(test_clips, DashcamEnv(test_clips, observer), "testing")
+    real = None if real_clips is None else observe_clips(real_clips, DashcamEnv(real_clips, observer), "real")
+    input_hw = np.asarray(observer.input_shape)
     rows = [probe(train, test, v, input_hw, args.horizon, args.model, centre, real)
             for v in variants for centre in ((False, True) if args.centre else (False,))]
     if args.json:
