@@ -62,6 +62,34 @@ def test_glance_is_named_apart_from_drivex():
     assert spec.slices()["glance"] == slice(179, 185)
 
 
+def test_change_is_named_apart_and_carries_a_running_history():
+    spec = StateSpec("drivex+change")
+    assert spec.parts == (*DRIVEX_PARTS, "change") and spec.dim() == 179 + 47 and spec.needs_motion
+    assert spec.slices()["change"] == slice(179, 226) and spec.history_dim == 48
+    assert StateSpec("change").needs_motion and StateSpec("drivex").history_dim == 0
+    assert StateSpec("drivex").history_after(inputs()).shape == (2, 0)
+
+
+def test_change_is_each_step_less_the_mean_of_the_clips_earlier_steps():
+    spec, base = StateSpec("change"), StateSpec("where+motion")
+    steps = [inputs(seed=k, flow=torch.randn(2, 2, 12, 16, generator=torch.Generator().manual_seed(10 + k)) * 0.05)
+             for k in range(4)]
+    history, outs = None, []
+    for inp in steps:
+        inp = StateInputs(inp.saliency, inp.volume, inp.flow, history=history)
+        outs.append(spec(inp))
+        history = spec.history_after(inp)
+    assert torch.equal(outs[0], torch.zeros(2, 47))  # nothing changed yet at a clip's first step
+    parts = torch.stack([base(inp) for inp in steps])  # (T, B, 47)
+    for t in range(1, 4):
+        torch.testing.assert_close(outs[t], parts[t] - parts[:t].mean(0), atol=1e-5, rtol=1e-5)
+    assert history[:, -1].tolist() == [4.0, 4.0]
+    torch.testing.assert_close(history[:, :-1], parts.sum(0))
+    # a constant clip has no change at all
+    same = StateInputs(steps[0].saliency, steps[0].volume, steps[0].flow, history=spec.history_after(steps[0]))
+    assert spec(same).abs().max() < 1e-5
+
+
 def _blob_flow(h, w, cx, cy, k=0.1, radius=4):
     """Flow (1, 2, h, w) in widths per step: a patch of cells round (cx, cy) expands by k per step."""
     xs = ((torch.arange(w) + 0.5) / w).view(1, w).expand(h, w)

@@ -78,6 +78,20 @@ def test_episode_lengths_last_step_and_variable_length_batches(clips, observer):
             assert rewards[t][b] == 0 and not infos[t + 1]["active"][b]
 
 
+def test_change_state_is_centred_on_each_clips_own_past(clips, observer):
+    """``drivex+change``: the environment carries each clip's running mean, a clip of its own in a batch of
+    clips of other lengths."""
+    changing = AttentionObserver(observer.model, INPUT, state="drivex+change")
+    states = torch.stack(run_episode(DashcamEnv(clips, changing), clips)[0])  # (T + 1, B, 226)
+    layout = changing.state_spec.slices()
+    base = torch.cat([states[..., layout["where"]], states[..., layout["motion"]]], dim=-1)
+    change = states[..., layout["change"]]
+    for b, n in enumerate(c.num_steps for c in clips):
+        assert torch.equal(change[0, b], torch.zeros(47))
+        for t in range(1, n):
+            torch.testing.assert_close(change[t, b], base[t, b] - base[:t, b].mean(0), atol=1e-5, rtol=1e-5)
+
+
 def test_rewards_follow_labels(clips, observer):
     env = DashcamEnv(clips, observer)
     env.reset(options={"clips": clips})

@@ -247,18 +247,20 @@ def test_held_out_validation_is_the_same_at_every_interval(tiny_data, tmp_path):
     assert len(val) == 1 and len(train) == 2
 
 
-def test_drivex_state_trains_and_explains_as_it_was_evaluated(tiny_data, trained, tmp_path):
+@pytest.mark.parametrize("state, dim", [("drivex", 179), ("drivex+change", 226)])
+def test_drivex_state_trains_and_explains_as_it_was_evaluated(tiny_data, trained, tmp_path, state, dim):
     """``state: drivex`` end to end: the env's rollout (eval) and the streaming explainer build the same
-    observations (flow, gaze, position), so a clip's scores agree step by step."""
+    observations (flow, gaze, position, and the running mean of ``change``), so a clip's scores agree step
+    by step, and the app's what-if at the agent's own fixation replays its next step."""
     from drivex.data.datasets import open_dataset
-    from drivex.explain.runner import VideoExplainer
+    from drivex.explain.runner import VideoExplainer, make_session
 
     out = tmp_path / "td3x"
-    res = drivex("train", "--data", tiny_data, "--out", out, "--set", "train.epochs=1", "--set", "state=drivex",
+    res = drivex("train", "--data", tiny_data, "--out", out, "--set", "train.epochs=1", "--set", f"state={state}",
                  "--set", f"saliency.weights={trained / 'saliency.pt'}", *TINY, "--quiet")
     assert res.returncode == 0, res.stderr
     run = load_run(out)
-    assert run.observer.state_spec.name == "drivex" and run.learner.config.network.dim_state == 179
+    assert run.observer.state_spec.name == state and run.learner.config.network.dim_state == dim
     res = drivex("eval", out, "--data", tiny_data, "--out", tmp_path / "ev")
     assert res.returncode == 0, res.stderr
     scores = np.load(tmp_path / "ev" / "results.npz")["pred_scores"]
@@ -266,6 +268,9 @@ def test_drivex_state_trains_and_explains_as_it_was_evaluated(tiny_data, trained
     explained = [r.score for r in VideoExplainer(run, clip.video.path, interval=5)]
     assert len(explained) >= clip.num_steps
     np.testing.assert_allclose(explained[:clip.num_steps], scores[0, :clip.num_steps], atol=2e-4)
+    session = make_session(clip.video.path, run=out)
+    same = session.whatif(3, session.records[3].fixation_video_xy)
+    assert abs(same.score - session.records[4].score) < 0.02
 
 
 def test_domain_shift_reaches_explain_and_domain_fit_refits(trained, tiny_data, tmp_path):

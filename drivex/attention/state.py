@@ -17,14 +17,19 @@ naming the parts: ``pooled+where+gaze``):
 - ``gaze``    (4) the fixation the top-down pass used (x, y in [-1, 1]), whether there was one, and the
   previous accident score (the fusion weight's source).
 
-One more part is not in ``drivex`` (runs made with it keep their state size); add it by name, e.g.
-``drivex+glance``:
+Two more parts are not in ``drivex`` (runs made with it keep their state size); add them by name, e.g.
+``drivex+glance`` or ``drivex+change``:
 
 - ``glance``  (6) motion *where the agent looks*: the mean divergence in a small and a large window round
   the fixation (the centre before the first one), the small window's divergence and flow (x, y) less the
   whole frame's (what moves unlike the scene), and how salient the window is against the whole map.
   Whether the looked-at thing looms, and how it moves, is what tells a crash from a near miss late in a
   clip; pooled over the frame it is lost in the scene's own expansion.
+- ``change``  (47) what changed since the clip began: this step's ``where`` and ``motion`` less their mean
+  over the clip's earlier steps (zeros at the first step). It takes out what a clip looks like
+  throughout (a camera's mount, a road's own flow pattern, trees rushing past on one side) and leaves
+  what is new, as a running mean carried from step to step (:attr:`StateInputs.history`, kept by
+  whoever steps the clip: the environment, ``drivex explain``, the app's what-if).
 
 Positions are in [-1, 1] over the whole model input (x right, y down).
 """
@@ -44,7 +49,9 @@ _CELLS = GRID[0] * GRID[1]
 #: What ``state: drivex`` is made of.
 DRIVEX_PARTS = ("pooled", "where", "motion", "gaze")
 #: Every part, in the order they are concatenated.
-ALL_PARTS = (*DRIVEX_PARTS, "glance")
+ALL_PARTS = (*DRIVEX_PARTS, "glance", "change")
+#: The parts ``change`` centres on the clip's running mean.
+CHANGE_OF = ("where", "motion")
 #: Half-sizes of ``glance``'s windows as shares of the map width (2 and 4 cells of the lite model's 40).
 GLANCE_RADII = (0.05, 0.1)
 # Flow is in widths per step (a few hundredths for traffic); scaled so typical values are about 1.
@@ -76,6 +83,9 @@ class StateInputs:
     """(B, 2) the fixation the top-down pass used, normalised by the input (W, H); None at the first step."""
     prev_score: torch.Tensor | None = None
     """(B,) the previous accident score; None at the first step."""
+    history: torch.Tensor | None = None
+    """(B, :attr:`StateSpec.history_dim`) what ``change`` keeps of the clip's earlier steps (the running sum
+    of their :data:`CHANGE_OF` parts and, last, their count); None at the first step."""
 
 
 def _grid_coords(h: int, w: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
@@ -158,6 +168,18 @@ def _glance(inp: StateInputs) -> torch.Tensor:
                       (mean_in(flow, small) - frame_flow) * _FLOW_SCALE, salient], dim=1)
 
 
+def _change_base(inp: StateInputs) -> torch.Tensor:
+    return torch.cat([_PART_FNS[p](inp) for p in CHANGE_OF], dim=1)
+
+
+def _change(inp: StateInputs) -> torch.Tensor:
+    base = _change_base(inp)
+    if inp.history is None:
+        return torch.zeros_like(base)
+    total, count = inp.history[:, :-1].to(base), inp.history[:, -1:].to(base)
+    return torch.where(count > 0, base - total / count.clamp(min=1.0), torch.zeros_like(base))
+
+
 def _gaze(inp: StateInputs) -> torch.Tensor:
     b, device = inp.saliency.shape[0], inp.saliency.device
     if inp.fixation is None:
@@ -169,10 +191,11 @@ def _gaze(inp: StateInputs) -> torch.Tensor:
 
 
 _PART_FNS: dict[str, Callable[[StateInputs], torch.Tensor]] = {
-    "pooled": _pooled, "where": _where, "motion": _motion, "gaze": _gaze, "glance": _glance}
+    "pooled": _pooled, "where": _where, "motion": _motion, "gaze": _gaze, "glance": _glance, "change": _change}
 _PART_DIMS: dict[str, Callable[[int], int]] = {
     "pooled": lambda c: 2 * c, "where": lambda c: 4 + _CELLS, "motion": lambda c: 2 * _CELLS + 4 + 3,
     "gaze": lambda c: 4, "glance": lambda c: 6}
+_PART_DIMS["change"] = lambda c: sum(_PART_DIMS[p](c) for p in CHANGE_OF)
 _NAMED = {"drive": ("pooled",), "drivex": DRIVEX_PARTS}
 
 
@@ -199,7 +222,21 @@ class StateSpec:
 
     @property
     def needs_motion(self) -> bool:
-        return "motion" in self.parts or "glance" in self.parts
+        return bool({"motion", "glance", "change"} & set(self.parts))
+
+    @property
+    def history_dim(self) -> int:
+        """Length of the per-clip history the state carries from step to step (0: none, it is Markov in
+        the step's inputs)."""
+        return _PART_DIMS["change"](0) + 1 if "change" in self.parts else 0
+
+    def history_after(self, inputs: StateInputs) -> torch.Tensor:
+        """(B, :attr:`history_dim`): ``inputs.history`` with this step added, for the clip's next step."""
+        b, device = inputs.saliency.shape[0], inputs.saliency.device
+        if not self.history_dim:
+            return torch.zeros((b, 0), device=device)
+        step = torch.cat([_change_base(inputs), torch.ones((b, 1), device=device)], dim=1)
+        return step if inputs.history is None else inputs.history.to(step) + step
 
     def dim(self, channels: int = 64) -> int:
         """Length of the state vector for a ``channels``-deep feature volume."""

@@ -276,7 +276,7 @@ class DashcamEnv:
         frames = self.normalise(self.episode.frames[rows.to(self.episode.frames.device), t])
         top_down = self.observer.top_down(frames, fix_xy[rows])
         new = self.observer.observe(self._bottom_up_at(t, rows), top_down, score[rows], fixation_xy=fix_xy[rows],
-                                    flow=self._flow_at(t, rows))
+                                    flow=self._flow_at(t, rows), history=self.obs.history[rows])
         merged = []
         for old_field, new_field in zip(self.obs, new, strict=True):
             out = old_field.clone()

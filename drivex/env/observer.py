@@ -2,10 +2,11 @@
 
 :class:`AttentionObserver` composes the saliency model G, the fovea F, the fusion rule and the state
 (DRIVE's 128-d ``drive`` or drivex's ``drivex`` with position and motion, see
-:mod:`drivex.attention.state`); it holds no episode state. The feature volume V always comes from the
-bottom-up pass, so a bottom-up result can be cached and each step then costs one foveation and one
-forward pass of G. Optical flow, when the state uses it, depends on the frames only, like the
-bottom-up pass.
+:mod:`drivex.attention.state`); it holds no episode state (what a state carries from step to step, its
+``history``, goes out with each :class:`Observation` and comes back in with the next step). The feature
+volume V always comes from the bottom-up pass, so a bottom-up result can be cached and each step then
+costs one foveation and one forward pass of G. Optical flow, when the state uses it, depends on the
+frames only, like the bottom-up pass.
 """
 
 from __future__ import annotations
@@ -53,6 +54,9 @@ class Observation(NamedTuple):
     """(B, 1, h, w) S."""
     fusion_weight: torch.Tensor
     """(B,) weight of S_td in S."""
+    history: torch.Tensor
+    """(B, H) what the state carries to the clip's next step (pass it to the next :meth:`observe`); (B, 0)
+    for a state that carries nothing (every state but one with ``change``)."""
 
 
 class AttentionObserver(nn.Module):
@@ -118,11 +122,13 @@ class AttentionObserver(nn.Module):
 
     @torch.no_grad()
     def observe(self, bottom_up: BottomUp, top_down: torch.Tensor | None, prev_score: torch.Tensor | None,
-                fixation_xy: torch.Tensor | None = None, flow: torch.Tensor | None = None) -> Observation:
+                fixation_xy: torch.Tensor | None = None, flow: torch.Tensor | None = None,
+                history: torch.Tensor | None = None) -> Observation:
         """Fuse and summarise. ``top_down=None`` (first step: no fixation yet) means S = S_bu.
 
-        ``fixation_xy`` (B, 2) input pixels is where the top-down pass looked and ``flow`` (B, 2, h, w) the
-        motion into this step; DRIVE's state reads neither.
+        ``fixation_xy`` (B, 2) input pixels is where the top-down pass looked, ``flow`` (B, 2, h, w) the
+        motion into this step and ``history`` the previous step's :attr:`Observation.history` (None at a
+        clip's first step); DRIVE's state reads none of them.
         """
         s_bu = bottom_up.saliency
         if top_down is None or prev_score is None:
@@ -135,5 +141,8 @@ class AttentionObserver(nn.Module):
         if fixation_xy is not None:
             h, w = self.input_shape
             fixation = fixation_xy.to(s_bu.device).float() / torch.tensor([w, h], device=s_bu.device)
-        inputs = StateInputs(fused, bottom_up.volume, flow, fixation, prev_score)
-        return Observation(self.state_spec(inputs), s_bu, top_down, fused, weight)
+        if history is not None and history.shape[1] == 0:
+            history = None
+        inputs = StateInputs(fused, bottom_up.volume, flow, fixation, prev_score, history)
+        spec = self.state_spec
+        return Observation(spec(inputs), s_bu, top_down, fused, weight, spec.history_after(inputs))

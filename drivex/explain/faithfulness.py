@@ -179,7 +179,7 @@ def rollout(agent: LoadedRun, letterbox: Letterbox, frames: torch.Tensor, keep: 
     y0, x0 = letterbox.offset_y, letterbox.offset_x
     y1, x1 = y0 + letterbox.new_h, x0 + letterbox.new_w
     lstm = zero_lstm_state(batch, learner.config.network.hidden, device)
-    prev_fix = prev_score = prev_frame = None
+    prev_fix = prev_score = prev_frame = history = None
     scores, fused = [], []
     for t in range(frames.shape[0]):
         x = frames[t:t + 1].expand(batch, -1, -1, -1)
@@ -192,8 +192,9 @@ def rollout(agent: LoadedRun, letterbox: Letterbox, frames: torch.Tensor, keep: 
         td = None if prev_fix is None else observer.top_down(x, prev_fix)
         # motion is read from the masked frames too: what is deleted cannot move either
         frame = input_to_uint8(x) if observer.needs_motion else None
-        obs = observer.observe(bu, td, prev_score, fixation_xy=prev_fix, flow=observer.motion(prev_frame, frame))
-        prev_frame = frame
+        obs = observer.observe(bu, td, prev_score, fixation_xy=prev_fix, flow=observer.motion(prev_frame, frame),
+                               history=history)
+        prev_frame, history = frame, obs.history
         action, lstm = learner.act(obs.state, lstm, explore=False)
         score = ((action[:, 0] + 1) / 2).clamp(0, 1)
         points = letterbox.action_to_point(action[:, 1:].double().cpu().numpy())

@@ -60,6 +60,8 @@ class StepContext:
     lstm_after: LSTMState
     """The accident LSTM state after this step's action (fed to the next step)."""
     score: float
+    history: torch.Tensor
+    """What the state carries to the next step (:attr:`drivex.env.observer.Observation.history`)."""
 
 
 @dataclass
@@ -109,7 +111,7 @@ class VideoExplainer:
         observer, learner, lb = self.agent.observer, self.agent.learner, self.letterbox
         device = next(observer.model.parameters()).device
         lstm = zero_lstm_state(1, learner.config.network.hidden, device)
-        prev_fix, prev_score, prev_frame, step = None, None, None, 0
+        prev_fix, prev_score, prev_frame, history, step = None, None, None, None, 0
         for chunk, padded in self._chunks():
             x = model_input(padded, device)  # one host-to-device copy per chunk, of uint8
             bu = observer.bottom_up(x)
@@ -120,8 +122,8 @@ class VideoExplainer:
                 bu_j = BottomUp(bu.saliency[j:j + 1], bu.volume[j:j + 1])
                 td = None if prev_fix is None else observer.top_down(x[j:j + 1], prev_fix)
                 flow = observer.motion(prev_frame, padded[j:j + 1])
-                obs = observer.observe(bu_j, td, prev_score, fixation_xy=prev_fix, flow=flow)
-                prev_frame = padded[j:j + 1]
+                obs = observer.observe(bu_j, td, prev_score, fixation_xy=prev_fix, flow=flow, history=history)
+                prev_frame, history = padded[j:j + 1], obs.history
                 action, lstm = learner.act(obs.state, lstm, explore=False)
                 score = float(((action[0, 0] + 1) / 2).clamp(0, 1))
                 fix_in = lb.action_to_point(action[0, 1:].cpu().numpy())
@@ -137,7 +139,7 @@ class VideoExplainer:
                     hazard_box=None if ann is None else ann.box_at(frame.index),
                     domain_shift=None if shifts is None else float(shifts[j]))
                 if self.on_step is not None:
-                    self.on_step(step, StepContext(padded[j], lstm, score))
+                    self.on_step(step, StepContext(padded[j], lstm, score, obs.history))
                 prev_fix = torch.as_tensor(fix_in, dtype=torch.float32, device=device)[None]
                 prev_score = torch.tensor([score], device=device)
                 step += 1
@@ -204,7 +206,8 @@ class ExplainSession:
         fixation = torch.as_tensor(point, dtype=torch.float32, device=device)[None]
         td = observer.top_down(x, fixation)
         flow = observer.motion(ctx.frame_input[None], nxt.frame_input[None])
-        obs = observer.observe(bu, td, torch.tensor([ctx.score], device=device), fixation_xy=fixation, flow=flow)
+        obs = observer.observe(bu, td, torch.tensor([ctx.score], device=device), fixation_xy=fixation, flow=flow,
+                               history=ctx.history)
         action, _ = learner.act(obs.state, ctx.lstm_after, explore=False)
         maps = self._crop(torch.cat([obs.top_down, obs.fused]))
         return WhatIf(maps[0], maps[1], float(((action[0, 0] + 1) / 2).clamp(0, 1)), float(obs.fusion_weight[0]))
