@@ -2,7 +2,7 @@
 
     learner: td3            # td3 | sac | sl
     seed: 0
-    state: drivex           # drive (SPEC §3, 128-d) | drivex (position and motion) | parts a+b (drivex+glance)
+    state: drivex           # drive (SPEC §3, 128-d) | drivex (position, motion) | parts a+b (drivex+change)
     saliency: {model: lite, weights: null, pretrain_epochs: 6}
     env: {batch_size: 5, interval: 5, fusion: dynamic}
     reward: {lambda_fn: 1.0}
@@ -135,7 +135,8 @@ class Recipe:
     """The agent's observation: ``drive`` (DRIVE's 128-d pooled state, SPEC §3, for reproducing DRIVE and
     the thesis), ``drivex`` (DRIVE's plus where the saliency is, optical-flow motion and looming, and the
     gaze; see :mod:`drivex.attention.state`) or parts joined by ``+`` (``pooled+where+motion+gaze``, or
-    ``drivex+glance`` for drivex's state and the motion round the fixation)."""
+    ``drivex+glance`` for drivex's state and the motion round the fixation, ``drivex+change`` for it and
+    what changed since the clip began)."""
     saliency: SaliencySection = field(default_factory=SaliencySection)
     env: EnvSection = field(default_factory=EnvSection)
     reward: RewardConfig = field(default_factory=RewardConfig)
