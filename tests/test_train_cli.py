@@ -5,6 +5,7 @@ import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -107,6 +108,25 @@ def test_existing_run_is_not_overwritten(trained, tiny_data):
     assert (trained / "agent_best.pt").read_bytes() == before
 
 
+def test_resume_continues_the_runs_own_recipe(trained, tiny_data, tmp_path):
+    """--resume reads the run's recipe.yaml, not the default recipe: a bare --resume keeps what the run was
+    started with, and a change to what it learns is refused in one line, leaving the run as it was."""
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    before = (run / "recipe.yaml").read_text()
+    sac = Path(__file__).parents[1] / "train" / "sac_lite.yaml"
+    for args, field in [(["--set", "state=drive"], "state 'drivex' (now 'drive')"),
+                        (["--config", sac], "learner 'td3' (now 'sac')")]:
+        res = drivex("train", "--data", tiny_data, "--out", run, "--resume", *args, "--quiet")
+        assert res.returncode == 2 and field in res.stderr and res.stderr.count("\n") == 1, res.stderr
+        assert (run / "recipe.yaml").read_text() == before
+    res = drivex("train", "--data", tiny_data, "--out", run, "--resume", "--set", "train.epochs=3", "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert [json.loads(line)["epoch"] for line in (run / "metrics.jsonl").read_text().splitlines()] == [1, 2, 3]
+    resumed = load_recipe(run / "recipe.yaml")
+    assert resumed.saliency.input_shape == (96, 160) and resumed.env.batch_size == 3 and resumed.train.epochs == 3
+
+
 @pytest.mark.parametrize("override, message", [
     ("train.epochs=ten", "train.epochs: expected an integer"),
     ("train.nope=1", "unknown key train.nope"),
@@ -118,8 +138,6 @@ def test_bad_recipe_values(tiny_data, tmp_path, override, message):
 
 
 def test_recipes_in_train_folder_load():
-    from pathlib import Path
-
     recipes = sorted((Path(__file__).parents[1] / "train").glob("*.yaml"))
     assert {p.stem for p in recipes} >= {"td3_lite", "sac_lite", "sl_lite", "td3_mlnet", "sac_mlnet"}
     for path in recipes:
@@ -169,8 +187,6 @@ def test_app_layout_with_a_real_session(trained, tiny_data):
 
 @pytest.mark.slow
 def test_compare_learners_script_groups_seeds(tiny_data, tmp_path):
-    from pathlib import Path
-
     script = Path(__file__).resolve().parents[1] / "train" / "compare_learners.sh"
     env = dict(os.environ, RERUN_ANALYTICS="0", SEEDS="0 1",
                PATH=os.path.dirname(sys.executable) + os.pathsep + os.environ["PATH"])

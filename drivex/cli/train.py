@@ -32,7 +32,9 @@ def _curve_logger(path: Path):
                    "(with --resume: the latest of them).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override a recipe field, e.g. --set train.epochs=5 --set td3.actor_lr=1e-4 (repeatable).")
-@click.option("--resume", is_flag=True, help="Continue the run in --out from its last finished epoch.")
+@click.option("--resume", is_flag=True,
+              help="Continue the run in --out from its last finished epoch, with the run's own recipe.yaml "
+                   "(--set may change train.epochs, train.threads and where it trains, nothing it learns).")
 @click.option("--force", is_flag=True, help="Start afresh even if --out already holds a run.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def train(config: Path | None, data: Path | None, out: Path | None, overrides: tuple[str, ...], resume: bool,
@@ -51,9 +53,8 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     from drivex.training import defaults
     from drivex.training.agent import STATE, remove_stale_temporaries, train_agent
     from drivex.training.preflight import check_training_inputs
-    from drivex.training.recipe import load_recipe
+    from drivex.training.recipe import load_recipe, resumed_recipe
 
-    recipe = load_recipe(config or defaults.DEFAULT_RECIPE, list(overrides))
     main = env_rank() == 0  # under torchrun only rank 0 writes the run (and prints)
     defaulted = out is None or data is None
     if defaulted and int(os.environ.get("WORLD_SIZE", "1")) > 1:
@@ -61,6 +62,11 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     if out is None:
         base = defaults.RUNS / defaults.run_name(config)
         out = (defaults.latest_run(base) or base) if resume else defaults.next_free_run(base)
+    stored = out / "recipe.yaml"
+    if resume and stored.is_file():  # the run's own recipe, whatever the default or --config says now
+        recipe = resumed_recipe(stored, list(overrides), config)
+    else:
+        recipe = load_recipe(config or defaults.DEFAULT_RECIPE, list(overrides))
     if defaulted:
         click.echo(f"run:  {out} (recipe {config or defaults.run_name(None) + ', the default'})", err=True)
     if data is None:

@@ -19,7 +19,7 @@ from typing import Any
 
 from drivex.agents.config import ReplayConfig, SACConfig, SLConfig, TD3Config
 from drivex.attention.state import StateSpec
-from drivex.config_io import ConfigError, apply_overrides, from_dict, load_yaml
+from drivex.config_io import ConfigError, apply_overrides, from_dict, load_yaml, to_dict
 from drivex.rewards import RewardConfig
 
 LEARNER_SECTIONS = ("td3", "sac", "sl")
@@ -165,3 +165,39 @@ def load_recipe(path: str | Path | None, overrides: list[str] | None = None) -> 
         return from_dict(Recipe, data)
     except ConfigError as e:
         raise ConfigError(f"{path or 'recipe'}: {e}") from None
+
+
+#: Fields a resumed run may change (how long and where it trains, not what it learns or from what).
+RESUMABLE = ("train.epochs", "train.threads", "train.val_every", "train.log_rerun", "train.keep_epochs",
+             "train.device", "train.precision", "env.cache", "env.cache_gb")
+
+
+def _flat(value: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(value, dict):
+        return {k: v for key, sub in value.items() for k, v in _flat(sub, f"{prefix}{key}.").items()}
+    return {prefix[:-1]: value}
+
+
+def recipe_changes(old: Recipe, new: Recipe) -> list[tuple[str, Any, Any]]:
+    """(field, old value, new value) of every field that differs, in the recipe's order (dotted names)."""
+    a, b = _flat(to_dict(old)), _flat(to_dict(new))
+    return [(k, a.get(k), b.get(k)) for k in dict.fromkeys([*a, *b]) if a.get(k) != b.get(k)]
+
+
+def resumed_recipe(stored: Path, overrides: list[str], config: str | Path | None = None) -> Recipe:
+    """The recipe a run continues with: its own ``stored`` recipe.yaml with ``overrides`` applied.
+
+    Only :data:`RESUMABLE` fields may change; ``config`` (a recipe given again) must resolve to the same
+    recipe. Anything else is a :class:`ConfigError` that names the fields."""
+    own = load_recipe(stored)
+    recipe = load_recipe(stored, overrides)
+    changes = [c for c in recipe_changes(own, recipe) if c[0] not in RESUMABLE]
+    if config is not None:
+        changes += [c for c in recipe_changes(recipe, load_recipe(config, overrides)) if c[0] not in RESUMABLE]
+    if changes:
+        said = ", ".join(f"{k} {old!r} (now {new!r})" for k, old, new in changes[:4])
+        more = f" and {len(changes) - 4} more" if len(changes) > 4 else ""
+        raise ConfigError(f"{stored.parent}: --resume continues the run's own recipe ({stored.name}), which differs "
+                          f"in {said}{more}; drop --config and those --set, or start afresh with --force")
+    return recipe
+
