@@ -67,7 +67,7 @@ def test_change_is_named_apart_and_carries_a_running_history():
     assert spec.parts == (*DRIVEX_PARTS, "change") and spec.dim() == 179 + 47 and spec.needs_motion
     assert spec.slices()["change"] == slice(179, 226) and spec.history_dim == 48
     assert StateSpec("change").needs_motion and StateSpec("drivex").history_dim == 0
-    assert StateSpec("drivex").history_after(inputs()).shape == (2, 0)
+    assert StateSpec("drivex").step(inputs())[1].shape == (2, 0)
 
 
 def test_change_is_each_step_less_the_mean_of_the_clips_earlier_steps():
@@ -77,8 +77,9 @@ def test_change_is_each_step_less_the_mean_of_the_clips_earlier_steps():
     history, outs = None, []
     for inp in steps:
         inp = StateInputs(inp.saliency, inp.volume, inp.flow, history=history)
-        outs.append(spec(inp))
-        history = spec.history_after(inp)
+        state, history = spec.step(inp)
+        outs.append(state)
+        torch.testing.assert_close(state, spec(inp))
     assert torch.equal(outs[0], torch.zeros(2, 47))  # nothing changed yet at a clip's first step
     parts = torch.stack([base(inp) for inp in steps])  # (T, B, 47)
     for t in range(1, 4):
@@ -86,7 +87,7 @@ def test_change_is_each_step_less_the_mean_of_the_clips_earlier_steps():
     assert history[:, -1].tolist() == [4.0, 4.0]
     torch.testing.assert_close(history[:, :-1], parts.sum(0))
     # a constant clip has no change at all
-    same = StateInputs(steps[0].saliency, steps[0].volume, steps[0].flow, history=spec.history_after(steps[0]))
+    same = StateInputs(steps[0].saliency, steps[0].volume, steps[0].flow, history=spec.step(steps[0])[1])
     assert spec(same).abs().max() < 1e-5
 
 

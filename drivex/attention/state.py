@@ -168,15 +168,11 @@ def _glance(inp: StateInputs) -> torch.Tensor:
                       (mean_in(flow, small) - frame_flow) * _FLOW_SCALE, salient], dim=1)
 
 
-def _change_base(inp: StateInputs) -> torch.Tensor:
-    return torch.cat([_PART_FNS[p](inp) for p in CHANGE_OF], dim=1)
-
-
-def _change(inp: StateInputs) -> torch.Tensor:
-    base = _change_base(inp)
-    if inp.history is None:
+def _centred(base: torch.Tensor, history: torch.Tensor | None) -> torch.Tensor:
+    """``base`` (B, d) less the mean of the clip's earlier steps kept in ``history`` (zeros without one)."""
+    if history is None:
         return torch.zeros_like(base)
-    total, count = inp.history[:, :-1].to(base), inp.history[:, -1:].to(base)
+    total, count = history[:, :-1].to(base), history[:, -1:].to(base)
     return torch.where(count > 0, base - total / count.clamp(min=1.0), torch.zeros_like(base))
 
 
@@ -191,7 +187,7 @@ def _gaze(inp: StateInputs) -> torch.Tensor:
 
 
 _PART_FNS: dict[str, Callable[[StateInputs], torch.Tensor]] = {
-    "pooled": _pooled, "where": _where, "motion": _motion, "gaze": _gaze, "glance": _glance, "change": _change}
+    "pooled": _pooled, "where": _where, "motion": _motion, "gaze": _gaze, "glance": _glance}  # change: StateSpec.step
 _PART_DIMS: dict[str, Callable[[int], int]] = {
     "pooled": lambda c: 2 * c, "where": lambda c: 4 + _CELLS, "motion": lambda c: 2 * _CELLS + 4 + 3,
     "gaze": lambda c: 4, "glance": lambda c: 6}
@@ -214,10 +210,10 @@ class StateSpec:
         if self.name in _NAMED:
             return _NAMED[self.name]
         parts = [q for p in self.name.split("+") for q in _NAMED.get(p.strip(), (p.strip(),))]
-        unknown = [p for p in parts if p not in _PART_FNS]
+        unknown = [p for p in parts if p not in _PART_DIMS]
         if unknown or not parts:
             raise ValueError(f"unknown state {self.name!r}: use drive, drivex or parts joined by '+' from "
-                             f"{', '.join(_PART_FNS)} (drive and drivex stand for their parts)")
+                             f"{', '.join(_PART_DIMS)} (drive and drivex stand for their parts)")
         return tuple(p for p in ALL_PARTS if p in parts)  # canonical order
 
     @property
@@ -230,13 +226,19 @@ class StateSpec:
         the step's inputs)."""
         return _PART_DIMS["change"](0) + 1 if "change" in self.parts else 0
 
-    def history_after(self, inputs: StateInputs) -> torch.Tensor:
-        """(B, :attr:`history_dim`): ``inputs.history`` with this step added, for the clip's next step."""
+    def step(self, inputs: StateInputs) -> tuple[torch.Tensor, torch.Tensor]:
+        """The state (B, dim) of one step and the history (B, :attr:`history_dim`) for the clip's next step
+        (``inputs.history`` with this step added). Each part is computed once, ``change``'s ``where`` and
+        ``motion`` included."""
         b, device = inputs.saliency.shape[0], inputs.saliency.device
-        if not self.history_dim:
-            return torch.zeros((b, 0), device=device)
-        step = torch.cat([_change_base(inputs), torch.ones((b, 1), device=device)], dim=1)
-        return step if inputs.history is None else inputs.history.to(step) + step
+        done = {p: _PART_FNS[p](inputs) for p in self.parts if p != "change"}
+        if "change" not in self.parts:
+            return torch.cat(list(done.values()), dim=1), torch.zeros((b, 0), device=device)
+        base = torch.cat([done[p] if p in done else _PART_FNS[p](inputs) for p in CHANGE_OF], dim=1)
+        done["change"] = _centred(base, inputs.history)
+        now = torch.cat([base, torch.ones((b, 1), device=device)], dim=1)
+        history = now if inputs.history is None else inputs.history.to(now) + now
+        return torch.cat([done[p] for p in self.parts], dim=1), history
 
     def dim(self, channels: int = 64) -> int:
         """Length of the state vector for a ``channels``-deep feature volume."""
@@ -251,8 +253,8 @@ class StateSpec:
         return out
 
     def __call__(self, inputs: StateInputs) -> torch.Tensor:
-        """The state (B, dim) of one step."""
-        return torch.cat([_PART_FNS[p](inputs) for p in self.parts], dim=1)
+        """The state (B, dim) of one step (:meth:`step` also gives the history for the next)."""
+        return self.step(inputs)[0]
 
 
 def state_dim(channels: int = 64, state: str = "drive") -> int:

@@ -144,5 +144,5 @@ class AttentionObserver(nn.Module):
         if history is not None and history.shape[1] == 0:
             history = None
         inputs = StateInputs(fused, bottom_up.volume, flow, fixation, prev_score, history)
-        spec = self.state_spec
-        return Observation(spec(inputs), s_bu, top_down, fused, weight, spec.history_after(inputs))
+        state, history = self.state_spec.step(inputs)
+        return Observation(state, s_bu, top_down, fused, weight, history)
