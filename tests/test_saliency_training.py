@@ -5,10 +5,12 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import torch
 from dada_fixture import make_dada
 
+from drivex.training.augment import jitter_appearance
 from drivex.training.saliency import LOSSES
 
 
@@ -54,6 +56,31 @@ def test_train_then_eval_then_resume(data, tmp_path):
     assert ev.returncode == 0, ev.stderr
     scores = json.loads(ev.stdout)
     assert set(scores) == {"model", "center_bias"} and {"sim", "cc", "kld", "nss"} <= set(scores["model"])
+
+
+def test_appearance_jitter_changes_the_picture_only():
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 256, (6, 24, 32, 3), dtype=np.uint8)
+    frames[:, :5] = frames[:, -5:] = 0  # letterbox bars
+    boxes = np.tile([5, 0, 14, 32], (6, 1))
+    before = frames.copy()
+    out = jitter_appearance(frames, boxes, np.random.default_rng(1))
+    assert out.shape == frames.shape and out.dtype == np.uint8
+    assert np.array_equal(frames, before)  # the input is not changed
+    assert not out[:, :5].any() and not out[:, -5:].any()  # the bars stay black
+    diffs = [np.abs(out[i, 5:19].astype(int) - frames[i, 5:19]).mean() for i in range(6)]
+    assert min(diffs) > 1.0 and len({round(d, 3) for d in diffs}) == 6  # every frame drawn afresh
+    assert np.array_equal(out, jitter_appearance(frames, boxes, np.random.default_rng(1)))  # seeded
+    with pytest.raises(ValueError, match="boxes"):
+        jitter_appearance(frames, boxes[:2], rng)
+
+
+def test_augmented_training_runs_and_records_it(data, tmp_path):
+    out = tmp_path / "g"
+    res = drivex("train-saliency", data, "--out", out, "--epochs", "1", "--interval", "20", "--augment")
+    assert res.returncode == 0, res.stderr
+    assert json.loads((out / "config.json").read_text())["augment"] is True
+    assert (out / "best.pt").exists()
 
 
 @pytest.mark.parametrize("make_bad, message", [

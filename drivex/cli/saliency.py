@@ -48,12 +48,15 @@ def _table(rows: dict[str, dict]) -> str:
 @click.option("--max-clips", type=click.IntRange(min=1), default=None, help="Use at most N clips per split.")
 @click.option("--init", "init_weights", type=click.Path(path_type=Path), default=None,
               help="Start from a weight file (drivex checkpoint, DRIVE's mlnet_25.pth, or a VGG-16 state dict).")
+@click.option("--augment", is_flag=True,
+              help="Randomise each training frame's appearance (exposure, white balance, contrast, saturation, "
+                   "tone, blur, sensor noise, JPEG) so that G transfers to other cameras than the renderer's.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last epoch.")
 @click.option("--force", is_flag=True, help="Start afresh even if --out already holds a run.")
 def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, epochs: int, batch_size: int, lr: float,
-                   interval: int, max_clips: int | None, init_weights: Path | None, seed: int, resume: bool,
-                   force: bool) -> None:
+                   interval: int, max_clips: int | None, init_weights: Path | None, augment: bool, seed: int,
+                   resume: bool, force: bool) -> None:
     """Train the saliency model G on the attention maps (salmap_videos) of the dataset at DATA.
 
     Trains on the `training` split and validates on `validation` (SIM, CC, KLD, NSS every epoch) with
@@ -70,7 +73,8 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
         raise DrivexError(f"{out}: already holds a saliency run; pass --resume to continue or --force to restart")
     config = SaliencyTrainConfig(model=model, input_shape=tuple(input_shape) if input_shape else None, loss=loss,
                                  epochs=epochs, batch_size=batch_size, lr=lr, interval=interval, seed=seed,
-                                 max_clips=max_clips, init_weights=str(init_weights) if init_weights else None)
+                                 max_clips=max_clips, init_weights=str(init_weights) if init_weights else None,
+                                 augment=augment)
     dist = setup("cpu")  # under torchrun: DDP over gloo (G trains on CPU here)
     try:
         result = run(_clips(data, "training", interval, max_clips), _clips(data, "validation", interval, max_clips),

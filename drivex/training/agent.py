@@ -151,7 +151,8 @@ def _saliency_model(recipe: Recipe, data: Path, out: Path, progress: bool):
 
         config = SaliencyTrainConfig(model=s.model, input_shape=s.input_shape, epochs=s.pretrain_epochs,
                                      batch_size=s.pretrain_batch_size, lr=s.pretrain_lr, seed=recipe.seed,
-                                     loss=s.pretrain_loss, interval=s.pretrain_interval)
+                                     loss=s.pretrain_loss, interval=s.pretrain_interval,
+                                     augment=s.pretrain_augment)
         train, val, _ = training_and_validation(data, recipe, s.pretrain_interval)
         with_maps = [c for c in train if c.salmap_path is not None]
         if not with_maps:

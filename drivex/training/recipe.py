@@ -46,6 +46,9 @@ class SaliencySection:
     """Loss of that training (``kld+cc``, ``kld``, ``cc`` or DRIVE's ``mlnet``)."""
     pretrain_interval: int = 10
     """Train G on every K-th frame of each training clip (neighbouring frames are near duplicates)."""
+    pretrain_augment: bool = False
+    """Randomise the appearance of G's training frames (exposure, white balance, contrast, saturation,
+    tone, blur, noise, JPEG), for a G meant to transfer to real cameras."""
 
 
 @dataclass(frozen=True)

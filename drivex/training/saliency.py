@@ -25,21 +25,24 @@ from drivex.env.observer import model_input
 from drivex.errors import DataError, DrivexError
 from drivex.io.atomic import atomic_path
 from drivex.metrics.saliency import center_bias_map, saliency_scores
+from drivex.training.augment import jitter_appearance
 from drivex.training.progress import Progress
 
 
 class SaliencySamples:
-    """Frames (N, H, W, 3) uint8 in input space, maps (N, h, w) float32 and fixations (N, 1, 2) in map pixels."""
+    """Frames (N, H, W, 3) uint8 in input space, maps (N, h, w) float32, fixations (N, 1, 2) in map pixels
+    and ``boxes`` (N, 4): each frame's picture (y0, x0, h, w) inside its letterbox."""
 
     def __init__(self, clips: list[Clip], input_shape: tuple[int, int], output_shape: tuple[int, int],
                  progress: bool = True):
-        frames, maps, fixations = [], [], []
+        frames, maps, fixations, boxes = [], [], [], []
         for clip in Progress(clips, "loading frames", enabled=progress):
             lb = clip.letterbox(input_shape)
             if clip.salmap_path is None:
                 raise DataError("clip has no attention-map video (salmap_videos) to train on", clip.video.path)
             for frame in clip.frames():
                 frames.append(lb.pad_image(frame.rgb))
+                boxes.append((lb.offset_y, lb.offset_x, lb.new_h, lb.new_w))
             for m in clip.attention_maps():
                 maps.append(cv2.resize(lb.pad_image(m), (output_shape[1], output_shape[0]),
                                        interpolation=cv2.INTER_AREA))
@@ -51,6 +54,7 @@ class SaliencySamples:
         self.frames = np.stack(frames)
         self.maps = np.stack(maps).astype(np.float32)
         self.fixations = np.concatenate(fixations)
+        self.boxes = np.asarray(boxes, dtype=np.int64).reshape(-1, 4)
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -115,6 +119,10 @@ class SaliencyTrainConfig:
     """Every K-th frame of each clip is used (the clips are opened with this interval)."""
     flip: bool = True
     """Random horizontal flips (frame and map together)."""
+    augment: bool = False
+    """Appearance randomisation of every training frame (exposure, white balance, contrast, saturation,
+    tone, blur, sensor noise, JPEG: :mod:`drivex.training.augment`), for a G that transfers to cameras
+    other than the renderer's. Validation frames are left as they are."""
     seed: int = 0
     max_clips: int | None = None
     """Use at most this many clips per split (quick runs)."""
@@ -209,7 +217,10 @@ def train_saliency(train_clips: list[Clip], val_clips: list[Clip], out: Path, co
         bar = Progress(batches, f"epoch {epoch + 1}/{config.epochs}", enabled=progress)
         losses = []
         for idx in bar:
-            x, y = model_input(train.frames[idx]), torch.from_numpy(train.maps[idx])[:, None]
+            frames = train.frames[idx]
+            if config.augment:
+                frames = jitter_appearance(frames, train.boxes[idx], rng)
+            x, y = model_input(frames), torch.from_numpy(train.maps[idx])[:, None]
             if config.flip and rng.random() < 0.5:
                 x, y = x.flip(-1), y.flip(-1)
             pred, _ = net(x)
