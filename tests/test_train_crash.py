@@ -128,7 +128,7 @@ def test_stale_temporaries_of_a_killed_run_are_removed_and_nothing_else(tmp_path
 
     (tmp_path / "saliency").mkdir()
     stale = [tmp_path / ".state_last.pt.a1b2.pt", tmp_path / ".metrics.jsonl.x.jsonl", tmp_path / ".agent_best.pt.tmp",
-             tmp_path / "saliency" / ".best.pt.q.pt"]
+             tmp_path / "saliency" / ".best.pt.q.pt", tmp_path / ".state_last.rank1.pt.c3.pt"]
     kept = [tmp_path / "metrics.jsonl", tmp_path / ".notes", tmp_path / ".train.rrd.z.rrd", tmp_path / "mine.txt"]
     for p in stale + kept:
         p.write_text("x")

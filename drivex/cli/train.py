@@ -87,7 +87,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
             (out / name).unlink(missing_ok=True)
     if out.is_dir() and main:  # what a killed run left half-written; rank 0's alone: another rank cleaning
         # could delete the temporary rank 0's logger already has open (the rename of train.rrd then fails)
-        remove_stale_temporaries(out, also=("train.rrd", *(p.name for p in out.glob("state_last.rank*.pt"))))
+        remove_stale_temporaries(out, also=("train.rrd",))
     sinks = []
     if recipe.train.log_rerun and main:
         logger = _curve_logger(out / "train.rrd")

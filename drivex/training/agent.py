@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 import sys
 import time
@@ -391,19 +392,24 @@ RUN_FILES = (STATE, METRICS, LAST, BEST, SALIENCY, "recipe.yaml", HELD_OUT)
 SALIENCY_RUN_FILES = ("best.pt", "last.pt", "state.pt", "metrics.jsonl", "config.json")
 
 
+_RANK_TEMPORARY = re.compile(r"\.state_last\.rank\d+\.pt\.")  # another rank's resume file, half-written
+
+
 def remove_stale_temporaries(out: Path, also: Sequence[str] = ()) -> list[Path]:
     """Delete the temporary files a killed run left beside its outputs (``.NAME.xxxx``); returns them.
 
     A write goes to ``.NAME.<random>`` and is renamed to NAME when complete (:mod:`drivex.io.atomic`);
     SIGKILL between the two leaves the temporary behind. Only such names of the run's own files go
-    (:data:`RUN_FILES` and ``also``; ``train.rrd`` is the CLI's to clean before it opens its logger).
+    (:data:`RUN_FILES`, every rank's resume file and ``also``; ``train.rrd`` is the CLI's to clean before
+    it opens its logger).
     """
     removed = []
     for folder, names in ((out, (*RUN_FILES, *also)), (out / "saliency", SALIENCY_RUN_FILES)):
         if not folder.is_dir():
             continue
         for p in folder.iterdir():
-            if p.is_file() and any(p.name.startswith(f".{name}.") for name in names):
+            if p.is_file() and (any(p.name.startswith(f".{name}.") for name in names)
+                                or (folder == out and _RANK_TEMPORARY.match(p.name))):
                 p.unlink(missing_ok=True)
                 removed.append(p)
     return removed

@@ -52,9 +52,10 @@ def jitter_appearance(frames: np.ndarray, boxes: np.ndarray, rng: np.random.Gene
     out = frames.copy()
     for i, (y0, x0, h, w) in enumerate(np.asarray(boxes, dtype=int)):
         pic = out[i, y0:y0 + h, x0:x0 + w].astype(np.float32) / 255.0
-        grey = pic @ np.array([0.299, 0.587, 0.114], np.float32)
-        pic = grey[..., None] + rng.uniform(*r.saturation) * (pic - grey[..., None])
-        pic = grey.mean() + rng.uniform(*r.contrast) * (pic - grey.mean())
+        grey = (pic @ np.array([0.299, 0.587, 0.114], np.float32))[..., None]
+        pic = grey + rng.uniform(*r.saturation) * (pic - grey)
+        mean = grey.mean()
+        pic = mean + rng.uniform(*r.contrast) * (pic - mean)
         pic = pic * rng.uniform(*r.gain) * (1.0 + rng.uniform(-r.white_balance, r.white_balance, 3)).astype(np.float32)
         pic = np.clip(pic, 0.0, 1.0) ** rng.uniform(*r.gamma)
         if rng.random() < r.blur_p:
