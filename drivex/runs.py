@@ -21,16 +21,17 @@ import torch
 import yaml
 
 from drivex.agents import Learner, make_learner
+from drivex.agents.bounds import STATE_BOUNDS, load_state_bounds
 from drivex.agents.policy import Policy
 from drivex.attention.fusion import FusionConfig
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights
 from drivex.attention.state import StateSpec
-from drivex.config_io import from_dict, to_dict
+from drivex.config_io import to_dict
 from drivex.env.observer import AttentionObserver
 from drivex.errors import DrivexError, WeightsError
 from drivex.explain.domain import DOMAIN, DomainModel, load_domain
 from drivex.io.atomic import atomic_path
-from drivex.training.recipe import Recipe
+from drivex.training.recipe import Recipe, load_recipe
 from drivex.weights_check import require_finite
 
 RECIPE, SALIENCY, BEST, LAST = "recipe.yaml", "saliency.pt", "agent_best.pt", "agent_last.pt"
@@ -58,7 +59,8 @@ def fusion_config(recipe: Recipe) -> FusionConfig:
 def make_observer(recipe: Recipe, model: torch.nn.Module, precision: str = "fp32") -> AttentionObserver:
     """G inside the observer the recipe asks for: its fusion rule and its state (``drive`` or ``drivex``),
     run at ``precision`` (a resolved one: fp32, bf16 or fp16)."""
-    return AttentionObserver(model, model.input_shape, fusion_config(recipe), precision=precision, state=recipe.state)
+    return AttentionObserver(model, model.input_shape, fusion_config(recipe), precision=precision, state=recipe.state,
+                             flow=recipe.flow)
 
 
 @dataclass
@@ -105,13 +107,14 @@ def resolve_checkpoint(run: str | Path, which: str = "best") -> tuple[Path, Path
 
 
 def load_run(run: str | Path, which: str = "best", device: str = "cpu", precision: str | None = None,
-             inference: bool = True, domain: bool = True) -> LoadedRun:
+             inference: bool = True, domain: bool = True, bounds: bool = True) -> LoadedRun:
     """Load a run (folder or ``agent_*.pt``) for evaluation or explanation.
 
     ``precision`` (``auto``, ``fp32``, ``bf16``, ``fp16``) is what G runs in (:mod:`drivex.precision`);
     None takes the run's ``train.precision`` (fp32 for runs from before that field).
     With ``inference`` (the default) the agent is a :class:`Policy`: its networks only, no optimisers,
-    targets or noise state; ``inference=False`` builds the full learner.
+    targets or noise state; ``inference=False`` builds the full learner. With ``bounds`` the policy clips
+    its inputs to the run's state bounds (RUN/state_bounds.npz, :mod:`drivex.agents.bounds`) if it has them.
     """
     from drivex.precision import resolve_precision
 
@@ -119,7 +122,7 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
     recipe_path = folder / RECIPE
     if not recipe_path.exists():
         raise DrivexError(f"{folder}: not a drivex run (no {RECIPE})")
-    recipe = from_dict(Recipe, yaml.safe_load(recipe_path.read_text()) or {})
+    recipe = load_recipe(recipe_path, stored=True)
     resolved = resolve_precision(precision or recipe.train.precision, device)
     model = build_saliency_model(recipe.saliency.model, recipe.saliency.input_shape)
     if not (folder / SALIENCY).exists():
@@ -144,6 +147,12 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
             learner.load_state_dict(state["learner"])
     except (KeyError, RuntimeError) as e:
         raise WeightsError(f"{ckpt.name}: does not fit a {recipe.learner} learner ({str(e).splitlines()[0]})") from None
+    if bounds and inference:
+        learner.bounds = load_state_bounds(folder / STATE_BOUNDS)
+        if learner.bounds is not None and learner.bounds.dim != config.network.dim_state:
+            raise WeightsError(f"{folder / STATE_BOUNDS}: bounds {learner.bounds.dim} state dimensions, the run's "
+                               f"state has {config.network.dim_state}; refit them with: drivex state-bounds "
+                               f"{folder} --data DATA")
     domain_model = load_domain(folder / DOMAIN) if domain else None
     if domain_model is not None and not domain_model.fits(VOLUME_CHANNELS):
         raise WeightsError(f"{folder / DOMAIN}: has {domain_model.mean.shape[0]} features, not what this run's G "

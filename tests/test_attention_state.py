@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from conftest import SHARED_REAL
 
 from drivex.attention.motion import (
     FLOW_WIDTH,
@@ -13,14 +14,18 @@ from drivex.attention.motion import (
     flow_maps,
     grey_small,
     input_to_uint8,
+    optical_flow,
+    picture_span,
     sequence_flow,
 )
 from drivex.attention.state import (
+    COURSE_MISS,
     DRIVEX_PARTS,
     GLANCE_RADII,
     StateInputs,
     StateSpec,
     attention_state,
+    course_map,
     state_dim,
 )
 from drivex.env.observer import model_input
@@ -124,6 +129,49 @@ def test_glance_reads_the_motion_where_the_agent_looks():
     assert moved[3] > 0.1 and moved[4] == pytest.approx(0.0, abs=1e-6)
 
 
+def test_course_is_named_apart_from_drivex():
+    spec = StateSpec("drivex+course")
+    assert spec.parts == (*DRIVEX_PARTS, "course") and spec.needs_motion
+    assert spec.dim() == StateSpec("drivex").dim() + 17 == 196 and spec.slices()["course"] == slice(179, 196)
+    assert StateSpec("drivex+glance+course").parts[-2:] == ("glance", "course")
+    assert spec(inputs()).shape == (2, 196)
+
+
+def test_course_keeps_what_looms_at_a_constant_bearing():
+    h, w = 30, 40
+    still = _blob_flow(h, w, cx=28, cy=15, radius=5)  # expands by 10 % per step, its centre does not move
+    c = course_map(still)[0, 0]
+    peak = divmod(int(c.argmax()), w)
+    assert abs(peak[0] - 15) <= 1 and abs(peak[1] - 28) <= 1
+    assert c[15, 28].item() == pytest.approx(0.2, rel=0.1)  # the blob's divergence, 2 x 0.1, kept whole
+    # the same blob sliding sideways by 0.03 widths a step (it heads 0.3 widths wide of the camera): gated out
+    # (all but its trailing edge, where the flow jumps from the blob's to the still background's)
+    blob = torch.zeros(h, w, dtype=torch.bool)
+    blob[10:21, 23:34] = True
+    sliding = still.clone()
+    sliding[0, 0] += 0.03 * blob
+    inner = torch.zeros(h, w, dtype=torch.bool)
+    inner[12:19, 26:32] = True  # the blob less its edges (a window wide: the jump in flow there reads as expansion)
+    assert course_map(sliding)[0, 0, inner].max().item() < 0.05 * c.max().item()
+    # contracting (moving away) is not looming
+    assert course_map(-still)[0, 0, 13:18, 26:31].max().item() == 0.0
+    assert course_map(torch.zeros(1, 2, h, w)).abs().max().item() == 0.0
+
+
+def test_course_gates_scenery_by_its_distance_from_the_focus_of_expansion():
+    h, w = 30, 40
+    xs = ((torch.arange(w) + 0.5) / w - 0.5).view(1, w).expand(h, w)
+    ys = ((torch.arange(h) + 0.5) / w - 0.3).view(h, 1).expand(h, w)
+    scene = torch.stack([0.1 * xs, 0.1 * ys])[None]  # the camera moves towards (0.5, 0.3 widths), 10 % a step
+    c = course_map(scene)[0, 0]
+    far = (xs ** 2 + ys ** 2).sqrt() > 2.5 * COURSE_MISS
+    assert c[far].max().item() < 0.01 * 0.2 and c[(xs ** 2 + ys ** 2).sqrt() < 0.02].min().item() > 0.15
+    part = StateSpec("course")(StateInputs(torch.ones(1, 1, h, w), torch.zeros(1, 64, h, w), scene))[0]
+    assert part[14].item() == pytest.approx(0.0, abs=0.05)  # its mass is round the focus of expansion (x = 0)
+    still = StateSpec("course")(StateInputs(torch.ones(1, 1, h, w), torch.zeros(1, 64, h, w)))[0]
+    assert still.abs().max().item() == 0.0  # no flow (the first step): nothing looms
+
+
 def test_glance_without_fixation_or_flow_looks_at_the_centre():
     h, w = 30, 40
     s = torch.full((1, 1, h, w), 0.1)
@@ -195,6 +243,50 @@ def test_optical_flow_sees_an_object_loom():
     assert div.mean().item() == pytest.approx(1.15 ** 2 - 1, rel=0.35)
     away = divergence(flow_maps(closer[None], frame[None], (12, 16)))[0, 0, 3:-3, 3:-3]
     assert away.mean().item() < -0.1
+
+
+def letterboxed(picture, bar=12):
+    """``picture`` (h, w, 3) with black bars of ``bar`` rows above and below."""
+    out = np.zeros((picture.shape[0] + 2 * bar, *picture.shape[1:]), np.uint8)
+    out[bar:bar + picture.shape[0]] = picture
+    return out
+
+
+def test_flow_tracks_the_picture_inside_the_letterbox_and_leaves_the_bars_still():
+    pic = textured(h=72, w=128, seed=3)
+    a, b = letterboxed(pic), letterboxed(np.roll(pic, 4, axis=1))  # the picture moves 4 px right
+    ga, gb = grey_small(a[None])[0], grey_small(b[None])[0]
+    y0, y1, x0, x1 = picture_span(ga, gb)
+    assert (x0, x1) == (0, FLOW_WIDTH) and 8 <= y0 <= 9 and 63 <= y1 <= 64  # the bars are 9 of 72 rows each
+    flow = flow_maps(a[None], b[None], (12, 16))[0]
+    assert flow[:, 0].abs().max().item() == 0.0 and flow[:, -1].abs().max().item() == 0.0  # bar rows: still
+    assert flow[0, 3:9, 3:-3].median().item() == pytest.approx(4 / 128, rel=0.2)
+    # the picture's flow is Farneback on the picture alone; the whole frame's is the older flow: frame
+    crop = optical_flow(np.ascontiguousarray(ga[y0:y1]), np.ascontiguousarray(gb[y0:y1]), (y1 - y0, FLOW_WIDTH),
+                        picture=False)
+    full = optical_flow(ga, gb, ga.shape, picture=True)
+    np.testing.assert_allclose(full[:, y0:y1] * FLOW_WIDTH, crop * FLOW_WIDTH, atol=1e-4)
+    assert not np.allclose(flow_maps(a[None], b[None], (12, 16), picture=False)[0].numpy(), flow.numpy())
+    black = np.zeros_like(a)
+    assert picture_span(grey_small(black[None])[0], grey_small(black[None])[0]) is None
+    assert flow_maps(black[None], black[None], (12, 16)).abs().max().item() == 0.0
+
+
+@pytest.mark.skipif(not SHARED_REAL.is_dir(), reason="../shared/data/real is not beside the repository")
+def test_flow_on_letterboxed_real_footage_does_not_diverge():
+    from drivex.data.preprocess import Letterbox
+    from drivex.io.video import VideoReader
+
+    path = SHARED_REAL / "highway_test_small1_header_91_decodes_88.mp4"
+    with pytest.warns(Warning):
+        raw = [f.rgb for f in VideoReader(path, interval=4, partial_ok=True)]
+    lb = Letterbox(*raw[0].shape[:2], 240, 320)
+    frames = np.stack([lb.pad_image(f) for f in raw])
+    widest = {mode: max(float(np.linalg.norm(optical_flow(a, b, a.shape, mode), axis=0).max()) * FLOW_WIDTH
+                        for a, b in zip(grey_small(frames[:-1]), grey_small(frames[1:]), strict=True))
+              for mode in (True, False)}
+    # over the bars' edge Farneback diverges (hundreds of pixels in a 96-pixel frame); on the picture it tracks
+    assert widest[True] < 30.0 and widest[False] > 100.0
 
 
 def test_sequence_flow_equals_pairwise_and_the_standardised_path_is_exact():

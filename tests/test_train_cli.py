@@ -131,10 +131,24 @@ def test_resume_continues_the_runs_own_recipe(trained, tiny_data, tmp_path):
     ("train.epochs=ten", "train.epochs: expected an integer"),
     ("train.nope=1", "unknown key train.nope"),
     ("learner=ppo", "learner must be one of"),
+    ("flow=dense", "flow must be one of picture, frame"),
 ])
 def test_bad_recipe_values(tiny_data, tmp_path, override, message):
     res = drivex("train", "--data", tiny_data, "--out", tmp_path / "r", "--set", override)
     assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr
+
+
+def test_flow_is_the_pictures_and_runs_from_before_keep_the_whole_frames(trained, tmp_path):
+    assert load_recipe(None).flow == "picture" and load_run(trained).observer.flow == "picture"
+    assert yaml.safe_load((trained / "recipe.yaml").read_text())["flow"] == "picture"
+    old = tmp_path / "old"
+    shutil.copytree(trained, old)
+    stored = yaml.safe_load((old / "recipe.yaml").read_text())
+    del stored["flow"]  # a run made before the field: its flow was the whole letterboxed frame's
+    (old / "recipe.yaml").write_text(yaml.safe_dump(stored))
+    run = load_run(old)
+    assert run.recipe.flow == "frame" and run.observer.flow == "frame"
+    assert load_recipe(old / "recipe.yaml").flow == "picture"  # as a recipe for a new run it takes today's default
 
 
 def test_recipes_in_train_folder_load():
@@ -322,6 +336,29 @@ def test_a_domain_model_that_does_not_fit_the_run_is_refused_with_the_fix(traine
     video = next(iter(open_dataset(tiny_data, "testing"))).video.path
     res = drivex("explain", video, "--run", copy, "--rrd", tmp_path / "x.rrd")
     assert res.returncode == 2 and "drivex domain-fit" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_state_bounds_fit_apply_and_refuse_what_does_not_fit(trained, tiny_data, tmp_path):
+    copy = tmp_path / "run"
+    shutil.copytree(trained, copy)
+    res = drivex("state-bounds", copy, "--data", tiny_data, "--percentile", "10", "--quiet", "--json")
+    assert res.returncode == 0, res.stderr
+    fit = json.loads(res.stdout)
+    assert fit["dim"] == 179 and fit["percentile"] == 10.0 and fit["n_states"] == 6 * 6  # 6 clips of 6 steps
+    run = load_run(copy)
+    assert run.learner.bounds is not None and np.all(run.learner.bounds.lo <= run.learner.bounds.hi)
+    assert load_run(copy, bounds=False).learner.bounds is None and load_run(trained).learner.bounds is None
+    res = drivex("eval", copy, "--data", tiny_data, "--out", tmp_path / "ev", "--json")
+    assert res.returncode == 0, res.stderr
+    # bounds of another state size are refused, with the command that refits them
+    wrong = dict(np.load(copy / "state_bounds.npz"))
+    np.savez(copy / "state_bounds.npz", **dict(wrong, lo=wrong["lo"][:10], hi=wrong["hi"][:10]))
+    res = drivex("eval", copy, "--data", tiny_data, "--out", tmp_path / "ev2")
+    assert res.returncode == 2 and "drivex state-bounds" in res.stderr and "Traceback" not in res.stderr
+    res = drivex("state-bounds", copy, "--data", tiny_data, "--remove")
+    assert res.returncode == 0 and not (copy / "state_bounds.npz").exists()
+    res = drivex("state-bounds", copy, "--data", tiny_data, "--percentile", "50")
+    assert res.returncode == 2 and "Traceback" not in res.stderr
 
 
 def test_a_clip_far_outside_training_gets_one_warning(trained, tiny_data, tmp_path):

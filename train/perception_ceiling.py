@@ -64,7 +64,7 @@ class ClipView:
 
 
 def view_split(bench: Path, split: str, saliency: Path, threads: int) -> list[ClipView]:
-    clips, observer, env = probe_env(bench, split, saliency, threads)
+    clips, observer, env = probe_env(bench, split, saliency, threads, state="drivex")
     h_in, w_in = observer.input_shape
     states = [c[0] for c in observe_clips(clips, env, split)]  # the drivex state, as state_probe observes it
     out = []

@@ -2,7 +2,7 @@
 
     python train/state_probe.py BENCH --saliency RUN/saliency.pt [--test-bench OTHER] [--horizon H]
                                 [--model linear|trees] [--variants V,...] [--centre]
-                                [--real VIDEO_OR_DIR ...] [--json]
+                                [--real VIDEO_OR_DIR ...] [--clip Q] [--cache FILE] [--json]
 
 Every step of every clip is observed as the agent would see it when it looks at the centre and has
 scored 0 (so the fused map is the bottom-up one and the gaze part is constant: the probe measures what
@@ -23,7 +23,11 @@ clip's earlier steps (what changed since the clip began; the first step is all z
 what a clip looks like throughout. ``--real VIDEO_OR_DIR ...`` also scores footage known to be benign
 (e.g. ``../shared/data/real``) and reports each clip's highest score and how many reach 0.5: whether what
 the probe learnt on synthetic clips stays quiet on real ones. Videos are stepped at about 6 per second
-and read up to their last decodable step.
+and read up to their last decodable step. ``--clip Q`` clips every read-out input to the training inputs'
+Q-th and (100 - Q)-th percentiles (what ``drivex state-bounds`` does for an agent), and ``--cache FILE``
+keeps the observed states so that other variants or read-outs of the same inputs take seconds. The
+observed state holds every part but ``change`` (which ``--centre`` stands for): ``course`` and ``glance``
+can be probed too.
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ import numpy as np
 import torch
 
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights
-from drivex.attention.state import DRIVEX_PARTS, StateSpec
+from drivex.attention.state import ALL_PARTS, StateSpec
 from drivex.data.clip import Clip
 from drivex.data.datasets import open_dataset
 from drivex.env.dashcam import DashcamEnv
@@ -51,15 +55,18 @@ from drivex.metrics.accident import DRIVE_INPUT_HW, drive_protocol, fixation_dis
 from drivex.rewards import check_horizon, step_labels
 
 VARIANTS = ("pooled", "pooled+where", "pooled+motion", "pooled+where+motion", "drivex")
+#: What the probe observes: every part that is a function of the step's inputs (``change`` is ``--centre``).
+OBSERVED = StateSpec("+".join(p for p in ALL_PARTS if p != "change"))
 
 
-def probe_env(bench: Path, split: str, saliency: Path, threads: int,
-              state: str = "drivex") -> tuple[list, AttentionObserver, DashcamEnv]:
-    """The split's clips, an observer with G of ``saliency`` (lite) and ``state``, and an environment on them."""
+def probe_env(bench: Path, split: str, saliency: Path, threads: int, state: str = OBSERVED.name,
+              flow: str = "picture") -> tuple[list, AttentionObserver, DashcamEnv]:
+    """The split's clips, an observer with G of ``saliency`` (lite), ``state`` and ``flow``, and an environment
+    on them."""
     torch.set_num_threads(threads)
     model = build_saliency_model("lite")
     load_saliency_weights(model, saliency)
-    observer = AttentionObserver(model, model.input_shape, state=state)
+    observer = AttentionObserver(model, model.input_shape, state=state, flow=flow)
     clips = list(open_dataset(bench, split))
     return clips, observer, DashcamEnv(clips, observer)
 
@@ -82,7 +89,7 @@ def benign_clips(paths: list[Path], step_fps: float) -> list[Clip]:
 
 
 def observe_clips(clips: list, env: DashcamEnv, split: str) -> list:
-    """Per clip of ``clips``, through an environment built on them: (states (T, D) of the full drivex state,
+    """Per clip of ``clips``, through an environment built on them: (states (T, D) of the observer's state,
     label, toa_s, step_fps, next fixation (T, 2), clip id)."""
     out = []
     for k in range(0, len(clips), 5):
@@ -103,8 +110,8 @@ def observe_clips(clips: list, env: DashcamEnv, split: str) -> list:
 
 
 def columns(variant: str) -> np.ndarray:
-    """Indices of ``variant``'s parts inside the full drivex state."""
-    layout = StateSpec("drivex").slices()
+    """Indices of ``variant``'s parts inside the observed state (:data:`OBSERVED`)."""
+    layout = OBSERVED.slices()
     return np.concatenate([np.arange(layout[p].start, layout[p].stop) for p in StateSpec(variant).parts])
 
 
@@ -168,7 +175,8 @@ def padded(per_clip: list[np.ndarray], fill: float | None = None) -> np.ndarray:
 
 
 def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: float | None = None,
-          model: str = "linear", centre: bool = False, real: list | None = None) -> dict:
+          model: str = "linear", centre: bool = False, real: list | None = None,
+          clip: float | None = None) -> dict:
     from sklearn.linear_model import Ridge
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
@@ -179,8 +187,15 @@ def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: 
     clf.fit(x, y, **{weight_arg: w})
     seen = fix[:, 0] > 0
     reg = make_pipeline(StandardScaler(), Ridge(alpha=10.0)).fit(x[seen], fix[seen])
+    if clip is None:
+        def bounded(xi: np.ndarray) -> np.ndarray:
+            return xi
+    else:
+        lo, hi = np.percentile(x, clip, axis=0), np.percentile(x, 100.0 - clip, axis=0)
+        def bounded(xi: np.ndarray) -> np.ndarray:
+            return np.clip(xi, lo, hi)
     h, w_in = input_hw
-    inputs = [features(c[0], cols, centre) for c in test]
+    inputs = [bounded(features(c[0], cols, centre)) for c in test]
     scores = padded([clf.predict_proba(xi)[:, 1].astype(np.float32) for xi in inputs])
     pred_fix = padded([reg.predict(xi) * [w_in, h] for xi in inputs])
     gt_fix = padded([c[4] * [w_in, h] for c in test], fill=0.0)
@@ -189,11 +204,13 @@ def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: 
     fps = float(np.median([c[3] for c in test]))
     drive = drive_protocol(scores, labels, toa, fps)
     scale = (DRIVE_INPUT_HW[1] / w_in, DRIVE_INPUT_HW[0] / h)
-    row = {"state": variant, "centred": centre, "dim": int(len(cols)), "drive_ap": drive.ap, "f_auc": drive.f_auc,
+    row = {"state": variant, "centred": centre, "clip": clip, "dim": int(len(cols)), "drive_ap": drive.ap,
+           "f_auc": drive.f_auc,
            "strict_recall": strict_protocol(scores, labels, toa, fps).recall,
            "fixation_distance_480x640": fixation_distance(pred_fix, gt_fix, scale)}
     if real is not None:
-        row["real_max"] = {c[5]: float(clf.predict_proba(features(c[0], cols, centre))[:, 1].max()) for c in real}
+        row["real_max"] = {c[5]: float(clf.predict_proba(bounded(features(c[0], cols, centre)))[:, 1].max())
+                           for c in real}
     return row
 
 
@@ -213,6 +230,13 @@ def main() -> None:
                         help="also probe each state centred per clip (each step less the mean of the earlier ones)")
     parser.add_argument("--real", type=Path, nargs="+", default=None, metavar="VIDEO_OR_DIR",
                         help="benign footage to score: each clip's highest score (a quiet probe stays below 0.5)")
+    parser.add_argument("--clip", type=float, default=None, metavar="Q",
+                        help="clip every input of the read-outs to the training inputs' Q and 100-Q percentiles "
+                             "(no extrapolation beyond what training showed)")
+    parser.add_argument("--flow", choices=("picture", "frame"), default="picture",
+                        help="optical flow inside the letterbox bars (default) or over the whole frame (old runs)")
+    parser.add_argument("--cache", type=Path, default=None,
+                        help="keep the observed states in this file and reuse them when the inputs are the same")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -223,18 +247,30 @@ def main() -> None:
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     try:
         for v in variants:
-            if not set(StateSpec(v).parts) <= set(DRIVEX_PARTS):
-                raise ValueError(f"{v!r}: the probe observes drivex's parts only ({', '.join(DRIVEX_PARTS)})")
+            if not set(StateSpec(v).parts) <= set(OBSERVED.parts):
+                raise ValueError(f"{v!r}: the probe observes {', '.join(OBSERVED.parts)} (centre them with "
+                                 "--centre instead of naming change)")
     except ValueError as e:
         parser.error(f"--variants: {e}")
-    train_clips, observer, train_env = probe_env(args.bench, "training", args.saliency, args.threads)
+    train_clips, observer, train_env = probe_env(args.bench, "training", args.saliency, args.threads,
+                                                 flow=args.flow)
     real_clips = benign_clips(args.real, float(np.median([c.step_fps for c in train_clips]))) if args.real else None
     test_clips = list(open_dataset(args.test_bench or args.bench, "testing"))
-    train = observe_clips(train_clips, train_env, "training")
-    test = observe_clips(test_clips, DashcamEnv(test_clips, observer), "testing")
-    real = None if real_clips is None else observe_clips(real_clips, DashcamEnv(real_clips, observer), "real")
+    key = [args.flow, *(str(p.resolve()) for p in (args.bench, args.test_bench or args.bench, args.saliency,
+                                                   *(args.real or [])))]
+    cached = torch.load(args.cache, weights_only=False) if args.cache and args.cache.exists() else None
+    if cached is not None and cached["key"] == key and cached["state"] == OBSERVED.name:
+        train, test, real = cached["train"], cached["test"], cached["real"]
+    else:
+        train = observe_clips(train_clips, train_env, "training")
+        test = observe_clips(test_clips, DashcamEnv(test_clips, observer), "testing")
+        real = None if real_clips is None else observe_clips(real_clips, DashcamEnv(real_clips, observer), "real")
+        if args.cache:
+            tmp = args.cache.with_name(f".{args.cache.name}.tmp")
+            torch.save({"key": key, "state": OBSERVED.name, "train": train, "test": test, "real": real}, tmp)
+            tmp.replace(args.cache)
     input_hw = np.asarray(observer.input_shape)
-    rows = [probe(train, test, v, input_hw, args.horizon, args.model, centre, real)
+    rows = [probe(train, test, v, input_hw, args.horizon, args.model, centre, real, args.clip)
             for v in variants for centre in ((False, True) if args.centre else (False,))]
     if args.json:
         print(json.dumps(rows))

@@ -13,6 +13,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from drivex.agents.bounds import StateBounds
 from drivex.agents.networks import ActorCritic, LSTMState
 from drivex.errors import DrivexError
 
@@ -30,12 +31,16 @@ class Policy:
         self.device = torch.device(device)
         self.networks = ActorCritic(config.network, gaussian=GAUSSIAN_HEADS[learner]).to(self.device)
         self.networks.eval().requires_grad_(False)
+        self.bounds: StateBounds | None = None
+        """Inputs are clipped to these before the networks see them (RUN/state_bounds.npz); None: as they are."""
 
     @torch.no_grad()
     def act(self, state: Tensor, lstm_state: LSTMState, explore: bool = False) -> tuple[Tensor, LSTMState]:
         """tanh(mean) of both heads (B, 3) and the new LSTM state; exploring needs the learner."""
         if explore:
             raise DrivexError("an inference-only policy does not explore; training builds the full learner")
+        if self.bounds is not None:
+            state = self.bounds.clamp(state)
         return self.networks.deterministic(state, lstm_state)
 
     def load_learner_state(self, state: dict[str, Any]) -> None:

@@ -8,6 +8,13 @@ from synthetic scenes to real footage better than appearance features do.
 Flow is computed with OpenCV's Farneback method on grey frames resized to :data:`FLOW_WIDTH` pixels
 wide, whatever the model input, then resampled to the saliency map's grid. Flow values are in
 fractions of the input width per step, so they do not depend on the input size either.
+
+Where the frames are letterboxed, flow is computed on the picture alone (``picture=True``, the default:
+the black bars at the edges are trimmed and get zero flow). Farneback run over the bars' hard edge
+diverges: on the whole letterboxed frame a quarter of synthetic steps had flow vectors beyond 24 px at
+96 px wide (up to about 200 px) and real highway clips up to 640 px, against at most 55 px (synthetic)
+and 26 px (real) on the picture. ``picture=False`` is that whole-frame flow, what runs made before
+the choice existed were trained on (``flow: frame`` in their recipe).
 """
 
 from __future__ import annotations
@@ -45,29 +52,65 @@ def grey_small(frames: np.ndarray) -> np.ndarray:
                      for f in frames])
 
 
-def optical_flow(prev_grey: np.ndarray, grey: np.ndarray, out_hw: tuple[int, int]) -> np.ndarray:
-    """Farneback flow prev -> current, (h, w) uint8 each -> (2, out_h, out_w) float32 in widths per step."""
-    flow = cv2.calcOpticalFlowFarneback(prev_grey, grey, None, **_FARNEBACK)
+#: A grey row or column at or below this in both frames is letterbox (the bars are 0; resizing blends
+#: the picture's first row with the bar, so that row is kept).
+_BAR_LEVEL = 2
+# Below this many pixels (at FLOW_WIDTH) a picture has no flow worth computing.
+_MIN_PICTURE = 8
+
+
+def picture_span(prev_grey: np.ndarray, grey: np.ndarray) -> tuple[int, int, int, int] | None:
+    """(y0, y1, x0, x1) of the picture inside two letterboxed grey frames: the span between the black rows
+    and columns at their edges (black in both frames). None when too little of either is left."""
+    peak = np.maximum(prev_grey, grey) > _BAR_LEVEL
+    rows, cols = np.flatnonzero(peak.any(axis=1)), np.flatnonzero(peak.any(axis=0))
+    if len(rows) == 0 or len(cols) == 0:
+        return None
+    y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+    if min(y1 - y0, x1 - x0) < _MIN_PICTURE:
+        return None
+    return y0, y1, x0, x1
+
+
+def optical_flow(prev_grey: np.ndarray, grey: np.ndarray, out_hw: tuple[int, int],
+                 picture: bool = True) -> np.ndarray:
+    """Farneback flow prev -> current, (h, w) uint8 each -> (2, out_h, out_w) float32 in widths per step.
+
+    With ``picture`` only the span inside the letterbox bars is tracked (:func:`picture_span`) and the bars
+    get zero flow; otherwise the whole frame is."""
+    if picture:
+        span = picture_span(prev_grey, grey)
+        flow = np.zeros((*grey.shape, 2), np.float32)
+        if span is not None:
+            y0, y1, x0, x1 = span
+            flow[y0:y1, x0:x1] = cv2.calcOpticalFlowFarneback(
+                np.ascontiguousarray(prev_grey[y0:y1, x0:x1]), np.ascontiguousarray(grey[y0:y1, x0:x1]), None,
+                **_FARNEBACK)
+    else:
+        flow = cv2.calcOpticalFlowFarneback(prev_grey, grey, None, **_FARNEBACK)
     flow = cv2.resize(flow, (out_hw[1], out_hw[0]), interpolation=cv2.INTER_AREA) / float(grey.shape[1])
     return np.ascontiguousarray(flow.transpose(2, 0, 1), dtype=np.float32)
 
 
-def flow_maps(prev_frames: np.ndarray | None, frames: np.ndarray, out_hw: tuple[int, int]) -> torch.Tensor:
-    """Flow from ``prev_frames`` to ``frames`` (B, H, W, 3) uint8 -> (B, 2, out_h, out_w); zeros without prev."""
+def flow_maps(prev_frames: np.ndarray | None, frames: np.ndarray, out_hw: tuple[int, int],
+              picture: bool = True) -> torch.Tensor:
+    """Flow from ``prev_frames`` to ``frames`` (B, H, W, 3) uint8 -> (B, 2, out_h, out_w); zeros without prev.
+    ``picture``: see :func:`optical_flow`."""
     if prev_frames is None:
         return torch.zeros((len(frames), 2, *out_hw))
     assert np.shape(prev_frames) == np.shape(frames), f"prev {np.shape(prev_frames)} vs {np.shape(frames)}"
-    flows = [optical_flow(p, c, out_hw) for p, c in zip(grey_small(prev_frames), grey_small(frames), strict=True)]
+    flows = [optical_flow(p, c, out_hw, picture)
+             for p, c in zip(grey_small(prev_frames), grey_small(frames), strict=True)]
     return torch.from_numpy(np.stack(flows))
 
 
-def sequence_flow(frames: np.ndarray, out_hw: tuple[int, int]) -> torch.Tensor:
+def sequence_flow(frames: np.ndarray, out_hw: tuple[int, int], picture: bool = True) -> torch.Tensor:
     """Flow into every step of a clip, (T, H, W, 3) uint8 letterboxed frames -> (T, 2, out_h, out_w);
     step 0 has none (zeros). Equal to :func:`flow_maps` step by step."""
     grey = grey_small(frames)
     out = np.zeros((len(grey), 2, *out_hw), np.float32)
     for t in range(1, len(grey)):
-        out[t] = optical_flow(grey[t - 1], grey[t], out_hw)
+        out[t] = optical_flow(grey[t - 1], grey[t], out_hw, picture)
     return torch.from_numpy(out)
 
 

@@ -17,14 +17,23 @@ naming the parts: ``pooled+where+gaze``):
 - ``gaze``    (4) the fixation the top-down pass used (x, y in [-1, 1]), whether there was one, and the
   previous accident score (the fusion weight's source).
 
-Two more parts are not in ``drivex`` (runs made with it keep their state size); add them by name, e.g.
-``drivex+glance`` or ``drivex+change``:
+Three more parts are not in ``drivex`` (runs made with it keep their state size); add them by name, e.g.
+``drivex+glance``, ``drivex+course`` or ``drivex+change``:
 
 - ``glance``  (6) motion *where the agent looks*: the mean divergence in a small and a large window round
   the fixation (the centre before the first one), the small window's divergence and flow (x, y) less the
   whole frame's (what moves unlike the scene), and how salient the window is against the whole map.
   Whether the looked-at thing looms, and how it moves, is what tells a crash from a near miss late in a
   clip; pooled over the frame it is lost in the scene's own expansion.
+- ``course``  (17) looming *on a collision course*. Seen from a moving camera, everything ahead expands,
+  scenery included; what is on a collision course expands at a constant bearing, while scenery also slides
+  outward, away from the focus of expansion, the further out the faster. Over a window of the map
+  (:data:`COURSE_WINDOW` wide) the mean flow is how fast the window's content slides and the mean divergence
+  how fast it expands; their ratio, ``miss = |mean flow| / (mean divergence / 2)``, is the content's distance
+  from where it is heading in widths (about its distance from the focus of expansion for scenery, near 0 for
+  what is coming straight at the camera). The course map is the expansion gated by
+  ``exp(-(miss / COURSE_MISS)^2)``; the part is its 3x4 grid means, its log mass, its peak, where its mass is
+  (soft-argmax) and how much of it is salient.
 - ``change``  (47) what changed since the clip began: this step's ``where`` and ``motion`` less their mean
   over the clip's earlier steps (zeros at the first step). It takes out what a clip looks like
   throughout (a camera's mount, a road's own flow pattern, trees rushing past on one side) and leaves
@@ -49,11 +58,15 @@ _CELLS = GRID[0] * GRID[1]
 #: What ``state: drivex`` is made of.
 DRIVEX_PARTS = ("pooled", "where", "motion", "gaze")
 #: Every part, in the order they are concatenated.
-ALL_PARTS = (*DRIVEX_PARTS, "glance", "change")
+ALL_PARTS = (*DRIVEX_PARTS, "glance", "course", "change")
 #: The parts ``change`` centres on the clip's running mean.
 CHANGE_OF = ("where", "motion")
 #: Half-sizes of ``glance``'s windows as shares of the map width (2 and 4 cells of the lite model's 40).
 GLANCE_RADII = (0.05, 0.1)
+#: Width of ``course``'s windows as a share of the map width (5 cells of the lite model's 40).
+COURSE_WINDOW = 0.125
+#: ``course``'s miss-distance scale in widths: content heading further than this from the camera is gated out.
+COURSE_MISS = 0.1
 # Flow is in widths per step (a few hundredths for traffic); scaled so typical values are about 1.
 _FLOW_SCALE = 10.0
 
@@ -168,6 +181,35 @@ def _glance(inp: StateInputs) -> torch.Tensor:
                       (mean_in(flow, small) - frame_flow) * _FLOW_SCALE, salient], dim=1)
 
 
+def course_map(flow: torch.Tensor) -> torch.Tensor:
+    """(B, 2, h, w) flow in widths per step -> (B, 1, h, w) expansion on a collision course (``course``).
+
+    Window means of the flow and its divergence (windows :data:`COURSE_WINDOW` of the width, at every cell);
+    the expansion rate where the window's content heads within about :data:`COURSE_MISS` widths of the
+    camera, zero where it contracts or slides past."""
+    w = flow.shape[-1]
+    k = max(1, int(round(COURSE_WINDOW * w))) // 2 * 2 + 1  # odd, so each window is centred on its cell
+    def mean(x: torch.Tensor) -> torch.Tensor:
+        return F.avg_pool2d(x, k, stride=1, padding=k // 2, count_include_pad=False)
+    div, slide = mean(divergence(flow)), mean(flow).norm(dim=1, keepdim=True)
+    expanding = div.clamp(min=0)
+    miss = slide / (expanding / 2).clamp(min=1e-6)
+    return expanding * torch.exp(-(miss / COURSE_MISS) ** 2)
+
+
+def _course(inp: StateInputs) -> torch.Tensor:
+    s = inp.saliency
+    flow = inp.flow if inp.flow is not None else torch.zeros((s.shape[0], 2, *s.shape[2:]), device=s.device)
+    c = course_map(flow)
+    q, mass = _distribution(c)
+    cx, cy, _, _ = _soft_argmax(q)
+    p, _ = _distribution(s.clamp(min=0))
+    mean_mass = mass / (s.shape[2] * s.shape[3])
+    summary = torch.stack([torch.log1p(100.0 * mean_mass), torch.log1p(100.0 * c.amax(dim=(1, 2, 3))), cx, cy,
+                           torch.log1p(100.0 * (p * c).sum(dim=(1, 2, 3)))], dim=1)
+    return torch.cat([torch.log1p(100.0 * _grid(c)), summary], dim=1)
+
+
 def _centred(base: torch.Tensor, history: torch.Tensor | None) -> torch.Tensor:
     """``base`` (B, d) less the mean of the clip's earlier steps kept in ``history`` (zeros without one)."""
     if history is None:
@@ -187,10 +229,12 @@ def _gaze(inp: StateInputs) -> torch.Tensor:
 
 
 _PART_FNS: dict[str, Callable[[StateInputs], torch.Tensor]] = {
-    "pooled": _pooled, "where": _where, "motion": _motion, "gaze": _gaze, "glance": _glance}  # change: StateSpec.step
+    "pooled": _pooled, "where": _where, "motion": _motion, "gaze": _gaze, "glance": _glance,
+    "course": _course}  # change: StateSpec.step
 _PART_DIMS: dict[str, Callable[[int], int]] = {
     "pooled": lambda c: 2 * c, "where": lambda c: 4 + _CELLS, "motion": lambda c: 2 * _CELLS + 4 + 3,
-    "gaze": lambda c: 4, "glance": lambda c: 6}
+    "gaze": lambda c: 4, "glance": lambda c: 6,
+    "course": lambda c: _CELLS + 5}
 _PART_DIMS["change"] = lambda c: sum(_PART_DIMS[p](c) for p in CHANGE_OF)
 _NAMED = {"drive": ("pooled",), "drivex": DRIVEX_PARTS}
 
@@ -218,7 +262,7 @@ class StateSpec:
 
     @property
     def needs_motion(self) -> bool:
-        return bool({"motion", "glance", "change"} & set(self.parts))
+        return bool({"motion", "glance", "course", "change"} & set(self.parts))
 
     @property
     def history_dim(self) -> int:

@@ -42,3 +42,53 @@ def domain_fit(run: Path, data: Path, as_json: bool) -> None:
         click.echo(f"wrote {agent.path / DOMAIN}: fitted on {model.n_train} frames of {len(train)} clips, "
                    f"calibrated on {model.n_held_out} frames of {len(held)} held-out clips (held-out median "
                    f"{q50:.2f}, 95th percentile {q95:.2f}, 99th 1.00)")
+
+
+@click.command("state-bounds")
+@click.argument("run", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--data", type=click.Path(exists=True, file_okay=False, path_type=Path), required=True,
+              help="The data the run was trained on (the states of its training clips are fitted).")
+@click.option("--percentile", type=click.FloatRange(0.0, 50.0, max_open=True), default=5.0, show_default=True,
+              help="Clip each state dimension to this percentile and 100 less it (0: the training minimum and "
+                   "maximum).")
+@click.option("--remove", is_flag=True, help="Delete RUN/state_bounds.npz instead: the run acts on its inputs as "
+                                             "they are.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--json", "as_json", is_flag=True, help="Print what was written as one JSON object.")
+def state_bounds(run: Path, data: Path, percentile: float, remove: bool, quiet: bool, as_json: bool) -> None:
+    """Fit RUN/state_bounds.npz: each dimension of the agent's state clipped, at inference, to the range it
+    took on the training clips (its PERCENTILE-th to (100 - PERCENTILE)-th percentile over every step of the
+    run's own rollouts).
+
+    An agent trained on synthetic clips extrapolates on inputs beyond anything training showed (real footage
+    moves faster and looks otherwise); bounded, such an input counts as the most extreme one training had.
+    `eval`, `explain`, the app and `faithfulness` apply the file when the run has it; the networks are not
+    changed, and without the file a run acts exactly as before. The file is replaced atomically.
+    """
+    from drivex.agents.bounds import STATE_BOUNDS, fit_state_bounds
+    from drivex.runs import load_run
+    from drivex.training.agent import make_env, training_and_validation
+    from drivex.training.rollout import observed_states
+
+    agent = load_run(run, bounds=False)  # the file it has, if any, is the one being replaced
+    target = agent.path / STATE_BOUNDS
+    if remove:
+        target.unlink(missing_ok=True)
+        click.echo(json.dumps({"state_bounds": None}) if as_json else f"removed {target}")
+        return
+    train, _, _ = training_and_validation(data, agent.recipe, agent.recipe.env.interval)
+    if not train:
+        raise DrivexError(f"{data}: has no training clips to fit state bounds on")
+    env = make_env(agent.recipe, train, agent.observer, None, False)
+    states = observed_states(env, agent.learner, train, agent.recipe.env.batch_size, progress=not quiet)
+    if states.shape[1] != agent.learner.config.network.dim_state:
+        raise DrivexError(f"{run}: its environment gives {states.shape[1]}-long states, the agent takes "
+                          f"{agent.learner.config.network.dim_state}")
+    bounds = fit_state_bounds(states, percentile)
+    bounds.save(target)
+    if as_json:
+        click.echo(json.dumps({"state_bounds": str(target), "percentile": percentile, "n_states": bounds.n_states,
+                               "clips": len(train), "dim": bounds.dim}))
+    else:
+        click.echo(f"wrote {target}: {bounds.dim} dimensions clipped to their {percentile:g}th-{100 - percentile:g}th "
+                   f"percentiles over {bounds.n_states} steps of {len(train)} training clips")

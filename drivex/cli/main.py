@@ -37,6 +37,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "faithfulness": ("drivex.cli.faithfulness:faithfulness", "Deletion/insertion faithfulness of the attention."),
     "bench": ("drivex.cli.bench:bench", "Benchmarks that print measured speed figures."),
     "domain-fit": ("drivex.cli.domain:domain_fit", "Fit a run's domain model (how unlike training a video is)."),
+    "state-bounds": ("drivex.cli.domain:state_bounds", "Clip a run's inputs to the range training showed."),
 }
 
 

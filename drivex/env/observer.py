@@ -68,7 +68,7 @@ class AttentionObserver(nn.Module):
 
     def __init__(self, saliency_model: nn.Module, input_shape: tuple[int, int],
                  fusion: FusionConfig | None = None, fovea: FoveaConfig | None = None, precision: str = "fp32",
-                 state: StateSpec | str = "drive"):
+                 state: StateSpec | str = "drive", flow: str = "picture"):
         super().__init__()
         self.precision = precision
         self.model = prepare_model(saliency_model.eval().requires_grad_(False), precision)
@@ -76,6 +76,11 @@ class AttentionObserver(nn.Module):
         self.fovea = Fovea(self.input_shape, fovea)
         self.fusion = fusion or FusionConfig()
         self.state_spec = state if isinstance(state, StateSpec) else StateSpec(state)
+        if flow not in ("picture", "frame"):
+            raise ValueError(f"flow must be 'picture' or 'frame', got {flow!r}")
+        self.flow = flow
+        """What optical flow tracks: the ``picture`` inside the letterbox bars, or the whole ``frame``
+        (:mod:`drivex.attention.motion`)."""
 
     @property
     def needs_motion(self) -> bool:
@@ -109,12 +114,12 @@ class AttentionObserver(nn.Module):
         uint8; zeros when there is no previous frame, None when the state does not use motion."""
         if not self.needs_motion:
             return None
-        return flow_maps(prev_frames, frames, self.map_hw()).to(self.device)
+        return flow_maps(prev_frames, frames, self.map_hw(), self.flow == "picture").to(self.device)
 
     def sequence_motion(self, frames_uint8: np.ndarray) -> torch.Tensor | None:
         """Flow into every step of one clip's letterboxed frames (T, H, W, 3) uint8 -> (T, 2, h, w) on the
         CPU; None when the state does not use motion."""
-        return sequence_flow(frames_uint8, self.map_hw()) if self.needs_motion else None
+        return sequence_flow(frames_uint8, self.map_hw(), self.flow == "picture") if self.needs_motion else None
 
     @property
     def device(self) -> torch.device:

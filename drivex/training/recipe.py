@@ -126,6 +126,12 @@ class TrainSection:
             raise ValueError(f"train.precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}")
 
 
+#: What :attr:`Recipe.flow` may be.
+FLOW_MODES = ("picture", "frame")
+#: Top-level fields a run's recipe.yaml may lack, with the value runs made before them used.
+STORED_DEFAULTS: dict[str, Any] = {"flow": "frame"}
+
+
 @dataclass(frozen=True)
 class Recipe:
     """Everything `drivex train` needs besides the data and the output folder."""
@@ -140,6 +146,10 @@ class Recipe:
     gaze; see :mod:`drivex.attention.state`) or parts joined by ``+`` (``pooled+where+motion+gaze``, or
     ``drivex+glance`` for drivex's state and the motion round the fixation, ``drivex+change`` for it and
     what changed since the clip began)."""
+    flow: str = "picture"
+    """What optical flow tracks, for the states that read motion: ``picture`` (inside the letterbox bars; the
+    bars get zero flow) or ``frame`` (the whole letterboxed frame, whose bar edges make Farneback diverge:
+    what runs made before this field were trained on, and what their recipe.yaml is read as)."""
     saliency: SaliencySection = field(default_factory=SaliencySection)
     env: EnvSection = field(default_factory=EnvSection)
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -153,6 +163,8 @@ class Recipe:
         if self.learner not in LEARNER_SECTIONS:
             raise ValueError(f"learner must be one of {', '.join(LEARNER_SECTIONS)}, got {self.learner!r}")
         StateSpec(self.state)  # an unknown state name is an error here, naming it
+        if self.flow not in FLOW_MODES:
+            raise ValueError(f"flow must be one of {', '.join(FLOW_MODES)}, got {self.flow!r}")
 
     @property
     def learner_config(self) -> TD3Config | SACConfig | SLConfig:
@@ -160,9 +172,14 @@ class Recipe:
         return getattr(self, self.learner)
 
 
-def load_recipe(path: str | Path | None, overrides: list[str] | None = None) -> Recipe:
-    """A recipe from YAML (or the defaults when ``path`` is None) with ``key=value`` overrides."""
+def load_recipe(path: str | Path | None, overrides: list[str] | None = None, stored: bool = False) -> Recipe:
+    """A recipe from YAML (or the defaults when ``path`` is None) with ``key=value`` overrides.
+
+    ``stored``: ``path`` is a run's own recipe.yaml, where fields added since it was written take the value
+    the run was made with (:data:`STORED_DEFAULTS`) rather than today's default."""
     data: dict[str, Any] = load_yaml(path) if path is not None else {}
+    if stored:
+        data = {**STORED_DEFAULTS, **data}
     data = apply_overrides(data, list(overrides or []))
     try:
         return from_dict(Recipe, data)
@@ -192,8 +209,8 @@ def resumed_recipe(stored: Path, overrides: list[str], config: str | Path | None
 
     Only :data:`RESUMABLE` fields may change; ``config`` (a recipe given again) must resolve to the same
     recipe. Anything else is a :class:`ConfigError` that names the fields."""
-    own = load_recipe(stored)
-    recipe = load_recipe(stored, overrides)
+    own = load_recipe(stored, stored=True)
+    recipe = load_recipe(stored, overrides, stored=True)
     changes = [c for c in recipe_changes(own, recipe) if c[0] not in RESUMABLE]
     if config is not None:
         changes += [c for c in recipe_changes(recipe, load_recipe(config, overrides)) if c[0] not in RESUMABLE]

@@ -93,6 +93,22 @@ def _hazard_maps(env: DashcamEnv, clip: Clip, fused: np.ndarray) -> np.ndarray:
 
 
 @torch.no_grad()
+def observed_states(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size: int,
+                    progress: bool = False) -> np.ndarray:
+    """The states (N, S) ``learner`` sees acting deterministically on every step of ``clips`` (no padding)."""
+    clips = list(clips)
+    rows: list[np.ndarray] = []
+    for start in Progress(range(0, len(clips), batch_size), "observing", enabled=progress):
+        batch = clips[start:start + batch_size]
+        state, _ = env.reset(options={"clips": batch})
+        lstm = zero_lstm_state(len(batch), _hidden(learner), state.device)
+        for t in range(max(c.num_steps for c in batch)):
+            rows.append(state[[t < c.num_steps for c in batch]].float().cpu().numpy())
+            action, lstm = learner.act(state, lstm, explore=False)
+            state, *_ = env.step(action)
+    return np.concatenate(rows)
+
+
 def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size: int, progress: bool = False,
             on_step: Callable[[int, dict], None] | None = None) -> Predictions:
     """Deterministic actions on every clip; scores (N, T) and fixations padded to the longest clip.
