@@ -122,7 +122,7 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
     recipe_path = folder / RECIPE
     if not recipe_path.exists():
         raise DrivexError(f"{folder}: not a drivex run (no {RECIPE})")
-    recipe = load_recipe(recipe_path, stored=True)
+    recipe = load_recipe(recipe_path)
     resolved = resolve_precision(precision or recipe.train.precision, device)
     model = build_saliency_model(recipe.saliency.model, recipe.saliency.input_shape)
     if not (folder / SALIENCY).exists():

@@ -258,18 +258,18 @@ def test_flow_tracks_the_picture_inside_the_letterbox_and_leaves_the_bars_still(
     ga, gb = grey_small(a[None])[0], grey_small(b[None])[0]
     y0, y1, x0, x1 = picture_span(ga, gb)
     assert (x0, x1) == (0, FLOW_WIDTH) and 8 <= y0 <= 9 and 63 <= y1 <= 64  # the bars are 9 of 72 rows each
-    flow = flow_maps(a[None], b[None], (12, 16))[0]
+    flow = flow_maps(a[None], b[None], (12, 16), picture=True)[0]
     assert flow[:, 0].abs().max().item() == 0.0 and flow[:, -1].abs().max().item() == 0.0  # bar rows: still
     assert flow[0, 3:9, 3:-3].median().item() == pytest.approx(4 / 128, rel=0.2)
-    # the picture's flow is Farneback on the picture alone; the whole frame's is the older flow: frame
+    # the picture's flow is Farneback on the picture alone; the default is the whole frame's (flow: frame)
     crop = optical_flow(np.ascontiguousarray(ga[y0:y1]), np.ascontiguousarray(gb[y0:y1]), (y1 - y0, FLOW_WIDTH),
                         picture=False)
     full = optical_flow(ga, gb, ga.shape, picture=True)
     np.testing.assert_allclose(full[:, y0:y1] * FLOW_WIDTH, crop * FLOW_WIDTH, atol=1e-4)
-    assert not np.allclose(flow_maps(a[None], b[None], (12, 16), picture=False)[0].numpy(), flow.numpy())
+    assert not np.allclose(flow_maps(a[None], b[None], (12, 16))[0].numpy(), flow.numpy())
     black = np.zeros_like(a)
     assert picture_span(grey_small(black[None])[0], grey_small(black[None])[0]) is None
-    assert flow_maps(black[None], black[None], (12, 16)).abs().max().item() == 0.0
+    assert flow_maps(black[None], black[None], (12, 16), picture=True).abs().max().item() == 0.0
 
 
 @pytest.mark.skipif(not SHARED_REAL.is_dir(), reason="../shared/data/real is not beside the repository")

@@ -131,24 +131,25 @@ def test_resume_continues_the_runs_own_recipe(trained, tiny_data, tmp_path):
     ("train.epochs=ten", "train.epochs: expected an integer"),
     ("train.nope=1", "unknown key train.nope"),
     ("learner=ppo", "learner must be one of"),
-    ("flow=dense", "flow must be one of picture, frame"),
+    ("flow=dense", "flow must be one of frame, picture"),
 ])
 def test_bad_recipe_values(tiny_data, tmp_path, override, message):
     res = drivex("train", "--data", tiny_data, "--out", tmp_path / "r", "--set", override)
     assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr
 
 
-def test_flow_is_the_pictures_and_runs_from_before_keep_the_whole_frames(trained, tmp_path):
-    assert load_recipe(None).flow == "picture" and load_run(trained).observer.flow == "picture"
-    assert yaml.safe_load((trained / "recipe.yaml").read_text())["flow"] == "picture"
+def test_flow_is_the_whole_frames_unless_the_recipe_asks_for_the_pictures(trained, tmp_path):
+    assert load_recipe(None).flow == "frame" and load_run(trained).observer.flow == "frame"
+    assert yaml.safe_load((trained / "recipe.yaml").read_text())["flow"] == "frame"
     old = tmp_path / "old"
     shutil.copytree(trained, old)
     stored = yaml.safe_load((old / "recipe.yaml").read_text())
     del stored["flow"]  # a run made before the field: its flow was the whole letterboxed frame's
     (old / "recipe.yaml").write_text(yaml.safe_dump(stored))
-    run = load_run(old)
-    assert run.recipe.flow == "frame" and run.observer.flow == "frame"
-    assert load_recipe(old / "recipe.yaml").flow == "picture"  # as a recipe for a new run it takes today's default
+    assert load_run(old).observer.flow == "frame"
+    stored["flow"] = "picture"
+    (old / "recipe.yaml").write_text(yaml.safe_dump(stored))
+    assert load_run(old).observer.flow == "picture" and load_run(old).observer.needs_motion
 
 
 def test_recipes_in_train_folder_load():

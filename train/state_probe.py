@@ -60,7 +60,7 @@ OBSERVED = StateSpec("+".join(p for p in ALL_PARTS if p != "change"))
 
 
 def probe_env(bench: Path, split: str, saliency: Path, threads: int, state: str = OBSERVED.name,
-              flow: str = "picture") -> tuple[list, AttentionObserver, DashcamEnv]:
+              flow: str = "frame") -> tuple[list, AttentionObserver, DashcamEnv]:
     """The split's clips, an observer with G of ``saliency`` (lite), ``state`` and ``flow``, and an environment
     on them."""
     torch.set_num_threads(threads)
@@ -233,8 +233,9 @@ def main() -> None:
     parser.add_argument("--clip", type=float, default=None, metavar="Q",
                         help="clip every input of the read-outs to the training inputs' Q and 100-Q percentiles "
                              "(no extrapolation beyond what training showed)")
-    parser.add_argument("--flow", choices=("picture", "frame"), default="picture",
-                        help="optical flow inside the letterbox bars (default) or over the whole frame (old runs)")
+    parser.add_argument("--flow", choices=("frame", "picture"), default="frame",
+                        help="optical flow over the whole letterboxed frame (default, as the recipes) or inside "
+                             "the bars only")
     parser.add_argument("--cache", type=Path, default=None,
                         help="keep the observed states in this file and reuse them when the inputs are the same")
     parser.add_argument("--threads", type=int, default=1)

@@ -3,7 +3,7 @@
 learner: td3
 seed: 0
 state: drivex         # DRIVE's pooled state plus where the saliency is, optical-flow motion and the gaze (drive: SPEC §3)
-flow: picture         # optical flow inside the letterbox bars (frame: the whole frame, as runs made before this field)
+flow: frame           # optical flow over the whole letterboxed frame (picture: inside the bars only, a measured variant)
 saliency:
   model: lite          # 240x320 input, ~0.6 GFLOPs per frame
   weights: null        # null: first train G on the dataset's attention maps

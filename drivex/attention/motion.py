@@ -9,12 +9,13 @@ Flow is computed with OpenCV's Farneback method on grey frames resized to :data:
 wide, whatever the model input, then resampled to the saliency map's grid. Flow values are in
 fractions of the input width per step, so they do not depend on the input size either.
 
-Where the frames are letterboxed, flow is computed on the picture alone (``picture=True``, the default:
-the black bars at the edges are trimmed and get zero flow). Farneback run over the bars' hard edge
-diverges: on the whole letterboxed frame a quarter of synthetic steps had flow vectors beyond 24 px at
-96 px wide (up to about 200 px) and real highway clips up to 640 px, against at most 55 px (synthetic)
-and 26 px (real) on the picture. ``picture=False`` is that whole-frame flow, what runs made before
-the choice existed were trained on (``flow: frame`` in their recipe).
+By default flow is computed on the whole letterboxed frame (``picture=False``, recipe ``flow: frame``).
+Farneback run over the letterbox bars' hard edge diverges: a quarter of synthetic steps have flow
+vectors beyond 24 px at 96 px wide (up to about 200 px), real highway clips up to 640 px. With
+``picture=True`` (``flow: picture``) the black bars are trimmed first and get zero flow, and the picture
+alone gives at most 55 px (synthetic) and 26 px (real). Agents trained on the clean flow score lower on
+synthetic clips (the divergence carries signal there) and alarm on real highway clips as often (the
+README's results), so the whole-frame flow stays the default.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def picture_span(prev_grey: np.ndarray, grey: np.ndarray) -> tuple[int, int, int
 
 
 def optical_flow(prev_grey: np.ndarray, grey: np.ndarray, out_hw: tuple[int, int],
-                 picture: bool = True) -> np.ndarray:
+                 picture: bool = False) -> np.ndarray:
     """Farneback flow prev -> current, (h, w) uint8 each -> (2, out_h, out_w) float32 in widths per step.
 
     With ``picture`` only the span inside the letterbox bars is tracked (:func:`picture_span`) and the bars
@@ -93,7 +94,7 @@ def optical_flow(prev_grey: np.ndarray, grey: np.ndarray, out_hw: tuple[int, int
 
 
 def flow_maps(prev_frames: np.ndarray | None, frames: np.ndarray, out_hw: tuple[int, int],
-              picture: bool = True) -> torch.Tensor:
+              picture: bool = False) -> torch.Tensor:
     """Flow from ``prev_frames`` to ``frames`` (B, H, W, 3) uint8 -> (B, 2, out_h, out_w); zeros without prev.
     ``picture``: see :func:`optical_flow`."""
     if prev_frames is None:
@@ -104,7 +105,7 @@ def flow_maps(prev_frames: np.ndarray | None, frames: np.ndarray, out_hw: tuple[
     return torch.from_numpy(np.stack(flows))
 
 
-def sequence_flow(frames: np.ndarray, out_hw: tuple[int, int], picture: bool = True) -> torch.Tensor:
+def sequence_flow(frames: np.ndarray, out_hw: tuple[int, int], picture: bool = False) -> torch.Tensor:
     """Flow into every step of a clip, (T, H, W, 3) uint8 letterboxed frames -> (T, 2, out_h, out_w);
     step 0 has none (zeros). Equal to :func:`flow_maps` step by step."""
     grey = grey_small(frames)

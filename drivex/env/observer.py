@@ -68,7 +68,7 @@ class AttentionObserver(nn.Module):
 
     def __init__(self, saliency_model: nn.Module, input_shape: tuple[int, int],
                  fusion: FusionConfig | None = None, fovea: FoveaConfig | None = None, precision: str = "fp32",
-                 state: StateSpec | str = "drive", flow: str = "picture"):
+                 state: StateSpec | str = "drive", flow: str = "frame"):
         super().__init__()
         self.precision = precision
         self.model = prepare_model(saliency_model.eval().requires_grad_(False), precision)
@@ -76,10 +76,10 @@ class AttentionObserver(nn.Module):
         self.fovea = Fovea(self.input_shape, fovea)
         self.fusion = fusion or FusionConfig()
         self.state_spec = state if isinstance(state, StateSpec) else StateSpec(state)
-        if flow not in ("picture", "frame"):
-            raise ValueError(f"flow must be 'picture' or 'frame', got {flow!r}")
+        if flow not in ("frame", "picture"):
+            raise ValueError(f"flow must be 'frame' or 'picture', got {flow!r}")
         self.flow = flow
-        """What optical flow tracks: the ``picture`` inside the letterbox bars, or the whole ``frame``
+        """What optical flow tracks: the whole letterboxed ``frame``, or the ``picture`` inside the bars
         (:mod:`drivex.attention.motion`)."""
 
     @property

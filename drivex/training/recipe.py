@@ -127,9 +127,7 @@ class TrainSection:
 
 
 #: What :attr:`Recipe.flow` may be.
-FLOW_MODES = ("picture", "frame")
-#: Top-level fields a run's recipe.yaml may lack, with the value runs made before them used.
-STORED_DEFAULTS: dict[str, Any] = {"flow": "frame"}
+FLOW_MODES = ("frame", "picture")
 
 
 @dataclass(frozen=True)
@@ -146,10 +144,11 @@ class Recipe:
     gaze; see :mod:`drivex.attention.state`) or parts joined by ``+`` (``pooled+where+motion+gaze``, or
     ``drivex+glance`` for drivex's state and the motion round the fixation, ``drivex+change`` for it and
     what changed since the clip began)."""
-    flow: str = "picture"
-    """What optical flow tracks, for the states that read motion: ``picture`` (inside the letterbox bars; the
-    bars get zero flow) or ``frame`` (the whole letterboxed frame, whose bar edges make Farneback diverge:
-    what runs made before this field were trained on, and what their recipe.yaml is read as)."""
+    flow: str = "frame"
+    """What optical flow tracks, for the states that read motion: ``frame`` (the whole letterboxed frame, as
+    drivex always has; Farneback diverges at the bars' edge on about a quarter of synthetic steps, and the
+    agents trained on it score higher on synthetic clips than with the clean flow) or ``picture`` (inside
+    the letterbox bars only, which get zero flow; see :mod:`drivex.attention.motion`)."""
     saliency: SaliencySection = field(default_factory=SaliencySection)
     env: EnvSection = field(default_factory=EnvSection)
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -172,14 +171,9 @@ class Recipe:
         return getattr(self, self.learner)
 
 
-def load_recipe(path: str | Path | None, overrides: list[str] | None = None, stored: bool = False) -> Recipe:
-    """A recipe from YAML (or the defaults when ``path`` is None) with ``key=value`` overrides.
-
-    ``stored``: ``path`` is a run's own recipe.yaml, where fields added since it was written take the value
-    the run was made with (:data:`STORED_DEFAULTS`) rather than today's default."""
+def load_recipe(path: str | Path | None, overrides: list[str] | None = None) -> Recipe:
+    """A recipe from YAML (or the defaults when ``path`` is None) with ``key=value`` overrides."""
     data: dict[str, Any] = load_yaml(path) if path is not None else {}
-    if stored:
-        data = {**STORED_DEFAULTS, **data}
     data = apply_overrides(data, list(overrides or []))
     try:
         return from_dict(Recipe, data)
@@ -209,8 +203,8 @@ def resumed_recipe(stored: Path, overrides: list[str], config: str | Path | None
 
     Only :data:`RESUMABLE` fields may change; ``config`` (a recipe given again) must resolve to the same
     recipe. Anything else is a :class:`ConfigError` that names the fields."""
-    own = load_recipe(stored, stored=True)
-    recipe = load_recipe(stored, overrides, stored=True)
+    own = load_recipe(stored)
+    recipe = load_recipe(stored, overrides)
     changes = [c for c in recipe_changes(own, recipe) if c[0] not in RESUMABLE]
     if config is not None:
         changes += [c for c in recipe_changes(recipe, load_recipe(config, overrides)) if c[0] not in RESUMABLE]
