@@ -60,10 +60,11 @@ def state_bounds(run: Path, data: Path, percentile: float, remove: bool, quiet: 
     took on the training clips (its PERCENTILE-th to (100 - PERCENTILE)-th percentile over every step of the
     run's own rollouts).
 
-    An agent trained on synthetic clips extrapolates on inputs beyond anything training showed (real footage
-    moves faster and looks otherwise); bounded, such an input counts as the most extreme one training had.
-    `eval`, `explain`, the app and `faithfulness` apply the file when the run has it; the networks are not
-    changed, and without the file a run acts exactly as before. The file is replaced atomically.
+    A network extrapolates on inputs beyond anything training showed; bounded, such an input counts as the
+    most extreme one training had. `eval`, `explain`, the app and `faithfulness` apply the file when the run
+    has it; the networks are not changed, and without the file a run acts exactly as before. The file is
+    replaced atomically. On the agents measured so far it lowers the peaks on benign real footage but
+    quiets few clips (README, results).
     """
     from drivex.agents.bounds import STATE_BOUNDS, fit_state_bounds
     from drivex.runs import load_run
