@@ -150,9 +150,9 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
     if bounds and inference:
         learner.bounds = load_state_bounds(folder / STATE_BOUNDS)
         if learner.bounds is not None and learner.bounds.dim != config.network.dim_state:
-            raise WeightsError(f"{folder / STATE_BOUNDS}: holds bounds for {learner.bounds.dim} state dimensions, the run's "
-                               f"state has {config.network.dim_state}; refit them with: drivex state-bounds "
-                               f"{folder} --data DATA")
+            raise WeightsError(f"{folder / STATE_BOUNDS}: holds bounds for {learner.bounds.dim} state dimensions, "
+                               f"the run's state has {config.network.dim_state}; refit them with: drivex "
+                               f"state-bounds {folder} --data DATA")
     domain_model = load_domain(folder / DOMAIN) if domain else None
     if domain_model is not None and not domain_model.fits(VOLUME_CHANNELS):
         raise WeightsError(f"{folder / DOMAIN}: has {domain_model.mean.shape[0]} features, not what this run's G "
