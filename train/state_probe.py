@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from drivex.attention.motion import FLOW_MODES
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights
 from drivex.attention.state import ALL_PARTS, StateSpec
 from drivex.data.clip import Clip
@@ -233,7 +234,7 @@ def main() -> None:
     parser.add_argument("--clip", type=float, default=None, metavar="Q",
                         help="clip every input of the read-outs to the training inputs' Q and 100-Q percentiles "
                              "(no extrapolation beyond what training showed)")
-    parser.add_argument("--flow", choices=("frame", "picture"), default="frame",
+    parser.add_argument("--flow", choices=FLOW_MODES, default="frame",
                         help="optical flow over the whole letterboxed frame (default, as the recipes) or inside "
                              "the bars only")
     parser.add_argument("--cache", type=Path, default=None,

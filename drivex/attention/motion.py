@@ -26,6 +26,8 @@ import torch
 
 from drivex.data.preprocess import DRIVE_MEAN, DRIVE_STD
 
+#: What optical flow may track (recipe ``flow``): the whole letterboxed frame, or the picture inside the bars.
+FLOW_MODES = ("frame", "picture")
 #: Width (pixels) of the grey frames the flow is computed on; the height keeps the input's aspect.
 FLOW_WIDTH = 96
 

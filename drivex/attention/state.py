@@ -138,9 +138,15 @@ def _where(inp: StateInputs) -> torch.Tensor:
     return torch.cat([torch.stack([mx, my, sx, sy], dim=1), share], dim=1)
 
 
+def _flow_of(inp: StateInputs) -> torch.Tensor:
+    """The step's flow (B, 2, h, w), zeros where there is none (the first step)."""
+    s = inp.saliency
+    return inp.flow if inp.flow is not None else torch.zeros((s.shape[0], 2, *s.shape[2:]), device=s.device)
+
+
 def _motion(inp: StateInputs) -> torch.Tensor:
     s = inp.saliency
-    flow = inp.flow if inp.flow is not None else torch.zeros((s.shape[0], 2, *s.shape[2:]), device=s.device)
+    flow = _flow_of(inp)
     div = divergence(flow)
     speed = flow.norm(dim=1, keepdim=True)
     p, _ = _distribution(s.clamp(min=0))
@@ -167,7 +173,7 @@ def _windows(fixation: torch.Tensor | None, b: int, h: int, w: int, device: torc
 def _glance(inp: StateInputs) -> torch.Tensor:
     s = inp.saliency
     b, _, h, w = s.shape
-    flow = inp.flow if inp.flow is not None else torch.zeros((b, 2, h, w), device=s.device)
+    flow = _flow_of(inp)
     div = divergence(flow)
     small, large = _windows(inp.fixation, b, h, w, s.device)
 
@@ -199,7 +205,7 @@ def course_map(flow: torch.Tensor) -> torch.Tensor:
 
 def _course(inp: StateInputs) -> torch.Tensor:
     s = inp.saliency
-    flow = inp.flow if inp.flow is not None else torch.zeros((s.shape[0], 2, *s.shape[2:]), device=s.device)
+    flow = _flow_of(inp)
     c = course_map(flow)
     q, mass = _distribution(c)
     cx, cy, _, _ = _soft_argmax(q)

@@ -19,7 +19,7 @@ from torch import nn
 
 from drivex.attention.fovea import Fovea, FoveaConfig
 from drivex.attention.fusion import FusionConfig, fuse, fusion_weight, minmax_normalise
-from drivex.attention.motion import flow_maps, sequence_flow
+from drivex.attention.motion import FLOW_MODES, flow_maps, sequence_flow
 from drivex.attention.state import StateInputs, StateSpec
 from drivex.data.preprocess import DRIVE_MEAN, DRIVE_STD
 from drivex.precision import prepare_model, run_model
@@ -76,8 +76,8 @@ class AttentionObserver(nn.Module):
         self.fovea = Fovea(self.input_shape, fovea)
         self.fusion = fusion or FusionConfig()
         self.state_spec = state if isinstance(state, StateSpec) else StateSpec(state)
-        if flow not in ("frame", "picture"):
-            raise ValueError(f"flow must be 'frame' or 'picture', got {flow!r}")
+        if flow not in FLOW_MODES:
+            raise ValueError(f"flow must be one of {', '.join(FLOW_MODES)}, got {flow!r}")
         self.flow = flow
         """What optical flow tracks: the whole letterboxed ``frame``, or the ``picture`` inside the bars
         (:mod:`drivex.attention.motion`)."""

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from drivex.agents.config import ReplayConfig, SACConfig, SLConfig, TD3Config
+from drivex.attention.motion import FLOW_MODES
 from drivex.attention.state import StateSpec
 from drivex.config_io import ConfigError, apply_overrides, from_dict, load_yaml, to_dict
 from drivex.rewards import RewardConfig
@@ -125,9 +126,6 @@ class TrainSection:
         if self.precision not in PRECISIONS:
             raise ValueError(f"train.precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}")
 
-
-#: What :attr:`Recipe.flow` may be.
-FLOW_MODES = ("frame", "picture")
 
 
 @dataclass(frozen=True)
