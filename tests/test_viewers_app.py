@@ -27,6 +27,9 @@ from viewers.app import (  # noqa: E402
 
 CHROMIUM = "/usr/bin/chromium"
 DOCS = Path(__file__).resolve().parents[1] / "docs"
+#: ``DRIVEX_UPDATE_DOCS=1 pytest -k browser`` refreshes the README's app screenshots in docs/; a plain test
+#: run writes them to its temporary directory and leaves the checkout as it was.
+UPDATE_DOCS = os.environ.get("DRIVEX_UPDATE_DOCS") == "1"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                  "--disable-sync", "--no-first-run", "--enable-unsafe-swiftshader", "--use-angle=swiftshader"]
 
@@ -126,12 +129,13 @@ def _image_bbox(png: bytes, x_max: int) -> tuple[int, int, int, int]:
 
 @pytest.mark.browser
 @pytest.mark.slow
-def test_browser_slider_dropdown_and_whatif_click(app):
+def test_browser_slider_dropdown_and_whatif_click(app, tmp_path):
     if not os.path.exists(CHROMIUM):
         pytest.skip("no /usr/bin/chromium")
     sync_api = pytest.importorskip("playwright.sync_api")
     h, session = app
-    DOCS.mkdir(exist_ok=True)
+    shots = DOCS if UPDATE_DOCS else tmp_path
+    shots.mkdir(exist_ok=True)
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         try:
@@ -142,7 +146,7 @@ def test_browser_slider_dropdown_and_whatif_click(app):
             close = page.locator(".mantine-Notification-closeButton")
             if close.count():
                 close.first.click()
-            page.screenshot(path=str(DOCS / "app.png"))
+            page.screenshot(path=str(shots / "app.png"))
 
             # The frame slider's number box: type a frame, the server follows.
             box = page.get_by_role("textbox").first
@@ -155,7 +159,7 @@ def test_browser_slider_dropdown_and_whatif_click(app):
             page.get_by_role("option", name="bottom-up").click()
             assert wait_for(lambda: h.gui_layer.value == "bottom-up")
             time.sleep(2)
-            shot = page.screenshot(path=str(DOCS / "app_bottom_up.png"))
+            shot = page.screenshot(path=str(shots / "app_bottom_up.png"))
 
             # Click at 75% across, 40% down the frame as drawn: the pixel must land there too.
             panel_x = int(page.locator("canvas").first.bounding_box()["width"] - 360)
@@ -168,6 +172,6 @@ def test_browser_slider_dropdown_and_whatif_click(app):
             assert step == 25
             assert abs(u / fw - fx) < 0.05 and abs(v / fh - fy) < 0.05, (u, v, (x0, y0, x1, y1))
             time.sleep(2)
-            page.screenshot(path=str(DOCS / "app_whatif.png"))
+            page.screenshot(path=str(shots / "app_whatif.png"))
         finally:
             browser.close()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -92,6 +92,19 @@ def _hazard_maps(env: DashcamEnv, clip: Clip, fused: np.ndarray) -> np.ndarray:
     return fused[:, y0:y1, x0:x1]
 
 
+def _play(env: DashcamEnv, learner: Learner, batch: list[Clip]) -> Iterator[tuple[int, torch.Tensor, dict]]:
+    """Deterministic play of one batch of clips: first ``(-1, state, reset info)``, then for each step t
+    ``(t, state the learner acted on, info of the step)`` until the batch's longest clip has ended."""
+    state, info = env.reset(options={"clips": batch})
+    yield -1, state, info
+    lstm = zero_lstm_state(len(batch), _hidden(learner), state.device)
+    for t in range(max(c.num_steps for c in batch)):
+        action, lstm = learner.act(state, lstm, explore=False)
+        next_state, _, _, _, info = env.step(action)
+        yield t, state, info
+        state = next_state
+
+
 @torch.no_grad()
 def observed_states(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size: int,
                     progress: bool = False) -> np.ndarray:
@@ -100,15 +113,13 @@ def observed_states(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], ba
     rows: list[np.ndarray] = []
     for start in Progress(range(0, len(clips), batch_size), "observing", enabled=progress):
         batch = clips[start:start + batch_size]
-        state, _ = env.reset(options={"clips": batch})
-        lstm = zero_lstm_state(len(batch), _hidden(learner), state.device)
-        for t in range(max(c.num_steps for c in batch)):
-            rows.append(state[[t < c.num_steps for c in batch]].float().cpu().numpy())
-            action, lstm = learner.act(state, lstm, explore=False)
-            state, *_ = env.step(action)
+        for t, state, _ in _play(env, learner, batch):
+            if t >= 0:
+                rows.append(state[[t < c.num_steps for c in batch]].float().cpu().numpy())
     return np.concatenate(rows)
 
 
+@torch.no_grad()
 def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size: int, progress: bool = False,
             on_step: Callable[[int, dict], None] | None = None) -> Predictions:
     """Deterministic actions on every clip; scores (N, T) and fixations padded to the longest clip.
@@ -127,16 +138,14 @@ def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size
     batches = [list(range(i, min(n, i + batch_size))) for i in range(0, n, batch_size)]
     for rows in Progress(batches, "evaluating", enabled=progress):
         batch = [clips[i] for i in rows]
-        state, info = env.reset(options={"clips": batch})
-        lstm = zero_lstm_state(len(batch), _hidden(learner), state.device)
-        fused = [info["fused"][:, 0].cpu().numpy()]
-        for t in range(max(c.num_steps for c in batch)):
-            action, lstm = learner.act(state, lstm, explore=False)
-            state, _, _, _, info = env.step(action)
+        fused = []
+        for t, _, info in _play(env, learner, batch):
+            fused.append(info["fused"][:, 0].cpu().numpy())
+            if t < 0:
+                continue
             scores[rows, t] = info["score"].cpu().numpy()
             pred_fix[rows, t] = info["fixation_xy"].cpu().numpy()
             gt_fix[rows, t] = (info["next_fixation_norm"] * env.input_wh).cpu().numpy()
-            fused.append(info["fused"][:, 0].cpu().numpy())
             if on_step is not None:
                 on_step(t, info)
         fused_steps = np.stack(fused[:-1], axis=1)  # (b, T, h, w): the map the agent saw at step t
