@@ -149,7 +149,8 @@ def test_flow_is_the_whole_frames_unless_the_recipe_asks_for_the_pictures(traine
     assert load_run(old).observer.flow == "frame"
     stored["flow"] = "picture"
     (old / "recipe.yaml").write_text(yaml.safe_dump(stored))
-    assert load_run(old).observer.flow == "picture" and load_run(old).observer.needs_motion
+    observer = load_run(old).observer
+    assert observer.flow == "picture" and observer.needs_motion
 
 
 def test_recipes_in_train_folder_load():
