@@ -257,6 +257,28 @@ def test_highway_scene_plans_only_highway_scenarios(tmp_path: Path) -> None:
     assert {a["scenario"] for a in anns} <= {"rear_end", "cut_in"}
 
 
+def test_scene_weights_set_the_shares_among_settings_that_host_the_scenario() -> None:
+    from drivex.synth.world import draw_setting
+
+    rng = np.random.default_rng(0)
+    cut_in = [draw_setting("cut_in", "highway=3,city=1", rng) for _ in range(400)]
+    assert set(cut_in) == {"highway", "city"} and 0.68 < cut_in.count("highway") / 400 < 0.82
+    assert {draw_setting("pedestrian", "highway=3,city=1", rng) for _ in range(50)} == {"city"}  # no highway host
+    with pytest.raises(ValueError, match="hosts"):
+        draw_setting("pedestrian", "highway=1", rng)
+
+
+def test_scene_weights_plan_only_hosted_scenarios_and_bad_weights_are_one_line(tmp_path: Path) -> None:
+    out = tmp_path / "hw"
+    assert run_cli(str(out), *TINY, "--scene", "highway=1,city=0").returncode == 0
+    anns = [json.loads(p.read_text()) for p in out.rglob("annotations/*/*.json")]
+    assert {a["scene"] for a in anns} == {"highway"} and {a["scenario"] for a in anns} <= {"rear_end", "cut_in"}
+    for bad in ("highway=x", "motorway=1", "city=0,suburb=0", "freeway"):
+        r = run_cli(str(tmp_path / bad), *TINY, "--scene", bad)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "scene" in r.stderr, bad
+        assert not (tmp_path / bad).exists()
+
+
 def test_camera_varies_per_clip_unless_fixed(tmp_path: Path) -> None:
     def cameras(out: Path, *extra: str) -> list[dict]:
         assert run_cli(str(out), *TINY, "--clips", "5", *extra).returncode == 0

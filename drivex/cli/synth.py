@@ -42,8 +42,10 @@ def _shares(text: str) -> tuple[float, float, float]:
               help="Daylight, dusk or night (headlights), or a random mix.")
 @click.option("--density", default=1.0, show_default=True, help="Background traffic multiplier (0 = none).")
 @click.option("--shake", default=1.0, show_default=True, help="Camera shake multiplier (0 = steady camera).")
-@click.option("--scene", type=click.Choice(["city", "suburb", "highway", "mix"]), default="mix", show_default=True,
-              help="Street setting of every clip (a highway hosts only rear-end and cut-in), or a mix.")
+@click.option("--scene", default="mix", show_default=True,
+              help="Street setting of every clip: city, suburb or highway (a highway hosts only rear-end and "
+                   "cut-in); mix (city 0.45, suburb 0.3, highway 0.25 among the settings that host the clip's "
+                   "scenario); or other shares, e.g. highway=3,city=1,suburb=1.")
 @click.option("--sensor", default=1.0, show_default=True,
               help="Lens and sensor effects (blur, noise, exposure drift, JPEG quality, glare), 0-2; 0 = ideal.")
 @click.option("--fixed-camera", is_flag=True,

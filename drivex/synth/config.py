@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from drivex.errors import DrivexError
-from drivex.synth.world import SETTING_SCENARIOS, SETTINGS
+from drivex.synth.world import SETTING_SCENARIOS, SETTINGS, setting_weights
 
 # <acc> folder id -> scenario name (the table above).
 SCENARIOS: dict[int, str] = {1: "rear_end", 2: "cut_in", 3: "junction", 4: "pedestrian", 5: "oncoming"}
@@ -69,7 +69,8 @@ class SynthConfig:
     full_fixations: bool = False
     """Write a fixation on every frame; by default only in DADA's sparse window around the hazard."""
     scene: str = "mix"
-    """One of city, suburb, highway, or mix (drawn per clip among the settings that host its scenario)."""
+    """One of city, suburb, highway, mix (drawn per clip among the settings that host its scenario), or
+    weights such as "highway=3,city=1" for a mix of other shares (:func:`drivex.synth.world.setting_weights`)."""
     sensor: float = 1.0
     """Strength of the lens and sensor effects: blur, noise, exposure drift, JPEG quality, sun glare
     (0 = an ideal camera)."""
@@ -88,22 +89,24 @@ class SynthConfig:
             f"weather must be one of {', '.join(WEATHERS)}, mix": self.weather in (*WEATHERS, "mix"),
             f"light must be one of {', '.join(LIGHTS)}, mix": self.light in (*LIGHTS, "mix"),
             "density must be >= 0": self.density >= 0,
-            f"scene must be one of {', '.join(SCENES)}, mix": self.scene in (*SCENES, "mix"),
             "sensor must be between 0 and 2": 0 <= self.sensor <= 2,
             "shake must be >= 0": self.shake >= 0,
             "accident-ratio must be in [0, 1]": 0 <= self.accident_ratio <= 1,
             "near-miss-ratio must be in [0, 1]": 0 <= self.near_miss_ratio <= 1,
         }
         failed = [msg for msg, ok in checks.items() if not ok]
+        try:
+            setting_weights(self.scene)
+        except ValueError as err:
+            failed.append(str(err))
         if failed:
             raise DrivexError("invalid synth configuration: " + "; ".join(failed))
 
     @property
     def scenarios(self) -> tuple[str, ...]:
-        """Scenarios the chosen scene can host (all five unless the scene is a highway)."""
-        if self.scene == "mix":
-            return tuple(SCENARIOS.values())
-        return tuple(n for n in SCENARIOS.values() if n in SETTING_SCENARIOS[self.scene])
+        """Scenarios the chosen scene can host (all five unless its only setting is a highway)."""
+        settings = [n for n, w in setting_weights(self.scene).items() if w > 0]
+        return tuple(n for n in SCENARIOS.values() if any(n in SETTING_SCENARIOS[s] for s in settings))
 
     @property
     def frames(self) -> int:

@@ -393,12 +393,40 @@ EGO_SPEED = {"city": (7.0, 13.0), "suburb": (10.0, 16.0), "highway": (20.0, 29.0
 """Ego cruise speed range per setting (m/s)."""
 
 
+def setting_weights(choice: str) -> dict[str, float]:
+    """How often each setting is drawn for ``choice``: one setting ("highway"), "mix" (:data:`SETTING_MIX`) or
+    weights such as "highway=3,city=1" (settings left out get 0; the weights need not sum to 1)."""
+    if choice in SETTINGS:
+        return {n: float(n == choice) for n in SETTINGS}
+    if choice == "mix":
+        return dict(SETTING_MIX)
+    weights = dict.fromkeys(SETTINGS, 0.0)
+    for part in choice.split(","):
+        name, sep, value = part.partition("=")
+        name = name.strip()
+        try:
+            weight = float(value)
+        except ValueError:
+            weight = -1.0
+        if not sep or name not in SETTINGS or not weight >= 0:
+            raise ValueError(f"scene must be {', '.join(SETTINGS)}, mix or weights like highway=3,city=1; "
+                             f"got {choice!r}")
+        weights[name] = weight
+    if sum(weights.values()) <= 0:
+        raise ValueError(f"scene weights must have a positive sum, got {choice!r}")
+    return weights
+
+
 def draw_setting(scenario: str, choice: str, rng: np.random.Generator) -> str:
-    """The clip's setting: ``choice``, or with "mix" one drawn from :data:`SETTING_MIX` that hosts the scenario."""
-    if choice != "mix":
+    """The clip's setting: ``choice``, or with "mix" or weights (:func:`setting_weights`) one drawn among the
+    settings that host the scenario."""
+    if choice in SETTINGS:
         return choice
-    names = [n for n in SETTINGS if scenario in SETTING_SCENARIOS[n]]
-    p = np.array([SETTING_MIX[n] for n in names])
+    weights = setting_weights(choice)
+    names = [n for n in SETTINGS if scenario in SETTING_SCENARIOS[n] and weights[n] > 0]
+    if not names:
+        raise ValueError(f"no setting of scene {choice!r} hosts a {scenario} scenario")
+    p = np.array([weights[n] for n in names])
     return names[rng.choice(len(names), p=p / p.sum())]
 
 
@@ -643,7 +671,7 @@ def build_world(scenario: str, label: int, near_miss: bool, frames: int, fps: in
                 density: float, shake: float, rng: np.random.Generator, setting: str = "mix") -> ClipWorld:
     """Simulate one clip: road, ego motion, hazard (accident, near miss or harmless), traffic and props.
 
-    ``setting`` is city, suburb, highway or mix (drawn among those that host the scenario)."""
+    ``setting`` is city, suburb, highway, mix or weights (drawn among those that host the scenario)."""
     accident = label == 1
     setting = draw_setting(scenario, setting, rng)
     if scenario not in SETTING_SCENARIOS[setting]:
