@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from drivex.data.clip import Clip
 from drivex.data.datasets import detect_kind, open_dataset
 from drivex.errors import DrivexError
+from drivex.metrics.accident import NEGATIVE_KINDS, negative_alarms
 from drivex.metrics.evaluation import Evaluation, evaluate
 from drivex.metrics.results import EvalResults, save_results
 from drivex.report.report import ExtraSection, ReportFiles, write_report
@@ -34,6 +37,26 @@ def hazard_section(ratio: float | None) -> ExtraSection:
     return ExtraSection("Attention on the hazard", body)
 
 
+def negative_kind(clip: Clip) -> str | None:
+    """"plain" or "near_miss" for a harmless clip of drivex's synthetic benchmark; None for an accident clip
+    or a clip whose annotation does not say."""
+    ann = clip.annotation
+    if clip.label != 0 or ann is None or "near_miss" not in ann:
+        return None
+    return "near_miss" if ann["near_miss"] else "plain"
+
+
+def negatives_section(negatives: Mapping[str, float | int]) -> ExtraSection:
+    """Report section on false alarms per kind of harmless clip."""
+    names = {"plain": "plain drives (no hazard)", "near_miss": "near misses (a manoeuvre that aborts)"}
+    rows = [f"| {names[k]} | {negatives[k + '_clips']} | {negatives[k + '_alarms']} "
+            f"({negatives[k + '_share']:.0%}) | {negatives[k + '_max']:.3f} |"
+            for k in NEGATIVE_KINDS if f"{k}_clips" in negatives]
+    body = "\n".join([f"Harmless clips whose score ever reaches {negatives['threshold']:g}:", "",
+                      "| kind | clips | alarm | highest score |", "|---|---:|---:|---:|", *rows])
+    return ExtraSection("False alarms by kind of harmless clip", body)
+
+
 def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out: str | Path | None = None,
                  progress: bool = True, extra_sections: tuple[ExtraSection, ...] = (),
                  faithfulness_clips: int = 0, precision: str | None = None) -> RunEvaluation:
@@ -58,6 +81,11 @@ def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out:
     if pred.hazard_ratio is not None:
         evaluation = dataclasses.replace(evaluation, attention={"hazard_ratio": pred.hazard_ratio})
     sections = (hazard_section(pred.hazard_ratio), *extra_sections)
+    kinds = [negative_kind(c) for c in clips]
+    if any(kinds):
+        negatives = negative_alarms(pred.results.scores, kinds)
+        evaluation = dataclasses.replace(evaluation, negatives=negatives)
+        sections = (sections[0], negatives_section(negatives), *sections[1:])
     faithfulness = None
     if faithfulness_clips:
         from drivex.explain.faithfulness import faithfulness_curves, select_clips

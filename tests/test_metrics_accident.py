@@ -212,3 +212,25 @@ def test_accident_loss_is_the_training_loss_over_every_real_step():
     alarm = scores.copy()
     alarm[1, 3] = 0.999
     assert accident_loss(alarm, labels, toa, fps) > accident_loss(scores, labels, toa, fps) + 0.1
+
+
+def test_negative_alarms_count_each_kind_of_harmless_clip_apart():
+    from drivex.metrics.accident import negative_alarms
+
+    scores = np.array([[0.1, 0.9], [0.2, 0.3], [0.5, 0.1], [0.7, 0.2], [0.0, 0.49]])
+    kinds = [None, "plain", "plain", "near_miss", "near_miss"]  # clip 0 (an accident) is left out
+    got = negative_alarms(scores, kinds)
+    assert got == {"threshold": 0.5, "plain_clips": 2, "plain_alarms": 1, "plain_share": 0.5, "plain_max": 0.5,
+                   "near_miss_clips": 2, "near_miss_alarms": 1, "near_miss_share": 0.5, "near_miss_max": 0.7}
+    assert negative_alarms(scores, [None, "plain", None, None, None], threshold=0.25) == {
+        "threshold": 0.25, "plain_clips": 1, "plain_alarms": 1, "plain_share": 1.0, "plain_max": 0.3}
+    with pytest.raises(ValueError, match="kinds"):
+        negative_alarms(scores, kinds[:3])
+
+
+def test_compare_shows_the_false_alarms_by_kind(tmp_path):
+    from drivex.report.compare import comparison_table
+
+    metrics = {"strict": {"recall": 0.5}, "negatives": {"threshold": 0.5, "plain_share": 0.25, "plain_max": 0.6}}
+    table = comparison_table({"a": metrics})
+    assert ("negatives", "plain_share") in table.rows and "plain drives that alarm (%)" in table.to_markdown()

@@ -77,6 +77,12 @@ def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path
         click.echo(_text_report(done.evaluation, done.results.n_clips, int(done.results.is_accident.sum())))
         if done.hazard_attention is not None:
             click.echo(f"\nattention on the hazard: {done.hazard_attention:.2f}x chance")
+        negatives = done.evaluation.negatives
+        if negatives:
+            named = (("plain", "plain drives"), ("near_miss", "near misses"))
+            kinds = [f"{negatives[k + '_alarms']} of {negatives[k + '_clips']} {name}"
+                     for k, name in named if k + "_clips" in negatives]
+            click.echo(f"harmless clips that alarm (>= {negatives['threshold']:g}): {', '.join(kinds)}")
         click.echo(f"\nwrote {done.report.report} (+ results.npz, metrics.json, {len(done.report.figures)} figures)")
         return
     if results_path is None:

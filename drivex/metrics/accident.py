@@ -391,6 +391,35 @@ def strict_protocol(scores: np.ndarray, labels: np.ndarray, toa_s: np.ndarray, f
     )
 
 
+NEGATIVE_KINDS = ("plain", "near_miss")
+"""Kinds of non-accident clip in drivex's synthetic benchmark: a drive with no hazard, and a near miss (a
+hazard that starts the dangerous manoeuvre and aborts it)."""
+
+
+def negative_alarms(scores: np.ndarray, kinds: Sequence[str | None],
+                    threshold: float = OPERATING_THRESHOLD) -> dict[str, float | int]:
+    """How many non-accident clips of each kind ever reach ``threshold``: ``{"threshold": t,
+    "<kind>_clips", "<kind>_alarms", "<kind>_share", "<kind>_max"}`` for each kind of
+    :data:`NEGATIVE_KINDS` that has clips (``_max``: the highest score over that kind's clips).
+
+    ``kinds`` (N,) names each clip's kind; None (accident clips, clips of unknown kind) leaves it out.
+    Plain drives that alarm are false alarms no hazard explains; near misses that alarm during their
+    manoeuvre are the harder, partly legitimate ones.
+    """
+    rows = _as_rows(scores)
+    if len(kinds) != rows.shape[0]:
+        raise ValueError(f"{len(kinds)} kinds for {rows.shape[0]} clips")
+    peaks = rows.max(axis=1)
+    out: dict[str, float | int] = {"threshold": float(threshold)}
+    for kind in NEGATIVE_KINDS:
+        mine = peaks[np.array([k == kind for k in kinds], dtype=bool)]
+        if mine.size:
+            alarms = int((mine >= threshold).sum())
+            out |= {f"{kind}_clips": int(mine.size), f"{kind}_alarms": alarms, f"{kind}_share": alarms / mine.size,
+                    f"{kind}_max": float(mine.max())}
+    return out
+
+
 def accident_loss(scores: np.ndarray, labels: np.ndarray, toa_s: np.ndarray, fps: float,
                   num_steps: np.ndarray | None = None) -> float:
     """DRIVE's exp_loss on predictions: the time-weighted cross-entropy every learner's accident head is

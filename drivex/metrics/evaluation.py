@@ -2,7 +2,10 @@
 
 The JSON form (:meth:`Evaluation.metrics_dict`) is the schema of ``drivex eval --json`` and of
 ``metrics.json``: ``{"drive": {...}, "classic": {...}, "strict": {...}}`` with only the protocols asked
-for, and ``"attention": {"hazard_ratio": ...}`` when the run's attention on the hazard was measured.
+for, ``"attention": {"hazard_ratio": ...}`` when the run's attention on the hazard was measured, and
+``"negatives": {"threshold": 0.5, "plain_share": ..., "near_miss_share": ..., ...}``
+(:func:`drivex.metrics.accident.negative_alarms`) when the
+clips say which harmless ones are plain drives and which near misses (drivex's synthetic benchmark).
 """
 
 from __future__ import annotations
@@ -58,6 +61,9 @@ class Evaluation:
     baselines: dict[str, dict[str, ProtocolMetrics]]
     attention: Mapping[str, float | None] = field(default_factory=dict)
     """Measured attention figures of the model, e.g. ``{"hazard_ratio": 3.1}`` (empty when not measured)."""
+    negatives: Mapping[str, float | int] = field(default_factory=dict)
+    """False alarms per kind of harmless clip (:func:`drivex.metrics.accident.negative_alarms`; empty when
+    the kinds are unknown)."""
 
     @property
     def protocols(self) -> tuple[str, ...]:
@@ -68,6 +74,8 @@ class Evaluation:
         out = {name: m.to_dict() for name, m in self.model.items()}
         if self.attention:
             out["attention"] = dict(self.attention)
+        if self.negatives:
+            out["negatives"] = dict(self.negatives)
         return out
 
     def baselines_dict(self) -> dict[str, dict[str, dict[str, float | None]]]:

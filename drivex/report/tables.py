@@ -54,6 +54,12 @@ METRICS: dict[str, dict[str, MetricFormat]] = {
     "attention": {
         "hazard_ratio": MetricFormat("attention on the hazard (x chance)", 1, 2),
     },
+    "negatives": {
+        "plain_share": MetricFormat("plain drives that alarm (%)", 100, 2),
+        "plain_max": MetricFormat("plain drives' highest score", 1, 3),
+        "near_miss_share": MetricFormat("near misses that alarm (%)", 100, 2),
+        "near_miss_max": MetricFormat("near misses' highest score", 1, 3),
+    },
 }
 """Protocol -> metric key (the JSON schema) -> display format, in table order."""
 
@@ -63,6 +69,7 @@ PROTOCOL_TITLES = {
     "strict": "Strict protocol (drivex: recall and TTA at the lowest threshold where at most 10 % of the "
               "non-accident clips ever alarm)",
     "attention": "Attention",
+    "negatives": "Harmless clips that ever reach 0.5, by kind (drivex's synthetic benchmark)",
 }
 
 BASELINE_TITLES = {"random": "random", "all_positive": "all positive", "all_negative": "all negative"}
