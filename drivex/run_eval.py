@@ -7,11 +7,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from drivex.data.clip import Clip
 from drivex.data.datasets import detect_kind, open_dataset
 from drivex.errors import DrivexError
 from drivex.metrics.accident import NEGATIVE_KINDS, negative_alarms
 from drivex.metrics.evaluation import Evaluation, evaluate
+from drivex.metrics.oracle import PHASES, clip_phases, phase_peaks
 from drivex.metrics.results import EvalResults, save_results
 from drivex.report.report import ExtraSection, ReportFiles, write_report
 from drivex.runs import load_run
@@ -37,13 +40,28 @@ def hazard_section(ratio: float | None) -> ExtraSection:
     return ExtraSection("Attention on the hazard", body)
 
 
-def negative_kind(clip: Clip) -> str | None:
-    """"plain" or "near_miss" for a harmless clip of drivex's synthetic benchmark; None for an accident clip
-    or a clip whose annotation does not say."""
+def clip_kind(clip: Clip) -> str | None:
+    """"accident", or for a harmless clip of drivex's synthetic benchmark "plain" or "near_miss"; None for a
+    harmless clip whose annotation does not say."""
+    if clip.label == 1:
+        return "accident"
     ann = clip.annotation
-    if clip.label != 0 or ann is None or "near_miss" not in ann:
+    if ann is None or "near_miss" not in ann:
         return None
     return "near_miss" if ann["near_miss"] else "plain"
+
+
+def synthetic_figures(scores: np.ndarray, clips: list[Clip]) -> dict[str, dict[str, float | int]]:
+    """What the synthetic annotations let drivex measure beyond the protocols: ``negatives`` (false alarms
+    by kind of harmless clip) where harmless clips say their kind, and ``phases`` (where the scores peak)
+    where every clip has the oracle's phases."""
+    kinds = [clip_kind(c) for c in clips]
+    out: dict[str, dict[str, float | int]] = {}
+    if any(k in NEGATIVE_KINDS for k in kinds):
+        out["negatives"] = negative_alarms(scores, [k if k in NEGATIVE_KINDS else None for k in kinds])
+    if all(kinds) and all("distinct_frame" in (c.annotation or {}) for c in clips):
+        out["phases"] = phase_peaks(scores, [clip_phases(c) for c in clips], kinds)
+    return out
 
 
 def negatives_section(negatives: Mapping[str, float | int]) -> ExtraSection:
@@ -55,6 +73,21 @@ def negatives_section(negatives: Mapping[str, float | int]) -> ExtraSection:
     body = "\n".join([f"Harmless clips whose score ever reaches {negatives['threshold']:g}:", "",
                       "| kind | clips | alarm | highest score |", "|---|---:|---:|---:|", *rows])
     return ExtraSection("False alarms by kind of harmless clip", body)
+
+
+def phases_section(phases: Mapping[str, float]) -> ExtraSection:
+    """Report section: the mean peak score of each kind of clip in each phase of `drivex oracle`."""
+    names = {"accident": "accidents", "near_miss": "near misses", "plain": "plain drives"}
+    rows = [f"| {name} | " + " | ".join(f"{phases[f'{kind}_{p}']:.2f}" if f"{kind}_{p}" in phases else ""
+                                        for p in PHASES) + " |"
+            for kind, name in names.items() if any(key.startswith(kind + "_") for key in phases)]
+    body = "\n".join([
+        "Mean over clips of the highest score in each phase (`drivex oracle`'s phases: quiet, a manoeuvre "
+        "accidents and near misses share, an accident that can no longer be avoided, contact on, a near "
+        "miss after it turned away). An agent that anticipates peaks higher while committed than any near "
+        "miss does; one that reacts to what is close peaks at contact and as near misses pass.", "",
+        "| clips | " + " | ".join(PHASES) + " |", "|---|" + "---:|" * len(PHASES), *rows])
+    return ExtraSection("Scores by phase", body)
 
 
 def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out: str | Path | None = None,
@@ -78,14 +111,13 @@ def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out:
     out.mkdir(parents=True, exist_ok=True)
     save_results(out / "results.npz", pred.results)
     evaluation = evaluate(pred.results, pred.step_fps)
+    extra = synthetic_figures(pred.results.scores, clips)
     if pred.hazard_ratio is not None:
-        evaluation = dataclasses.replace(evaluation, attention={"hazard_ratio": pred.hazard_ratio})
-    sections = (hazard_section(pred.hazard_ratio), *extra_sections)
-    kinds = [negative_kind(c) for c in clips]
-    if any(kinds):
-        negatives = negative_alarms(pred.results.scores, kinds)
-        evaluation = dataclasses.replace(evaluation, negatives=negatives)
-        sections = (sections[0], negatives_section(negatives), *sections[1:])
+        extra["attention"] = {"hazard_ratio": pred.hazard_ratio}
+    evaluation = dataclasses.replace(evaluation, extra=extra)
+    sections = (hazard_section(pred.hazard_ratio),
+                *([negatives_section(extra["negatives"])] if "negatives" in extra else []),
+                *([phases_section(extra["phases"])] if "phases" in extra else []), *extra_sections)
     faithfulness = None
     if faithfulness_clips:
         from drivex.explain.faithfulness import faithfulness_curves, select_clips

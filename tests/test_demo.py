@@ -74,7 +74,7 @@ def test_demo_runs_end_to_end(tmp_path):
     assert (out / "eval" / "report.md").exists() and (out / "eval" / "metrics.json").exists()
     assert list(out.glob("explain_*.rrd")) and "rerun " in res.stdout and "drivex app" in res.stdout
     summary = json.loads((out / "demo.json").read_text())
-    assert set(summary["metrics"]) == {"drive", "classic", "strict", "attention", "negatives"}
+    assert set(summary["metrics"]) == {"drive", "classic", "strict", "attention", "negatives", "phases"}
     negatives = summary["metrics"]["negatives"]  # the harmless testing clips, by kind
     assert sum(negatives.get(f"{k}_clips", 0) for k in ("plain", "near_miss")) >= 1
     assert summary["explain"]["toa_s"] is not None

@@ -235,3 +235,17 @@ def test_cli_takes_the_constant_from_the_training_split(bench: Path, tmp_path: P
     r = drivex("oracle", str(root), "--no-progress", "--target", "drive.ap=0.85", "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["fixation"]["constant_from"] == "training"
+
+
+def test_phase_peaks_average_each_kinds_highest_score_per_phase():
+    from drivex.metrics.oracle import AMBIGUOUS, COMMITTED, CONTACT, QUIET, phase_peaks
+
+    scores = np.array([[0.1, 0.4, 0.6, 0.9], [0.2, 0.2, 0.8, 0.8], [0.3, 0.5, 0.5, 0.5]])
+    phases = [np.array([QUIET, AMBIGUOUS, COMMITTED, CONTACT]), np.array([QUIET, QUIET, AMBIGUOUS]),
+              np.array([QUIET, QUIET, QUIET])]  # the second clip is one step shorter: its padding is not read
+    got = phase_peaks(scores, phases, ["accident", "near_miss", "plain"])
+    assert got == pytest.approx({"accident_quiet": 0.1, "accident_ambiguous": 0.4, "accident_committed": 0.6,
+                                 "accident_contact": 0.9, "near_miss_quiet": 0.2, "near_miss_ambiguous": 0.8,
+                                 "plain_quiet": 0.5})
+    two = phase_peaks(scores[:2], [phases[0], phases[0]], ["accident", "accident"])
+    assert two["accident_committed"] == pytest.approx(0.7) and two["accident_contact"] == pytest.approx(0.85)

@@ -77,7 +77,7 @@ def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path
         click.echo(_text_report(done.evaluation, done.results.n_clips, int(done.results.is_accident.sum())))
         if done.hazard_attention is not None:
             click.echo(f"\nattention on the hazard: {done.hazard_attention:.2f}x chance")
-        negatives = done.evaluation.negatives
+        negatives = done.evaluation.extra.get("negatives")
         if negatives:
             named = (("plain", "plain drives"), ("near_miss", "near misses"))
             kinds = [f"{negatives[k + '_alarms']} of {negatives[k + '_clips']} {name}"

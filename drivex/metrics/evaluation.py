@@ -2,10 +2,9 @@
 
 The JSON form (:meth:`Evaluation.metrics_dict`) is the schema of ``drivex eval --json`` and of
 ``metrics.json``: ``{"drive": {...}, "classic": {...}, "strict": {...}}`` with only the protocols asked
-for, ``"attention": {"hazard_ratio": ...}`` when the run's attention on the hazard was measured, and
-``"negatives": {"threshold": 0.5, "plain_share": ..., "near_miss_share": ..., ...}``
-(:func:`drivex.metrics.accident.negative_alarms`) when the
-clips say which harmless ones are plain drives and which near misses (drivex's synthetic benchmark).
+for, and on drivex's synthetic benchmark ``"attention": {"hazard_ratio": ...}``, ``"negatives":
+{"threshold": 0.5, "plain_share": ..., "near_miss_share": ..., ...}`` (false alarms by kind of harmless
+clip) and ``"phases": {"accident_committed": ..., ...}`` (where the scores peak) (:attr:`Evaluation.extra`).
 """
 
 from __future__ import annotations
@@ -59,11 +58,10 @@ class Evaluation:
     fps: float
     model: dict[str, ProtocolMetrics]
     baselines: dict[str, dict[str, ProtocolMetrics]]
-    attention: Mapping[str, float | None] = field(default_factory=dict)
-    """Measured attention figures of the model, e.g. ``{"hazard_ratio": 3.1}`` (empty when not measured)."""
-    negatives: Mapping[str, float | int] = field(default_factory=dict)
-    """False alarms per kind of harmless clip (:func:`drivex.metrics.accident.negative_alarms`; empty when
-    the kinds are unknown)."""
+    extra: Mapping[str, Mapping[str, float | int | None]] = field(default_factory=dict)
+    """Figures beyond the protocols, by their ``metrics.json`` key, where measured: ``attention``
+    (``{"hazard_ratio": 3.1}``), ``negatives`` (:func:`drivex.metrics.accident.negative_alarms`) and
+    ``phases`` (:func:`drivex.metrics.oracle.phase_peaks`)."""
 
     @property
     def protocols(self) -> tuple[str, ...]:
@@ -72,10 +70,7 @@ class Evaluation:
     def metrics_dict(self) -> dict[str, dict[str, float | None]]:
         """The model's metrics in the ``--json`` / ``metrics.json`` schema."""
         out = {name: m.to_dict() for name, m in self.model.items()}
-        if self.attention:
-            out["attention"] = dict(self.attention)
-        if self.negatives:
-            out["negatives"] = dict(self.negatives)
+        out |= {key: dict(values) for key, values in self.extra.items() if values}
         return out
 
     def baselines_dict(self) -> dict[str, dict[str, dict[str, float | None]]]:

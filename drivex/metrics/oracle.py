@@ -109,6 +109,22 @@ def clip_phases(clip: Clip) -> np.ndarray:
     return phases
 
 
+def phase_peaks(scores: np.ndarray, phases: Sequence[np.ndarray], kinds: Sequence[str]) -> dict[str, float]:
+    """Where a model's scores peak, phase by phase: ``{"<kind>_<phase>": mean over the clips of that kind
+    with steps in that phase of their highest score there}``.
+
+    ``scores`` (N, T) as saved (padded past each clip's end), ``phases`` (T_i,) phase indices per clip
+    (:func:`clip_phases`), ``kinds`` "accident", "near_miss" or "plain" per clip. An agent that anticipates
+    peaks in ``accident_committed`` above ``near_miss_aborted``; one that reacts to what is close peaks
+    at contact and on near misses as they pass (the aborted phase).
+    """
+    peaks: dict[str, list[float]] = {}
+    for row, phase, kind in zip(np.asarray(scores, dtype=np.float64), phases, kinds, strict=True):
+        for p in np.unique(phase):
+            peaks.setdefault(f"{kind}_{PHASES[p]}", []).append(float(row[: phase.size][phase == p].max()))
+    return {key: float(np.mean(v)) for key, v in sorted(peaks.items())}
+
+
 def phase_scorings(levels: Sequence[float] = LEVELS) -> Iterator[tuple[float, ...]]:
     """Per-phase scores (in :data:`PHASES` order) with quiet, aborted <= ambiguous <= committed, contact."""
     for amb in levels:

@@ -60,6 +60,14 @@ METRICS: dict[str, dict[str, MetricFormat]] = {
         "near_miss_share": MetricFormat("near misses that alarm (%)", 100, 2),
         "near_miss_max": MetricFormat("near misses' highest score", 1, 3),
     },
+    "phases": {
+        "accident_ambiguous": MetricFormat("accidents, shared manoeuvre: mean peak", 1, 3),
+        "accident_committed": MetricFormat("accidents, committed: mean peak", 1, 3),
+        "accident_contact": MetricFormat("accidents, contact on: mean peak", 1, 3),
+        "near_miss_ambiguous": MetricFormat("near misses, shared manoeuvre: mean peak", 1, 3),
+        "near_miss_aborted": MetricFormat("near misses, after turning away: mean peak", 1, 3),
+        "plain_quiet": MetricFormat("plain drives: mean peak", 1, 3),
+    },
 }
 """Protocol -> metric key (the JSON schema) -> display format, in table order."""
 
@@ -70,6 +78,7 @@ PROTOCOL_TITLES = {
               "non-accident clips ever alarm)",
     "attention": "Attention",
     "negatives": "Harmless clips that ever reach 0.5, by kind (drivex's synthetic benchmark)",
+    "phases": "Mean peak score by phase (drivex's synthetic benchmark; phases of `drivex oracle`)",
 }
 
 BASELINE_TITLES = {"random": "random", "all_positive": "all positive", "all_negative": "all negative"}
