@@ -1,37 +1,22 @@
 """End-to-end: `drivex train` on a tiny benchmark, then eval / explain / compare / resume on its run."""
 
 import json
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 import yaml
-from dada_fixture import make_dada
+from train_fixture import TINY, drivex, tiny_bench
 
 from drivex.runs import load_run
 from drivex.training.recipe import load_recipe
 
-TINY = ["--set", "saliency.input_shape=[96,160]", "--set", "saliency.pretrain_epochs=1", "--set",
-        "replay.batch_size=16", "--set", "env.batch_size=3", "--set", "train.threads=1"]
-
-
-def drivex(*args, **kw):
-    env = dict(os.environ, RERUN_ANALYTICS="0")
-    return subprocess.run([sys.executable, "-m", "drivex.cli.main", *map(str, args)], capture_output=True, text=True,
-                          env=env, **kw)
-
 
 @pytest.fixture(scope="module")
 def tiny_data(tmp_path_factory):
-    lines = [f"{1 + i % 2}/{i:03d} {i % 2} 0 29 {20 if i % 2 else -1}" for i in range(6)]
-    return make_dada(tmp_path_factory.mktemp("bench") / "d", {"training": lines, "validation": lines[:4],
-                                                              "testing": lines[:4]},
-                     n_frames=30, size_wh=(132, 55))
+    return tiny_bench(tmp_path_factory.mktemp("bench") / "d")
 
 
 @pytest.fixture(scope="module")
@@ -127,17 +112,6 @@ def test_resume_continues_the_runs_own_recipe(trained, tiny_data, tmp_path):
     assert resumed.saliency.input_shape == (96, 160) and resumed.env.batch_size == 3 and resumed.train.epochs == 3
 
 
-@pytest.mark.parametrize("override, message", [
-    ("train.epochs=ten", "train.epochs: expected an integer"),
-    ("train.nope=1", "unknown key train.nope"),
-    ("learner=ppo", "learner must be one of"),
-    ("flow=dense", "flow must be one of frame, picture"),
-])
-def test_bad_recipe_values(tiny_data, tmp_path, override, message):
-    res = drivex("train", "--data", tiny_data, "--out", tmp_path / "r", "--set", override)
-    assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr
-
-
 def test_flow_is_the_whole_frames_unless_the_recipe_asks_for_the_pictures(trained, tmp_path):
     assert load_recipe(None).flow == "frame" and load_run(trained).observer.flow == "frame"
     assert yaml.safe_load((trained / "recipe.yaml").read_text())["flow"] == "frame"
@@ -151,13 +125,6 @@ def test_flow_is_the_whole_frames_unless_the_recipe_asks_for_the_pictures(traine
     (old / "recipe.yaml").write_text(yaml.safe_dump(stored))
     observer = load_run(old).observer
     assert observer.flow == "picture" and observer.needs_motion
-
-
-def test_recipes_in_train_folder_load():
-    recipes = sorted((Path(__file__).parents[1] / "train").glob("*.yaml"))
-    assert {p.stem for p in recipes} >= {"td3_lite", "sac_lite", "sl_lite", "td3_mlnet", "sac_mlnet"}
-    for path in recipes:
-        load_recipe(path)
 
 
 def test_app_session_whatif_replays_the_next_step(trained, tiny_data):
@@ -201,40 +168,6 @@ def test_app_layout_with_a_real_session(trained, tiny_data):
         server.stop()
 
 
-@pytest.mark.slow
-def test_compare_learners_script_groups_seeds(tiny_data, tmp_path):
-    script = Path(__file__).resolve().parents[1] / "train" / "compare_learners.sh"
-    env = dict(os.environ, RERUN_ANALYTICS="0", SEEDS="0 1",
-               PATH=os.path.dirname(sys.executable) + os.pathsep + os.environ["PATH"])
-    res = subprocess.run(["bash", str(script), str(tiny_data), str(tmp_path), "--set", "train.epochs=1", *TINY,
-                          "--quiet"], capture_output=True, text=True, env=env)
-    assert res.returncode == 0, res.stderr[-2000:]
-    for learner in ("td3", "sac", "sl"):
-        for seed in (0, 1):
-            recipe = yaml.safe_load((tmp_path / f"{learner}_s{seed}" / "recipe.yaml").read_text())
-            assert recipe["seed"] == seed
-            if learner != "td3":  # G comes from the TD3 run of the same seed
-                assert recipe["saliency"]["weights"] == str(tmp_path / f"td3_s{seed}" / "saliency.pt")
-    table = json.loads((tmp_path / "compare.json").read_text())
-    assert table["runs"] == ["TD3", "SAC", "SL"] and table["runs_per_column"] == {"TD3": 2, "SAC": 2, "SL": 2}
-    assert "(mean of 2, min-max)" in (tmp_path / "compare.md").read_text()
-
-
-def test_hold_out_is_stratified_and_repeatable(tiny_data):
-    import copy
-
-    from drivex.data.datasets import open_dataset
-    from drivex.training.agent import hold_out
-
-    clips = [copy.copy(c) for _ in range(5) for c in open_dataset(tiny_data, "training")]  # 15 of each label
-    kept, held = hold_out(clips, 0.1, seed=3)
-    assert len(kept) + len(held) == 30 and sorted(c.label for c in held) == [0, 0, 1, 1]
-    assert [id(c) for c in hold_out(clips, 0.1, seed=3)[1]] == [id(c) for c in held]
-    assert {id(c) for c in kept}.isdisjoint(id(c) for c in held)
-    with pytest.raises(Exception, match="too few to hold one out"):
-        hold_out(clips[:3], 0.1, seed=0)  # one clip of label 1
-
-
 def test_train_on_dad_holds_out_validation(trained, tmp_path):
     from dada_fixture import write_video
 
@@ -257,26 +190,6 @@ def test_train_on_dad_holds_out_validation(trained, tmp_path):
                  "--set", "env.interval=10", "--set", f"saliency.weights={trained / 'saliency.pt'}", "--resume",
                  "--quiet")
     assert res.returncode == 2 and "validation_held_out.txt" in res.stderr and "Traceback" not in res.stderr
-
-
-def test_held_out_validation_is_the_same_at_every_interval(tiny_data, tmp_path):
-    import shutil
-
-    from drivex.training.agent import training_and_validation
-
-    root = tmp_path / "no_val"
-    shutil.copytree(tiny_data, root)
-    shutil.rmtree(root / "validation")
-    recipe = load_recipe(None, ["seed=5"])
-    ids = []
-    for interval in (5, 10):
-        train, val, held = training_and_validation(root, recipe, interval)
-        assert held and sorted(c.label for c in val) == [0, 1] and len(train) == 4
-        ids.append([(c.clip_id, c.start) for c in val])
-    assert ids[0] == ids[1]
-    limited = load_recipe(None, ["seed=5", "train.max_val_clips=1", "train.max_train_clips=2"])
-    train, val, _ = training_and_validation(root, limited, 5)
-    assert len(val) == 1 and len(train) == 2
 
 
 @pytest.mark.parametrize("state, dim", [("drivex", 179), ("drivex+change", 226)])
@@ -404,12 +317,6 @@ def _first_tensor(tree):
     while isinstance(tree, dict):
         tree = next(iter(tree.values()))
     return tree
-
-
-def test_unknown_selection_rule_is_one_line(tiny_data, tmp_path):
-    res = drivex("train", "--data", tiny_data, "--out", tmp_path / "x", "--set", "train.select=luck", *TINY)
-    assert res.returncode == 2 and "train.select must be one of ap, accident_loss" in res.stderr
-    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "x").exists()
 
 
 def test_phase_jitter_plays_every_clip_at_random_phases_and_validates_at_phase_zero(trained, tiny_data, tmp_path,

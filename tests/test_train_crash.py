@@ -14,11 +14,9 @@ from pathlib import Path
 
 import pytest
 import torch
-from dada_fixture import make_dada
+import train_fixture
 
-TINY = ["--set", "saliency.input_shape=[96,160]", "--set", "saliency.pretrain_epochs=1", "--set",
-        "replay.batch_size=16", "--set", "env.batch_size=3", "--set", "train.threads=1", "--set", "train.epochs=3",
-        "--set", "train.log_rerun=false", "--quiet"]
+TINY = [*train_fixture.TINY, "--set", "train.epochs=3", "--set", "train.log_rerun=false", "--quiet"]
 KILLS = 3
 SEED = 1414
 
@@ -33,9 +31,7 @@ def _train(data: Path, out: Path, *extra: str) -> list[str]:
 
 @pytest.fixture(scope="module")
 def tiny_data(tmp_path_factory) -> Path:
-    lines = [f"{1 + i % 2}/{i:03d} {i % 2} 0 29 {20 if i % 2 else -1}" for i in range(6)]
-    return make_dada(tmp_path_factory.mktemp("crash") / "d", {"training": lines, "validation": lines[:4],
-                                                               "testing": lines[:4]}, n_frames=30, size_wh=(132, 55))
+    return train_fixture.tiny_bench(tmp_path_factory.mktemp("crash") / "d")
 
 
 def _rows(run: Path) -> list[dict]:

@@ -1,0 +1,96 @@
+"""`drivex train`'s recipes, validation splits and learner comparison, on a tiny benchmark (no shared run)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from train_fixture import TINY, drivex, tiny_bench
+
+from drivex.training.recipe import load_recipe
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    return tiny_bench(tmp_path_factory.mktemp("bench") / "d")
+
+
+@pytest.mark.parametrize("override, message", [
+    ("train.epochs=ten", "train.epochs: expected an integer"),
+    ("train.nope=1", "unknown key train.nope"),
+    ("learner=ppo", "learner must be one of"),
+    ("flow=dense", "flow must be one of frame, picture"),
+])
+def test_bad_recipe_values(tiny_data, tmp_path, override, message):
+    res = drivex("train", "--data", tiny_data, "--out", tmp_path / "r", "--set", override)
+    assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr
+
+
+def test_recipes_in_train_folder_load():
+    recipes = sorted((Path(__file__).parents[1] / "train").glob("*.yaml"))
+    assert {p.stem for p in recipes} >= {"td3_lite", "sac_lite", "sl_lite", "td3_mlnet", "sac_mlnet"}
+    for path in recipes:
+        load_recipe(path)
+
+
+@pytest.mark.slow
+def test_compare_learners_script_groups_seeds(tiny_data, tmp_path):
+    script = Path(__file__).resolve().parents[1] / "train" / "compare_learners.sh"
+    env = dict(os.environ, RERUN_ANALYTICS="0", SEEDS="0 1",
+               PATH=os.path.dirname(sys.executable) + os.pathsep + os.environ["PATH"])
+    res = subprocess.run(["bash", str(script), str(tiny_data), str(tmp_path), "--set", "train.epochs=1", *TINY,
+                          "--quiet"], capture_output=True, text=True, env=env)
+    assert res.returncode == 0, res.stderr[-2000:]
+    for learner in ("td3", "sac", "sl"):
+        for seed in (0, 1):
+            recipe = yaml.safe_load((tmp_path / f"{learner}_s{seed}" / "recipe.yaml").read_text())
+            assert recipe["seed"] == seed
+            if learner != "td3":  # G comes from the TD3 run of the same seed
+                assert recipe["saliency"]["weights"] == str(tmp_path / f"td3_s{seed}" / "saliency.pt")
+    table = json.loads((tmp_path / "compare.json").read_text())
+    assert table["runs"] == ["TD3", "SAC", "SL"] and table["runs_per_column"] == {"TD3": 2, "SAC": 2, "SL": 2}
+    assert "(mean of 2, min-max)" in (tmp_path / "compare.md").read_text()
+
+
+def test_hold_out_is_stratified_and_repeatable(tiny_data):
+    import copy
+
+    from drivex.data.datasets import open_dataset
+    from drivex.training.agent import hold_out
+
+    clips = [copy.copy(c) for _ in range(5) for c in open_dataset(tiny_data, "training")]  # 15 of each label
+    kept, held = hold_out(clips, 0.1, seed=3)
+    assert len(kept) + len(held) == 30 and sorted(c.label for c in held) == [0, 0, 1, 1]
+    assert [id(c) for c in hold_out(clips, 0.1, seed=3)[1]] == [id(c) for c in held]
+    assert {id(c) for c in kept}.isdisjoint(id(c) for c in held)
+    with pytest.raises(Exception, match="too few to hold one out"):
+        hold_out(clips[:3], 0.1, seed=0)  # one clip of label 1
+
+
+def test_held_out_validation_is_the_same_at_every_interval(tiny_data, tmp_path):
+    import shutil
+
+    from drivex.training.agent import training_and_validation
+
+    root = tmp_path / "no_val"
+    shutil.copytree(tiny_data, root)
+    shutil.rmtree(root / "validation")
+    recipe = load_recipe(None, ["seed=5"])
+    ids = []
+    for interval in (5, 10):
+        train, val, held = training_and_validation(root, recipe, interval)
+        assert held and sorted(c.label for c in val) == [0, 1] and len(train) == 4
+        ids.append([(c.clip_id, c.start) for c in val])
+    assert ids[0] == ids[1]
+    limited = load_recipe(None, ["seed=5", "train.max_val_clips=1", "train.max_train_clips=2"])
+    train, val, _ = training_and_validation(root, limited, 5)
+    assert len(val) == 1 and len(train) == 2
+
+
+def test_unknown_selection_rule_is_one_line(tiny_data, tmp_path):
+    res = drivex("train", "--data", tiny_data, "--out", tmp_path / "x", "--set", "train.select=luck", *TINY)
+    assert res.returncode == 2 and "train.select must be one of ap, accident_loss" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "x").exists()
