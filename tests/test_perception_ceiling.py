@@ -90,3 +90,19 @@ def test_centred_states_are_each_step_less_the_mean_of_the_earlier_ones():
 
     x = np.array([[1.0, 2.0], [3.0, 2.0], [5.0, 8.0]], np.float32)
     np.testing.assert_allclose(centred(x), [[0, 0], [2, 0], [3, 6]])
+
+
+def test_probe_weights_reweigh_steps_from_contact_and_the_harmless_clips():
+    import numpy as np
+
+    sys.path.insert(0, str(TRAIN))
+    from state_probe import design
+
+    states = np.zeros((4, 3), np.float32)
+    fix = np.zeros((4, 2), np.float32)
+    clips = [(states, 1, 1.0, 2.0, fix), (states, 0, -0.5, 2.0, fix)]  # steps at 0, 0.5, 1 and 1.5 s
+    cols = np.arange(3)
+    _, y, w, _ = design(clips, cols, horizon=1.5)
+    assert y.tolist() == [1, 1, 1, 1, 0, 0, 0, 0] and w.tolist() == [1.0] * 8
+    _, _, w, _ = design(clips, cols, horizon=1.5, after_contact=0.0, negative=3.0)
+    assert w.tolist() == [1.0, 1.0, 0.0, 0.0, 3.0, 3.0, 3.0, 3.0]  # contact at 1 s: its step and the next

@@ -2,6 +2,7 @@
 
     python train/state_probe.py BENCH --saliency RUN/saliency.pt [--test-bench OTHER] [--horizon H]
                                 [--model linear|trees] [--variants V,...] [--centre]
+                                [--after-contact-weight W] [--negative-weight W]
                                 [--real VIDEO_OR_DIR ...] [--clip Q] [--cache FILE] [--json]
 
 Every step of every clip is observed as the agent would see it when it looks at the centre and has
@@ -13,7 +14,9 @@ previous three steps' states (a crude memory). They are scored on the testing sp
 ``--test-bench``) with the drive protocol (AP, f-AUC) and the strict protocol (recall), and the fixation
 distance at 480x640. ``--horizon H`` trains the score on drivex's horizon labels instead (accident steps
 more than H s before the accident are negatives, every step weighted 1: ``aux.horizon_s``), and
-``--model trees`` swaps the logistic regression for gradient-boosted trees (a non-linear read-out). A
+``--model trees`` swaps the logistic regression for gradient-boosted trees (a non-linear read-out);
+``--after-contact-weight W`` and ``--negative-weight W`` reweigh the steps from contact on and those of
+the non-accident clips in the score's fit. A
 probe is not the agent: the numbers say how much of the answer a part makes available, not what RL
 makes of it.
 
@@ -135,8 +138,8 @@ def features(states: np.ndarray, cols: np.ndarray, centre: bool = False) -> np.n
     return with_memory(centred(x) if centre else x)
 
 
-def design(clips: list, cols: np.ndarray, horizon: float | None = None,
-           centre: bool = False) -> tuple[np.ndarray, ...]:
+def design(clips: list, cols: np.ndarray, horizon: float | None = None, centre: bool = False,
+           after_contact: float = 1.0, negative: float = 1.0) -> tuple[np.ndarray, ...]:
     x = np.concatenate([features(c[0], cols, centre) for c in clips])
     y = np.concatenate([np.full(len(c[0]), c[1]) for c in clips])
     t = np.concatenate([np.arange(len(c[0])) / c[3] for c in clips])
@@ -147,6 +150,8 @@ def design(clips: list, cols: np.ndarray, horizon: float | None = None,
     else:  # drivex's horizon labels
         y = step_labels(torch.from_numpy(t), torch.from_numpy(toa), torch.from_numpy(y), horizon).numpy()
         weight = np.ones(len(y))
+    clip_label = np.concatenate([np.full(len(c[0]), c[1]) for c in clips])
+    weight = weight * np.where(clip_label > 0, 1.0, negative) * np.where((toa > 0) & (t >= toa), after_contact, 1.0)
     return x, y.astype(int), weight, fix
 
 
@@ -177,13 +182,13 @@ def padded(per_clip: list[np.ndarray], fill: float | None = None) -> np.ndarray:
 
 def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: float | None = None,
           model: str = "linear", centre: bool = False, real: list | None = None,
-          clip: float | None = None) -> dict:
+          clip: float | None = None, weights: tuple[float, float] = (1.0, 1.0)) -> dict:
     from sklearn.linear_model import Ridge
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
     cols = columns(variant)
-    x, y, w, fix = design(train, cols, horizon, centre)
+    x, y, w, fix = design(train, cols, horizon, centre, *weights)
     clf, weight_arg = score_model(model)
     clf.fit(x, y, **{weight_arg: w})
     seen = fix[:, 0] > 0
@@ -239,6 +244,11 @@ def main() -> None:
                              "the bars only")
     parser.add_argument("--cache", type=Path, default=None,
                         help="keep the observed states in this file and reuse them when the inputs are the same")
+    parser.add_argument("--after-contact-weight", type=float, default=1.0, metavar="W",
+                        help="weight of the accident clips' steps from contact on in the score's fit (0 leaves "
+                             "them out; DRIVE's loss: 1)")
+    parser.add_argument("--negative-weight", type=float, default=1.0, metavar="W",
+                        help="weight of every step of the non-accident clips in the score's fit (default 1)")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -246,6 +256,9 @@ def main() -> None:
         check_horizon(args.horizon)
     except ValueError as e:
         parser.error(f"--horizon: {e}")
+    for name in ("after_contact_weight", "negative_weight"):
+        if not getattr(args, name) >= 0:
+            parser.error(f"--{name.replace('_', '-')} must be >= 0")
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     try:
         for v in variants:
@@ -272,7 +285,8 @@ def main() -> None:
             torch.save({"key": key, "state": OBSERVED.name, "train": train, "test": test, "real": real}, tmp)
             tmp.replace(args.cache)
     input_hw = np.asarray(observer.input_shape)
-    rows = [probe(train, test, v, input_hw, args.horizon, args.model, centre, real, args.clip)
+    weights = (args.after_contact_weight, args.negative_weight)
+    rows = [probe(train, test, v, input_hw, args.horizon, args.model, centre, real, args.clip, weights)
             for v in variants for centre in ((False, True) if args.centre else (False,))]
     if args.json:
         print(json.dumps(rows))
