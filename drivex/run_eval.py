@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,7 +13,8 @@ from drivex.data.clip import Clip
 from drivex.data.datasets import detect_kind, open_dataset
 from drivex.errors import DrivexError
 from drivex.metrics.accident import NEGATIVE_KINDS, negative_alarms
-from drivex.metrics.evaluation import Evaluation, evaluate
+from drivex.metrics.baselines import DEFAULT_SEED
+from drivex.metrics.evaluation import PROTOCOLS, Evaluation, evaluate
 from drivex.metrics.oracle import PHASES, clip_phases, phase_peaks
 from drivex.metrics.results import EvalResults, save_results
 from drivex.report.report import ExtraSection, ReportFiles, write_report
@@ -92,11 +93,13 @@ def phases_section(phases: Mapping[str, float]) -> ExtraSection:
 
 def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out: str | Path | None = None,
                  progress: bool = True, extra_sections: tuple[ExtraSection, ...] = (),
-                 faithfulness_clips: int = 0, precision: str | None = None) -> RunEvaluation:
+                 faithfulness_clips: int = 0, precision: str | None = None,
+                 protocols: Sequence[str] = tuple(PROTOCOLS), seed: int = DEFAULT_SEED) -> RunEvaluation:
     """Run ``run`` deterministically over ``data``'s ``split``; write results.npz, metrics.json, report.md.
 
     With ``faithfulness_clips`` > 0 the report also gets deletion / insertion curves on that many
-    accident clips (:mod:`drivex.explain.faithfulness`). ``precision`` is G's (None: the run's own).
+    accident clips (:mod:`drivex.explain.faithfulness`). ``precision`` is G's (None: the run's own);
+    ``protocols`` are the protocols to score, ``seed`` the random baseline's.
     """
     agent = load_run(run, precision=precision)
     clips = list(open_dataset(data, split, interval=agent.recipe.env.interval))
@@ -110,7 +113,7 @@ def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out:
     out = Path(out) if out is not None else agent.path / f"eval_{split}"
     out.mkdir(parents=True, exist_ok=True)
     save_results(out / "results.npz", pred.results)
-    evaluation = evaluate(pred.results, pred.step_fps)
+    evaluation = evaluate(pred.results, pred.step_fps, protocols, seed=seed)
     extra = synthetic_figures(pred.results.scores, clips)
     if pred.hazard_ratio is not None:
         extra["attention"] = {"hazard_ratio": pred.hazard_ratio}

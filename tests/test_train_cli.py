@@ -67,6 +67,14 @@ def test_eval_run_writes_report_and_results(trained, tiny_data, tmp_path):
     assert json.loads((tmp_path / "ev" / "metrics.json").read_text()) == metrics
 
 
+def test_eval_run_scores_only_the_protocol_asked_for(trained, tiny_data, tmp_path):
+    res = drivex("eval", trained, "--data", tiny_data, "--out", tmp_path / "ev", "--protocol", "strict", "--json")
+    assert res.returncode == 0, res.stderr
+    metrics = json.loads(res.stdout)
+    assert set(metrics) == {"strict"} and {"threshold", "recall", "far"} <= set(metrics["strict"])
+    assert "Strict protocol" in (tmp_path / "ev" / "report.md").read_text()
+
+
 def test_compare_two_runs(trained, tiny_data, tmp_path):
     res = drivex("compare", trained, trained, "--data", tiny_data, "--names", "a,b", "--out", tmp_path)
     assert res.returncode == 0, res.stderr

@@ -1,8 +1,8 @@
 """``drivex eval``, ``drivex eval-saliency`` and ``drivex compare``: metrics from saved outputs.
 
 ``eval`` scores a DRIVE-layout ``results.npz`` (made by DRIVE's code or by drivex), or runs a trained
-RUN over a dataset split first, with the ``drive`` and ``classic`` protocols of SPEC §7 and DRIVE's
-baselines beside.
+RUN over a dataset split first, with the ``drive``, ``classic`` and ``strict`` protocols of SPEC §7 and
+DRIVE's baselines beside.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from drivex.precision import PRECISIONS
 if TYPE_CHECKING:
     from drivex.metrics.evaluation import Evaluation
 
-PROTOCOL_CHOICES = ("drive", "classic", "all")
+PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # drivex.metrics.evaluation.PROTOCOLS and all
 
 
 @click.command("eval")
@@ -47,14 +47,17 @@ PROTOCOL_CHOICES = ("drive", "classic", "all")
 def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path | None, fps: float | None,
              protocol: str, as_json: bool, out_dir: Path | None, seed: int, faithfulness_clips: int,
              precision: str | None) -> None:
-    """Evaluate saved predictions, or a trained RUN on a dataset split, with both protocols.
+    """Evaluate saved predictions, or a trained RUN on a dataset split, with the protocols of SPEC §7.
 
     \b
     drivex eval RUN --data ROOT [--split testing] [--out DIR]
-    drivex eval --results results.npz --fps 6 [--protocol drive|classic|all] [--json]
+    drivex eval --results results.npz --fps 6 [--protocol drive|classic|strict|all] [--json]
 
     Metrics: mTTA@0.5, AP, precision/recall@0.5, v-AUC, f-AUC, fixation distance (drive protocol, as
-    DRIVE's test script) and AP, mTTA, TTA@R80 (classic protocol, as DSA/UString), baselines beside.
+    DRIVE's test script); AP, mTTA, TTA@R80 (classic protocol, as DSA/UString); recall and mTTA where at
+    most 10 % of the harmless clips alarm (strict protocol, drivex's); baselines beside. On drivex's
+    synthetic benchmark a RUN also gets attention on the hazard, false alarms by kind of harmless clip
+    (plain drives, near misses) and its mean peak score in each of `drivex oracle`'s phases.
     """
     from drivex.io.writable import require_writable
     from drivex.metrics.evaluation import evaluate, resolve_protocols
@@ -70,7 +73,7 @@ def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path
         from drivex.run_eval import evaluate_run
 
         done = evaluate_run(run, data, split, out_dir, progress=not as_json, faithfulness_clips=faithfulness_clips,
-                            precision=precision)
+                            precision=precision, protocols=resolve_protocols(protocol), seed=seed)
         if as_json:
             click.echo(json.dumps(done.evaluation.metrics_dict()))
             return
