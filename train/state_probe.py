@@ -145,13 +145,13 @@ def design(clips: list, cols: np.ndarray, horizon: float | None = None, centre: 
     t = np.concatenate([np.arange(len(c[0])) / c[3] for c in clips])
     toa = np.concatenate([np.full(len(c[0]), c[2]) for c in clips])
     fix = np.concatenate([c[4] for c in clips])
+    accident_clip = y > 0  # the clip's label; the horizon relabels y per step
     if horizon is None:  # DRIVE's exp_loss
-        weight = np.where(y > 0, np.exp(-np.maximum(0.0, toa - t - 1.0)), 1.0)
+        weight = np.where(accident_clip, np.exp(-np.maximum(0.0, toa - t - 1.0)), 1.0)
     else:  # drivex's horizon labels
         y = step_labels(torch.from_numpy(t), torch.from_numpy(toa), torch.from_numpy(y), horizon).numpy()
         weight = np.ones(len(y))
-    clip_label = np.concatenate([np.full(len(c[0]), c[1]) for c in clips])
-    weight = weight * np.where(clip_label > 0, 1.0, negative) * np.where((toa > 0) & (t >= toa), after_contact, 1.0)
+    weight = weight * np.where(accident_clip, 1.0, negative) * np.where(accident_clip & (t >= toa), after_contact, 1.0)
     return x, y.astype(int), weight, fix
 
 
