@@ -166,3 +166,10 @@ def test_compare_metrics_files(tmp_path, results_npz):
     assert table["runs"] == ["TD3", "SAC"] and table["runs_per_column"] == {"TD3": 2, "SAC": 1}
     ap = metrics["drive"]["ap"]
     assert table["rows"][1]["spread"] == {"TD3": {"min": ap, "max": ap, "n": 2}}
+
+
+def test_protocol_choices_are_every_protocol_and_all():
+    from drivex.cli.evaluate import PROTOCOL_CHOICES
+    from drivex.metrics.evaluation import PROTOCOLS
+
+    assert PROTOCOL_CHOICES == (*PROTOCOLS, "all")  # the CLI keeps a literal copy to start fast

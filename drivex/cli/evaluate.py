@@ -20,7 +20,7 @@ from drivex.precision import PRECISIONS
 if TYPE_CHECKING:
     from drivex.metrics.evaluation import Evaluation
 
-PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # drivex.metrics.evaluation.PROTOCOLS and all
+PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, kept literal for start-up
 
 
 @click.command("eval")
