@@ -41,10 +41,12 @@ def test_reads_out_every_feature_set(bench, weights):
     out = json.loads(res.stdout)
     rows = out["readouts"]
     assert 0.0 <= out["g_peak_in_hazard_box"] <= 1.0
+    assert out["peak_in_hazard_box"]["G's peak"] == out["g_peak_in_hazard_box"]
+    assert all(0.0 <= v <= 1.0 for v in out["peak_in_hazard_box"].values())
     assert [r["read-out"] for r in rows] == [
         "hazard box (annotations)", "flow in the hazard box", "glance at the driver's gaze",
         "glance at the gaze, 5% of the width off", "glance at the gaze, 10% of the width off", "glance at G's peak",
-        "drivex state"]
+        "glance at the course peak", "glance at the salient looming peak", "drivex state"]
     for r in rows:
         assert 0.0 <= r["drive_ap"] <= 1.0 and 0.0 <= r["f_auc"] <= 1.0 and 0.0 <= r["strict_recall"] <= 1.0
 

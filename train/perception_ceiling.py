@@ -17,6 +17,9 @@ read-out sees one set of per-step features together with the same features of th
   at the driver's fixation of the step, and the point; then with that point moved by Gaussian noise of
   5 % and 10 % of the frame width (an agent whose gaze is that far off);
 - ``glance at G's peak``: the same at the bottom-up saliency maximum;
+- ``glance at the course peak`` and ``glance at the salient looming peak``: the same at the maximum of
+  motion-only locators, the collision-course map of the ``course`` part and the expansion times the
+  saliency (smoothed over a ``course`` window); where they point needs no annotation;
 - ``drivex state``: the whole ``state: drivex`` vector, observed as ``state_probe.py`` does (looking at
   the centre, previous score 0).
 
@@ -37,7 +40,7 @@ import numpy as np
 import torch
 
 from drivex.attention.motion import divergence
-from drivex.attention.state import StateInputs, StateSpec
+from drivex.attention.state import COURSE_WINDOW, StateInputs, StateSpec, course_map
 from drivex.metrics.accident import drive_protocol, strict_protocol
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -142,17 +145,35 @@ def glance_features(v: ClipView, points: np.ndarray) -> np.ndarray:
     return np.concatenate([StateSpec("glance")(inputs).numpy(), pts], 1)
 
 
-def saliency_peaks(v: ClipView) -> np.ndarray:
-    t, _, h, w = v.saliency.shape
-    k = v.saliency.view(t, -1).argmax(1).numpy()
+def map_peaks(maps: torch.Tensor) -> np.ndarray:
+    """(T, 1, h, w) maps -> (T, 2) their maxima in [0, 1] (cell centres)."""
+    t, _, h, w = maps.shape
+    k = maps.reshape(t, -1).argmax(1).numpy()
     return np.stack([(k % w + 0.5) / w, (k // w + 0.5) / h], 1)
 
 
-def peak_in_box(views: list[ClipView]) -> float:
-    """Share of the steps from a hazard's onset on (where its box is seen) whose bottom-up peak is inside it."""
+def saliency_peaks(v: ClipView) -> np.ndarray:
+    return map_peaks(v.saliency)
+
+
+def course_peaks(v: ClipView) -> np.ndarray:
+    return map_peaks(course_map(v.flow))
+
+
+def looming_peaks(v: ClipView) -> np.ndarray:
+    k = max(1, int(round(COURSE_WINDOW * v.flow.shape[-1]))) // 2 * 2 + 1
+    looming = divergence(v.flow).clamp(min=0) * v.saliency.clamp(min=0)
+    return map_peaks(torch.nn.functional.avg_pool2d(looming, k, stride=1, padding=k // 2, count_include_pad=False))
+
+
+LOCATORS = {"G's peak": saliency_peaks, "the course peak": course_peaks, "the salient looming peak": looming_peaks}
+
+
+def peak_in_box(views: list[ClipView], locate=saliency_peaks) -> float:
+    """Share of the steps from a hazard's onset on (where its box is seen) whose located point is inside it."""
     hits = []
     for v in views:
-        peaks = saliency_peaks(v)
+        peaks = locate(v)
         for t in np.flatnonzero(v.dangerous & np.isfinite(v.boxes[:, 0])):
             (x, y), b = peaks[t], v.boxes[t]
             hits.append(b[0] <= x <= b[2] and b[1] <= y <= b[3])
@@ -165,7 +186,8 @@ def readouts(v: ClipView, rng: np.random.Generator) -> dict[str, np.ndarray]:
     for sigma in GAZE_NOISE:
         noisy = v.gaze + rng.normal(0.0, sigma, v.gaze.shape) * [1.0, v.flow.shape[3] / v.flow.shape[2]]
         out[f"glance at the gaze, {sigma:.0%} of the width off"] = glance_features(v, np.clip(noisy, 0, 1))
-    out["glance at G's peak"] = glance_features(v, saliency_peaks(v))
+    for name, locate in LOCATORS.items():
+        out[f"glance at {name}"] = glance_features(v, locate(v))
     out["drivex state"] = v.state
     return {k: _with_lags(x) for k, x in out.items()}
 
@@ -202,16 +224,21 @@ def main() -> None:
     args = parser.parse_args()
     train = view_split(args.bench, "training", args.saliency, args.threads)
     test = view_split(args.test_bench or args.bench, "testing", args.saliency, args.threads)
-    rows, in_box = ceiling(train, test), peak_in_box(test)
+    rows = ceiling(train, test)
+    in_box = {name: peak_in_box(test, locate) for name, locate in LOCATORS.items()}
     if args.json:
-        print(json.dumps({"readouts": rows, "g_peak_in_hazard_box": in_box}))
+        print(json.dumps({"readouts": rows, "g_peak_in_hazard_box": in_box["G's peak"],
+                          "peak_in_hazard_box": in_box}))
         return
     print("| read-out (with the previous three steps) | drive AP | f-AUC | strict recall | strict mTTA (s) |")
     print("|---|---|---|---|---|")
     for r in rows:
         mtta = "-" if r["strict_mtta"] is None else f"{r['strict_mtta']:.2f}"
         print(f"| {r['read-out']} | {r['drive_ap']:.2f} | {r['f_auc']:.2f} | {r['strict_recall']:.2f} | {mtta} |")
-    print(f"\nG's bottom-up peak is inside the hazard's box on {in_box:.0%} of the testing steps from its onset on.")
+    print()
+    for name, share in in_box.items():
+        print(f"{name[0].upper()}{name[1:]} is inside the hazard's box on {share:.0%} of the testing steps from its "
+              "onset on.")
 
 
 if __name__ == "__main__":
