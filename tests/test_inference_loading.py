@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import threading
@@ -22,7 +23,8 @@ def test_policy_acts_as_the_learner():
     full_run = load_run(BUNDLED_RUN, inference=False)
     assert isinstance(policy_run.learner, Policy) and not hasattr(policy_run.learner, "critic_optimiser")
     assert hasattr(full_run.learner, "critic_optimiser")
-    states = torch.randn(3, 128, generator=torch.Generator().manual_seed(0))
+    dim = policy_run.learner.config.network.dim_state
+    states = torch.randn(3, dim, generator=torch.Generator().manual_seed(0))
     lstm = zero_lstm_state(3, policy_run.learner.config.network.hidden)
     a1, l1 = policy_run.learner.act(states, lstm)
     a2, l2 = full_run.learner.act(states, lstm, explore=False)
@@ -39,12 +41,17 @@ def test_loading_for_inference_imports_no_dynamo():
 
 
 def test_precision_field_defaults_for_old_runs(tmp_path):
-    # the bundled run's recipe.yaml predates train.precision: it loads, in fp32 unless asked otherwise
-    assert "precision" not in (BUNDLED_RUN / "recipe.yaml").read_text()
-    assert load_run(BUNDLED_RUN).observer.precision == "fp32"
-    assert load_run(BUNDLED_RUN, precision="bf16").observer.precision == "bf16"
+    # a recipe.yaml that predates train.precision loads, in fp32 unless asked otherwise
+    old = tmp_path / "old_run"
+    shutil.copytree(BUNDLED_RUN, old)
+    recipe = (old / "recipe.yaml").read_text()
+    (old / "recipe.yaml").write_text("".join(ln for ln in recipe.splitlines(keepends=True)
+                                             if not ln.strip().startswith("precision:")))
+    assert "precision" not in (old / "recipe.yaml").read_text()
+    assert load_run(old).observer.precision == "fp32"
+    assert load_run(old, precision="bf16").observer.precision == "bf16"
     with pytest.raises(DrivexError, match="unknown precision"):
-        load_run(BUNDLED_RUN, precision="int8")
+        load_run(old, precision="int8")
 
 
 def test_prefetch_keeps_order_and_runs_ahead():

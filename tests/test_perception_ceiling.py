@@ -46,9 +46,22 @@ def test_reads_out_every_feature_set(bench, weights):
     assert [r["read-out"] for r in rows] == [
         "hazard box (annotations)", "flow in the hazard box", "glance at the driver's gaze",
         "glance at the gaze, 5% of the width off", "glance at the gaze, 10% of the width off", "glance at G's peak",
-        "glance at the course peak", "glance at the salient looming peak", "drivex state"]
+        "glance at the course peak", "glance at the salient looming peak", "glance at the learnt locator's peak",
+        "drivex state"]
     for r in rows:
         assert 0.0 <= r["drive_ap"] <= 1.0 and 0.0 <= r["f_auc"] <= 1.0 and 0.0 <= r["strict_recall"] <= 1.0
+
+
+def test_ceiling_reuses_its_cache(bench, weights, tmp_path):
+    cache = tmp_path / "views.pt"
+    first = run(bench, "--saliency", weights, "--json", "--cache", cache)
+    assert first.returncode == 0, first.stderr
+    assert cache.exists() and "clips" in first.stderr  # observed the clips, with progress
+    again = run(bench, "--saliency", weights, "--json", "--cache", cache)
+    assert again.returncode == 0, again.stderr
+    assert "clips" not in again.stderr and json.loads(again.stdout) == json.loads(first.stdout)
+    other = run(bench, "--saliency", weights, "--json", "--cache", cache, "--test-bench", bench.parent / "bench")
+    assert other.returncode == 0 and "clips" not in other.stderr  # the same benchmark by another path: same key
 
 
 def test_state_probe_scores_every_variant(bench, weights):

@@ -1,7 +1,7 @@
 """How far perception limits anticipation: read-outs of what is seen at the hazard, at the driver's gaze
 and at G's peak, scored like an agent (the README's perception-ceiling table).
 
-    python train/perception_ceiling.py BENCH --saliency RUN/saliency.pt [--test-bench OTHER] [--json]
+    python train/perception_ceiling.py BENCH --saliency RUN/saliency.pt [--test-bench OTHER] [--cache FILE] [--json]
 
 Needs drivex's synthetic benchmark (its annotations hold the hazard boxes and the frame from which an
 accident's motion differs from every near miss's, ``distinct_frame``). For every step of every clip a
@@ -20,6 +20,9 @@ read-out sees one set of per-step features together with the same features of th
 - ``glance at the course peak`` and ``glance at the salient looming peak``: the same at the maximum of
   motion-only locators, the collision-course map of the ``course`` part and the expansion times the
   saliency (smoothed over a ``course`` window); where they point needs no annotation;
+- ``glance at the learnt locator's peak``: the same at the maximum of boosted trees fitted on the training
+  split to tell the cells inside the hazard's box from the rest, from the maps the state already has
+  (saliency, flow, divergence, the collision-course map, the cell's position; :func:`cell_features`);
 - ``drivex state``: the whole ``state: drivex`` vector, observed as ``state_probe.py`` does (looking at
   the centre, previous score 0).
 
@@ -44,7 +47,7 @@ from drivex.attention.state import COURSE_WINDOW, StateInputs, StateSpec, course
 from drivex.metrics.accident import drive_protocol, strict_protocol
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from state_probe import observe_clips, padded, probe_env  # noqa: E402 -- a sibling script
+from state_probe import cached, observe_clips, padded, probe_env  # noqa: E402 -- a sibling script
 
 LAGS = 4
 GAZE_NOISE = (0.05, 0.1)
@@ -167,6 +170,75 @@ def looming_peaks(v: ClipView) -> np.ndarray:
 
 
 LOCATORS = {"G's peak": saliency_peaks, "the course peak": course_peaks, "the salient looming peak": looming_peaks}
+LEARNT = "the learnt locator's peak"
+#: Most negative cells per positive one in the learnt locator's fit (the rest are left out at random).
+LOCATOR_NEGATIVES = 4
+
+
+def _window_mean(x: torch.Tensor) -> torch.Tensor:
+    k = max(1, int(round(COURSE_WINDOW * x.shape[-1]))) // 2 * 2 + 1
+    return torch.nn.functional.avg_pool2d(x, k, stride=1, padding=k // 2, count_include_pad=False)
+
+
+def cell_features(v: ClipView) -> np.ndarray:
+    """(T, h, w, F) what a locator may read at each cell of each step: G's saliency (at the cell, over a
+    window, against the step's peak, and its change since the previous step), the flow's divergence and
+    its windowed mean (now and at the previous step), the windowed flow less the frame's, the
+    collision-course map, and the cell's position."""
+    t, _, h, w = v.saliency.shape
+    sal = v.saliency.clamp(min=0)
+    div = divergence(v.flow)
+    div_w = _window_mean(div)
+    flow_w = _window_mean(v.flow) - v.flow.mean(dim=(2, 3), keepdim=True)
+
+    def prev(x: torch.Tensor) -> torch.Tensor:  # the previous step's map, the first step's repeated
+        return torch.cat([x[:1], x[:-1]])
+
+    xs = torch.linspace(-1, 1, w).view(1, 1, 1, w).expand(t, 1, h, w)
+    ys = torch.linspace(-1, 1, h).view(1, 1, h, 1).expand(t, 1, h, w)
+    maps = [sal, _window_mean(sal), sal / sal.amax(dim=(2, 3), keepdim=True).clamp(min=1e-8), sal - prev(sal),
+            div, div_w, prev(div_w), flow_w * 10.0, course_map(v.flow), xs, ys]
+    return torch.cat(maps, dim=1).permute(0, 2, 3, 1).numpy()
+
+
+def box_cells(v: ClipView) -> tuple[np.ndarray, np.ndarray]:
+    """(T,) steps whose hazard box is seen from its onset on, and (T, h, w) whether each cell centre is inside."""
+    _, _, h, w = v.saliency.shape
+    seen = v.dangerous & np.isfinite(v.boxes).all(axis=1)
+    xs, ys = (np.arange(w) + 0.5) / w, (np.arange(h) + 0.5) / h
+    b = np.nan_to_num(v.boxes)
+    inside = ((xs[None, None, :] >= b[:, 0, None, None]) & (xs[None, None, :] <= b[:, 2, None, None])
+              & (ys[None, :, None] >= b[:, 1, None, None]) & (ys[None, :, None] <= b[:, 3, None, None]))
+    return seen, inside & seen[:, None, None]
+
+
+def fit_locator(train: list[ClipView], rng: np.random.Generator):
+    """Boosted trees that score each cell for lying inside the hazard's box, fitted on the training split's
+    steps with a seen hazard; returns ``locate(view) -> (T, 2)`` peaks of their map. What a learnt hazard
+    locator on the state's own maps could do (it needs the boxes of synthetic data to learn from)."""
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    xs, ys = [], []
+    for v in train:
+        seen, inside = box_cells(v)
+        if not seen.any():
+            continue
+        f, lab = cell_features(v)[seen], inside[seen]
+        pos, neg = np.flatnonzero(lab.reshape(-1)), np.flatnonzero(~lab.reshape(-1))
+        neg = rng.choice(neg, min(len(neg), LOCATOR_NEGATIVES * max(len(pos), 1)), replace=False)
+        keep = np.concatenate([pos, neg])
+        xs.append(f.reshape(-1, f.shape[-1])[keep])
+        ys.append(lab.reshape(-1)[keep])
+    clf = HistGradientBoostingClassifier(max_iter=200, learning_rate=0.1, max_leaf_nodes=31, random_state=0)
+    clf.fit(np.concatenate(xs), np.concatenate(ys))
+
+    def locate(v: ClipView) -> np.ndarray:
+        f = cell_features(v)
+        t, h, w, n = f.shape
+        p = clf.predict_proba(f.reshape(-1, n))[:, 1].reshape(t, 1, h, w)
+        return map_peaks(torch.from_numpy(p).float())
+
+    return locate
 
 
 def peak_in_box(views: list[ClipView], locate=saliency_peaks) -> float:
@@ -180,24 +252,26 @@ def peak_in_box(views: list[ClipView], locate=saliency_peaks) -> float:
     return float(np.mean(hits)) if hits else float("nan")
 
 
-def readouts(v: ClipView, rng: np.random.Generator) -> dict[str, np.ndarray]:
+def readouts(v: ClipView, rng: np.random.Generator, locators: dict) -> dict[str, np.ndarray]:
     out = {"hazard box (annotations)": box_features(v), "flow in the hazard box": box_flow_features(v),
            "glance at the driver's gaze": glance_features(v, v.gaze)}
     for sigma in GAZE_NOISE:
         noisy = v.gaze + rng.normal(0.0, sigma, v.gaze.shape) * [1.0, v.flow.shape[3] / v.flow.shape[2]]
         out[f"glance at the gaze, {sigma:.0%} of the width off"] = glance_features(v, np.clip(noisy, 0, 1))
-    for name, locate in LOCATORS.items():
+    for name, locate in locators.items():
         out[f"glance at {name}"] = glance_features(v, locate(v))
     out["drivex state"] = v.state
     return {k: _with_lags(x) for k, x in out.items()}
 
 
-def ceiling(train: list[ClipView], test: list[ClipView]) -> list[dict]:
+def ceiling(train: list[ClipView], test: list[ClipView]) -> tuple[list[dict], dict[str, float]]:
+    """The read-outs' scores on ``test``, and each locator's share of steps inside the hazard's box there."""
     from sklearn.ensemble import HistGradientBoostingClassifier
 
     rng = np.random.default_rng(0)
-    train_x = [readouts(v, rng) for v in train]
-    test_x = [readouts(v, rng) for v in test]
+    locators = {**LOCATORS, LEARNT: fit_locator(train, rng)}
+    train_x = [readouts(v, rng, locators) for v in train]
+    test_x = [readouts(v, rng, locators) for v in test]
     labels = np.array([v.label for v in test])
     toa = np.array([v.toa_s for v in test])
     fps = float(np.median([v.step_fps for v in test]))
@@ -210,7 +284,7 @@ def ceiling(train: list[ClipView], test: list[ClipView]) -> list[dict]:
         drive, strict = drive_protocol(scores, labels, toa, fps), strict_protocol(scores, labels, toa, fps)
         rows.append({"read-out": name, "drive_ap": drive.ap, "f_auc": drive.f_auc, "strict_recall": strict.recall,
                      "strict_mtta": strict.mtta})
-    return rows
+    return rows, {name: peak_in_box(test, locate) for name, locate in locators.items()}
 
 
 def main() -> None:
@@ -220,12 +294,15 @@ def main() -> None:
     parser.add_argument("--test-bench", type=Path, default=None,
                         help="score on this benchmark's testing split (default: BENCH's own)")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--cache", type=Path, default=None,
+                        help="keep what the clips show in this file and reuse it when the inputs are the same")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    train = view_split(args.bench, "training", args.saliency, args.threads)
-    test = view_split(args.test_bench or args.bench, "testing", args.saliency, args.threads)
-    rows = ceiling(train, test)
-    in_box = {name: peak_in_box(test, locate) for name, locate in LOCATORS.items()}
+    key = [str(p.resolve()) for p in (args.bench, args.test_bench or args.bench, args.saliency)]
+    train, test = cached(args.cache, ["ceiling", *key], lambda: (
+        view_split(args.bench, "training", args.saliency, args.threads),
+        view_split(args.test_bench or args.bench, "testing", args.saliency, args.threads)))
+    rows, in_box = ceiling(train, test)
     if args.json:
         print(json.dumps({"readouts": rows, "g_peak_in_hazard_box": in_box["G's peak"],
                           "peak_in_hazard_box": in_box}))

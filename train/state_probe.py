@@ -39,7 +39,9 @@ import argparse
 import json
 import sys
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -220,6 +222,19 @@ def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: 
     return row
 
 
+def cached(path: Path | None, key: list[str], compute: Callable[[], Any]) -> Any:
+    """``compute()``, or what ``path`` holds if it was saved for the same ``key``; saved there when given."""
+    held = torch.load(path, weights_only=False) if path and path.exists() else None
+    if isinstance(held, dict) and held.get("key") == key:
+        return held["value"]
+    value = compute()
+    if path:
+        tmp = path.with_name(f".{path.name}.tmp")
+        torch.save({"key": key, "value": value}, tmp)
+        tmp.replace(path)
+    return value
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("bench", type=Path)
@@ -273,17 +288,13 @@ def main() -> None:
     test_clips = list(open_dataset(args.test_bench or args.bench, "testing"))
     key = [args.flow, *(str(p.resolve()) for p in (args.bench, args.test_bench or args.bench, args.saliency,
                                                    *(args.real or [])))]
-    cached = torch.load(args.cache, weights_only=False) if args.cache and args.cache.exists() else None
-    if cached is not None and cached["key"] == key and cached["state"] == OBSERVED.name:
-        train, test, real = cached["train"], cached["test"], cached["real"]
-    else:
-        train = observe_clips(train_clips, train_env, "training")
-        test = observe_clips(test_clips, DashcamEnv(test_clips, observer), "testing")
-        real = None if real_clips is None else observe_clips(real_clips, DashcamEnv(real_clips, observer), "real")
-        if args.cache:
-            tmp = args.cache.with_name(f".{args.cache.name}.tmp")
-            torch.save({"key": key, "state": OBSERVED.name, "train": train, "test": test, "real": real}, tmp)
-            tmp.replace(args.cache)
+
+    def observe():
+        return (observe_clips(train_clips, train_env, "training"),
+                observe_clips(test_clips, DashcamEnv(test_clips, observer), "testing"),
+                None if real_clips is None else observe_clips(real_clips, DashcamEnv(real_clips, observer), "real"))
+
+    train, test, real = cached(args.cache, [OBSERVED.name, *key], observe)
     input_hw = np.asarray(observer.input_shape)
     weights = (args.after_contact_weight, args.negative_weight)
     rows = [probe(train, test, v, input_hw, args.horizon, args.model, centre, real, args.clip, weights)
