@@ -268,8 +268,8 @@ def ceiling(train: list[ClipView], test: list[ClipView]) -> tuple[list[dict], di
     """The read-outs' scores on ``test``, and each locator's share of steps inside the hazard's box there."""
     from sklearn.ensemble import HistGradientBoostingClassifier
 
-    rng = np.random.default_rng(0)
-    locators = {**LOCATORS, LEARNT: fit_locator(train, rng)}
+    locators = {**LOCATORS, LEARNT: fit_locator(train, np.random.default_rng(1))}  # its own draws: the rows
+    rng = np.random.default_rng(0)  # with gaze noise stay what they were without it
     train_x = [readouts(v, rng, locators) for v in train]
     test_x = [readouts(v, rng, locators) for v in test]
     labels = np.array([v.label for v in test])
