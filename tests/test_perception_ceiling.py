@@ -47,6 +47,7 @@ def test_reads_out_every_feature_set(bench, weights):
         "hazard box (annotations)", "flow in the hazard box", "glance at the driver's gaze",
         "glance at the gaze, 5% of the width off", "glance at the gaze, 10% of the width off", "glance at G's peak",
         "glance at the course peak", "glance at the salient looming peak", "glance at the learnt locator's peak",
+        "glance at the peak of a learnt head on G's features",
         "drivex state"]
     for r in rows:
         assert 0.0 <= r["drive_ap"] <= 1.0 and 0.0 <= r["f_auc"] <= 1.0 and 0.0 <= r["strict_recall"] <= 1.0

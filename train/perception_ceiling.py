@@ -23,6 +23,8 @@ read-out sees one set of per-step features together with the same features of th
 - ``glance at the learnt locator's peak``: the same at the maximum of boosted trees fitted on the training
   split to tell the cells inside the hazard's box from the rest, from the maps the state already has
   (saliency, flow, divergence, the collision-course map, the cell's position; :func:`cell_features`);
+  ``glance at the peak of a learnt head on G's features``: the same with a logistic regression on G's feature
+  volume at the cell (a 1x1 head on G);
 - ``drivex state``: the whole ``state: drivex`` vector, observed as ``state_probe.py`` does (looking at
   the centre, previous score 0).
 
@@ -36,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,6 +69,7 @@ class ClipView:
     gaze: np.ndarray  # (T, 2) driver's fixation normalised by the input; nan where none
     flow: torch.Tensor  # (T, 2, h, w)
     saliency: torch.Tensor  # (T, 1, h, w) bottom-up, normalised
+    volume: torch.Tensor  # (T, C, h, w) G's bottom-up feature volume, fp16
     state: np.ndarray  # (T, D) the drivex state, looking at the centre
 
 
@@ -98,7 +102,8 @@ def view_split(bench: Path, split: str, saliency: Path, threads: int) -> list[Cl
             gaze[seen] = fix[seen] / [w_in, h_in]
         bu = env.bottom_up_of(clip)
         out.append(ClipView(clip.label, clip.toa_s, clip.step_fps, phase, dangerous, boxes, gaze,
-                            observer.sequence_motion(env.frames_of(clip)), bu.saliency.float(), states[k]))
+                            observer.sequence_motion(env.frames_of(clip)), bu.saliency.float(),
+                            bu.volume.half(), states[k]))
         print(f"\r{split}: {k + 1}/{len(clips)} clips", end="", file=sys.stderr)
     print(file=sys.stderr)
     return out
@@ -170,7 +175,6 @@ def looming_peaks(v: ClipView) -> np.ndarray:
 
 
 LOCATORS = {"G's peak": saliency_peaks, "the course peak": course_peaks, "the salient looming peak": looming_peaks}
-LEARNT = "the learnt locator's peak"
 #: Most negative cells per positive one in the learnt locator's fit (the rest are left out at random).
 LOCATOR_NEGATIVES = 4
 
@@ -212,33 +216,49 @@ def box_cells(v: ClipView) -> tuple[np.ndarray, np.ndarray]:
     return seen, inside & seen[:, None, None]
 
 
-def fit_locator(train: list[ClipView], rng: np.random.Generator):
-    """Boosted trees that score each cell for lying inside the hazard's box, fitted on the training split's
-    steps with a seen hazard; returns ``locate(view) -> (T, 2)`` peaks of their map. What a learnt hazard
-    locator on the state's own maps could do (it needs the boxes of synthetic data to learn from)."""
+def volume_features(v: ClipView) -> np.ndarray:
+    """(T, h, w, C) G's feature volume at each cell: what a 1x1 head on G would read."""
+    return v.volume.float().permute(0, 2, 3, 1).numpy()
+
+
+def fit_locator(train: list[ClipView], rng: np.random.Generator, features: Callable[[ClipView], np.ndarray],
+                model: str):
+    """A per-cell classifier (``trees``: boosted trees, ``linear``: logistic regression) of whether a cell
+    lies inside the hazard's box, from ``features``, fitted on the training split's steps with a seen
+    hazard; returns ``locate(view) -> (T, 2)`` peaks of its map. What a learnt hazard locator could do
+    (it needs the boxes of synthetic data to learn from)."""
     from sklearn.ensemble import HistGradientBoostingClassifier
+    from sklearn.linear_model import LogisticRegression
 
     xs, ys = [], []
     for v in train:
         seen, inside = box_cells(v)
         if not seen.any():
             continue
-        f, lab = cell_features(v)[seen], inside[seen]
+        f, lab = features(v)[seen], inside[seen]
         pos, neg = np.flatnonzero(lab.reshape(-1)), np.flatnonzero(~lab.reshape(-1))
         neg = rng.choice(neg, min(len(neg), LOCATOR_NEGATIVES * max(len(pos), 1)), replace=False)
         keep = np.concatenate([pos, neg])
         xs.append(f.reshape(-1, f.shape[-1])[keep])
         ys.append(lab.reshape(-1)[keep])
-    clf = HistGradientBoostingClassifier(max_iter=200, learning_rate=0.1, max_leaf_nodes=31, random_state=0)
-    clf.fit(np.concatenate(xs), np.concatenate(ys))
+    x = np.concatenate(xs)
+    mean, std = x.mean(0), x.std(0) + 1e-6
+    clf = (HistGradientBoostingClassifier(max_iter=200, learning_rate=0.1, max_leaf_nodes=31, random_state=0)
+           if model == "trees" else LogisticRegression(max_iter=500))
+    clf.fit((x - mean) / std, np.concatenate(ys))
 
     def locate(v: ClipView) -> np.ndarray:
-        f = cell_features(v)
+        f = features(v)
         t, h, w, n = f.shape
-        p = clf.predict_proba(f.reshape(-1, n))[:, 1].reshape(t, 1, h, w)
+        p = clf.predict_proba((f.reshape(-1, n) - mean) / std)[:, 1].reshape(t, 1, h, w)
         return map_peaks(torch.from_numpy(p).float())
 
     return locate
+
+
+#: Learnt locators: name -> (what they read at each cell, the classifier).
+LEARNT = {"the learnt locator's peak": (cell_features, "trees"),
+          "the peak of a learnt head on G's features": (volume_features, "linear")}
 
 
 def peak_in_box(views: list[ClipView], locate=saliency_peaks) -> float:
@@ -268,7 +288,8 @@ def ceiling(train: list[ClipView], test: list[ClipView]) -> tuple[list[dict], di
     """The read-outs' scores on ``test``, and each locator's share of steps inside the hazard's box there."""
     from sklearn.ensemble import HistGradientBoostingClassifier
 
-    locators = {**LOCATORS, LEARNT: fit_locator(train, np.random.default_rng(1))}  # its own draws: the rows
+    learnt = {name: fit_locator(train, np.random.default_rng(1), f, m) for name, (f, m) in LEARNT.items()}
+    locators = {**LOCATORS, **learnt}  # the learnt ones draw from their own generator, so that the rows
     rng = np.random.default_rng(0)  # with gaze noise stay what they were without it
     train_x = [readouts(v, rng, locators) for v in train]
     test_x = [readouts(v, rng, locators) for v in test]
@@ -299,7 +320,7 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     key = [str(p.resolve()) for p in (args.bench, args.test_bench or args.bench, args.saliency)]
-    train, test = cached(args.cache, ["ceiling", *key], lambda: (
+    train, test = cached(args.cache, ["ceiling, with G's volume", *key], lambda: (
         view_split(args.bench, "training", args.saliency, args.threads),
         view_split(args.test_bench or args.bench, "testing", args.saliency, args.threads)))
     rows, in_box = ceiling(train, test)
