@@ -1,5 +1,7 @@
 learner: td3
 seed: 0
+state: drivex
+flow: frame
 saliency:
   model: lite
   input_shape: null
@@ -9,6 +11,7 @@ saliency:
   pretrain_lr: 0.001
   pretrain_loss: kld+cc
   pretrain_interval: 10
+  pretrain_augment: false
 env:
   batch_size: 5
   interval: 5
@@ -24,6 +27,7 @@ reward:
   lambda_fp: 0.0
   fixation_eta: 10.0
   use_fixation_reward: true
+  horizon_s: null
 replay:
   capacity: 1000000
   states_fp16: false
@@ -32,11 +36,15 @@ replay:
 train:
   epochs: 12
   val_split: validation
+  select: ap
+  keep_epochs: false
+  phase_jitter: true
   val_every: 1
   max_train_clips: null
   max_val_clips: null
   threads: null
   device: cpu
+  precision: fp32
   log_rerun: true
 td3:
   network:
@@ -48,6 +56,8 @@ td3:
   aux:
     beta_accident: 1.0
     beta_fixation: 10.0
+    fixation_metric: squared
+    horizon_s: 1.5
     image_hw:
     - 330
     - 792
@@ -61,11 +71,13 @@ td3:
   gamma: 0.99
   tau: 0.005
   critic_lr: 0.0003
-  actor_lr: 0.0001
-  policy_weight_decay: 0.0
+  actor_lr: 0.0003
+  policy_weight_decay: 0.001
   policy_delay: 2
-  explore_noise_std: 0.1
-  explore_noise_std_final: 0.0
+  actor_q_weight: 1.0
+  actor_q_normalise: false
+  explore_noise_std: 0.2
+  explore_noise_std_final: 0.2
   explore_noise_clip: 0.3
   target_noise_std: 0.2
   target_noise_clip: 0.5
@@ -80,6 +92,8 @@ sac:
   aux:
     beta_accident: 1.0
     beta_fixation: 10.0
+    fixation_metric: squared
+    horizon_s: null
     image_hw:
     - 330
     - 792
@@ -111,6 +125,8 @@ sl:
   aux:
     beta_accident: 1.0
     beta_fixation: 10.0
+    fixation_metric: squared
+    horizon_s: null
     image_hw:
     - 330
     - 792
