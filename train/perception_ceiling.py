@@ -168,20 +168,19 @@ def course_peaks(v: ClipView) -> np.ndarray:
     return map_peaks(course_map(v.flow))
 
 
+def _window_mean(x: torch.Tensor) -> torch.Tensor:
+    """(T, C, h, w) maps -> their means over windows :data:`COURSE_WINDOW` of the width, at every cell."""
+    k = max(1, int(round(COURSE_WINDOW * x.shape[-1]))) // 2 * 2 + 1
+    return torch.nn.functional.avg_pool2d(x, k, stride=1, padding=k // 2, count_include_pad=False)
+
+
 def looming_peaks(v: ClipView) -> np.ndarray:
-    k = max(1, int(round(COURSE_WINDOW * v.flow.shape[-1]))) // 2 * 2 + 1
-    looming = divergence(v.flow).clamp(min=0) * v.saliency.clamp(min=0)
-    return map_peaks(torch.nn.functional.avg_pool2d(looming, k, stride=1, padding=k // 2, count_include_pad=False))
+    return map_peaks(_window_mean(divergence(v.flow).clamp(min=0) * v.saliency.clamp(min=0)))
 
 
 LOCATORS = {"G's peak": saliency_peaks, "the course peak": course_peaks, "the salient looming peak": looming_peaks}
 #: Most negative cells per positive one in the learnt locator's fit (the rest are left out at random).
 LOCATOR_NEGATIVES = 4
-
-
-def _window_mean(x: torch.Tensor) -> torch.Tensor:
-    k = max(1, int(round(COURSE_WINDOW * x.shape[-1]))) // 2 * 2 + 1
-    return torch.nn.functional.avg_pool2d(x, k, stride=1, padding=k // 2, count_include_pad=False)
 
 
 def cell_features(v: ClipView) -> np.ndarray:
@@ -272,7 +271,8 @@ def peak_in_box(views: list[ClipView], locate=saliency_peaks) -> float:
     return float(np.mean(hits)) if hits else float("nan")
 
 
-def readouts(v: ClipView, rng: np.random.Generator, locators: dict) -> dict[str, np.ndarray]:
+def readouts(v: ClipView, rng: np.random.Generator,
+             locators: dict[str, Callable[[ClipView], np.ndarray]]) -> dict[str, np.ndarray]:
     out = {"hazard box (annotations)": box_features(v), "flow in the hazard box": box_flow_features(v),
            "glance at the driver's gaze": glance_features(v, v.gaze)}
     for sigma in GAZE_NOISE:
