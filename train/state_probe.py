@@ -55,6 +55,7 @@ from drivex.env.dashcam import DashcamEnv
 from drivex.env.observer import AttentionObserver
 from drivex.errors import DrivexError, TruncatedVideoWarning
 from drivex.explain.bulk import find_videos
+from drivex.io.atomic import atomic_path
 from drivex.io.video import VideoReader
 from drivex.io.video import probe as probe_video
 from drivex.metrics.accident import DRIVE_INPUT_HW, drive_protocol, fixation_distance, strict_protocol
@@ -229,9 +230,8 @@ def cached(path: Path | None, key: list[str], compute: Callable[[], Any]) -> Any
         return held["value"]
     value = compute()
     if path:
-        tmp = path.with_name(f".{path.name}.tmp")
-        torch.save({"key": key, "value": value}, tmp)
-        tmp.replace(path)
+        with atomic_path(path) as tmp:
+            torch.save({"key": key, "value": value}, tmp)
     return value
 
 
