@@ -46,7 +46,7 @@ import numpy as np
 import torch
 
 from drivex.attention.motion import divergence
-from drivex.attention.state import COURSE_WINDOW, StateInputs, StateSpec, course_map
+from drivex.attention.state import StateInputs, StateSpec, course_map, window_mean
 from drivex.metrics.accident import drive_protocol, strict_protocol
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -168,14 +168,8 @@ def course_peaks(v: ClipView) -> np.ndarray:
     return map_peaks(course_map(v.flow))
 
 
-def _window_mean(x: torch.Tensor) -> torch.Tensor:
-    """(T, C, h, w) maps -> their means over windows :data:`COURSE_WINDOW` of the width, at every cell."""
-    k = max(1, int(round(COURSE_WINDOW * x.shape[-1]))) // 2 * 2 + 1
-    return torch.nn.functional.avg_pool2d(x, k, stride=1, padding=k // 2, count_include_pad=False)
-
-
 def looming_peaks(v: ClipView) -> np.ndarray:
-    return map_peaks(_window_mean(divergence(v.flow).clamp(min=0) * v.saliency.clamp(min=0)))
+    return map_peaks(window_mean(divergence(v.flow).clamp(min=0) * v.saliency.clamp(min=0)))
 
 
 LOCATORS = {"G's peak": saliency_peaks, "the course peak": course_peaks, "the salient looming peak": looming_peaks}
@@ -191,15 +185,15 @@ def cell_features(v: ClipView) -> np.ndarray:
     t, _, h, w = v.saliency.shape
     sal = v.saliency.clamp(min=0)
     div = divergence(v.flow)
-    div_w = _window_mean(div)
-    flow_w = _window_mean(v.flow) - v.flow.mean(dim=(2, 3), keepdim=True)
+    div_w = window_mean(div)
+    flow_w = window_mean(v.flow) - v.flow.mean(dim=(2, 3), keepdim=True)
 
     def prev(x: torch.Tensor) -> torch.Tensor:  # the previous step's map, the first step's repeated
         return torch.cat([x[:1], x[:-1]])
 
     xs = torch.linspace(-1, 1, w).view(1, 1, 1, w).expand(t, 1, h, w)
     ys = torch.linspace(-1, 1, h).view(1, 1, h, 1).expand(t, 1, h, w)
-    maps = [sal, _window_mean(sal), sal / sal.amax(dim=(2, 3), keepdim=True).clamp(min=1e-8), sal - prev(sal),
+    maps = [sal, window_mean(sal), sal / sal.amax(dim=(2, 3), keepdim=True).clamp(min=1e-8), sal - prev(sal),
             div, div_w, prev(div_w), flow_w * 10.0, course_map(v.flow), xs, ys]
     return torch.cat(maps, dim=1).permute(0, 2, 3, 1).numpy()
 

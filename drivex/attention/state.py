@@ -187,17 +187,19 @@ def _glance(inp: StateInputs) -> torch.Tensor:
                       (mean_in(flow, small) - frame_flow) * _FLOW_SCALE, salient], dim=1)
 
 
+def window_mean(x: torch.Tensor) -> torch.Tensor:
+    """(B, C, h, w) maps -> their means over windows :data:`COURSE_WINDOW` of the width, centred on every cell."""
+    k = max(1, int(round(COURSE_WINDOW * x.shape[-1]))) // 2 * 2 + 1  # odd, so each window is centred on its cell
+    return F.avg_pool2d(x, k, stride=1, padding=k // 2, count_include_pad=False)
+
+
 def course_map(flow: torch.Tensor) -> torch.Tensor:
     """(B, 2, h, w) flow in widths per step -> (B, 1, h, w) expansion on a collision course (``course``).
 
     Window means of the flow and its divergence (windows :data:`COURSE_WINDOW` of the width, at every cell);
     the expansion rate where the window's content heads within about :data:`COURSE_MISS` widths of the
     camera, zero where it contracts or slides past."""
-    w = flow.shape[-1]
-    k = max(1, int(round(COURSE_WINDOW * w))) // 2 * 2 + 1  # odd, so each window is centred on its cell
-    def mean(x: torch.Tensor) -> torch.Tensor:
-        return F.avg_pool2d(x, k, stride=1, padding=k // 2, count_include_pad=False)
-    div, slide = mean(divergence(flow)), mean(flow).norm(dim=1, keepdim=True)
+    div, slide = window_mean(divergence(flow)), window_mean(flow).norm(dim=1, keepdim=True)
     expanding = div.clamp(min=0)
     miss = slide / (expanding / 2).clamp(min=1e-6)
     return expanding * torch.exp(-(miss / COURSE_MISS) ** 2)
