@@ -254,26 +254,27 @@ LEARNT = {"the learnt locator's peak": (cell_features, "trees"),
           "the peak of a learnt head on G's features": (volume_features, "linear")}
 
 
-def peak_in_box(views: list[ClipView], locate=saliency_peaks) -> float:
-    """Share of the steps from a hazard's onset on (where its box is seen) whose located point is inside it."""
+def peak_in_box(views: list[ClipView], peaks: list[np.ndarray]) -> float:
+    """Share of the steps from a hazard's onset on (where its box is seen) whose located point, ``peaks``
+    (T, 2) for each view, is inside it."""
     hits = []
-    for v in views:
-        peaks = locate(v)
-        for t in np.flatnonzero(v.dangerous & np.isfinite(v.boxes[:, 0])):
-            (x, y), b = peaks[t], v.boxes[t]
+    for v, points in zip(views, peaks, strict=True):
+        seen, _ = box_cells(v)
+        for t in np.flatnonzero(seen):
+            (x, y), b = points[t], v.boxes[t]
             hits.append(b[0] <= x <= b[2] and b[1] <= y <= b[3])
     return float(np.mean(hits)) if hits else float("nan")
 
 
-def readouts(v: ClipView, rng: np.random.Generator,
-             locators: dict[str, Callable[[ClipView], np.ndarray]]) -> dict[str, np.ndarray]:
+def readouts(v: ClipView, rng: np.random.Generator, located: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Every read-out's features of ``v``; ``located`` holds each locator's (T, 2) points in it."""
     out = {"hazard box (annotations)": box_features(v), "flow in the hazard box": box_flow_features(v),
            "glance at the driver's gaze": glance_features(v, v.gaze)}
     for sigma in GAZE_NOISE:
         noisy = v.gaze + rng.normal(0.0, sigma, v.gaze.shape) * [1.0, v.flow.shape[3] / v.flow.shape[2]]
         out[f"glance at the gaze, {sigma:.0%} of the width off"] = glance_features(v, np.clip(noisy, 0, 1))
-    for name, locate in locators.items():
-        out[f"glance at {name}"] = glance_features(v, locate(v))
+    for name, points in located.items():
+        out[f"glance at {name}"] = glance_features(v, points)
     out["drivex state"] = v.state
     return {k: _with_lags(x) for k, x in out.items()}
 
@@ -285,8 +286,10 @@ def ceiling(train: list[ClipView], test: list[ClipView]) -> tuple[list[dict], di
     learnt = {name: fit_locator(train, np.random.default_rng(1), f, m) for name, (f, m) in LEARNT.items()}
     locators = {**LOCATORS, **learnt}  # the learnt ones draw from their own generator, so that the rows
     rng = np.random.default_rng(0)  # with gaze noise stay what they were without it
-    train_x = [readouts(v, rng, locators) for v in train]
-    test_x = [readouts(v, rng, locators) for v in test]
+    train_at = [{name: locate(v) for name, locate in locators.items()} for v in train]
+    test_at = [{name: locate(v) for name, locate in locators.items()} for v in test]  # each located once
+    train_x = [readouts(v, rng, at) for v, at in zip(train, train_at, strict=True)]
+    test_x = [readouts(v, rng, at) for v, at in zip(test, test_at, strict=True)]
     labels = np.array([v.label for v in test])
     toa = np.array([v.toa_s for v in test])
     fps = float(np.median([v.step_fps for v in test]))
@@ -299,7 +302,7 @@ def ceiling(train: list[ClipView], test: list[ClipView]) -> tuple[list[dict], di
         drive, strict = drive_protocol(scores, labels, toa, fps), strict_protocol(scores, labels, toa, fps)
         rows.append({"read-out": name, "drive_ap": drive.ap, "f_auc": drive.f_auc, "strict_recall": strict.recall,
                      "strict_mtta": strict.mtta})
-    return rows, {name: peak_in_box(test, locate) for name, locate in locators.items()}
+    return rows, {name: peak_in_box(test, [at[name] for at in test_at]) for name in locators}
 
 
 def main() -> None:
