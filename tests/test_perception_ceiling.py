@@ -122,3 +122,29 @@ def test_probe_weights_reweigh_steps_from_contact_and_the_harmless_clips():
     assert y.tolist() == [1, 1, 1, 1, 0, 0, 0, 0] and w.tolist() == [1.0] * 8
     _, _, w, _ = design(clips, cols, horizon=1.5, after_contact=0.0, negative=3.0)
     assert w.tolist() == [1.0, 1.0, 0.0, 0.0, 3.0, 3.0, 3.0, 3.0]  # contact at 1 s: its step and the next
+
+
+def test_detector_trains_on_the_boxes_and_the_ceiling_reads_at_its_peak(bench, weights, tmp_path):
+    detector = tmp_path / "hazard.pt"
+    res = run(bench, "--saliency", weights, "--out", detector, "--epochs", "1", "--threads", "1",
+              script=TRAIN / "hazard_detector.py")
+    assert res.returncode == 0, res.stderr
+    row = json.loads(res.stdout.splitlines()[-1])
+    assert row["epoch"] == 1 and row["loss"] > 0 and "hazard detector, epoch 1/1" in res.stderr
+    assert detector.exists()
+    out = run(bench, "--saliency", weights, "--detector", detector, "--json")
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert 0.0 <= result["peak_in_hazard_box"]["the image detector's peak"] <= 1.0
+    assert "glance at the image detector's peak" in [r["read-out"] for r in result["readouts"]]
+    looks = result["fixation_distance_480x640"]
+    assert "the image detector's peak from the hazard's onset on, the median before" in looks
+    assert all(0.0 < px < 800.0 for px in looks.values())
+    refused = run(bench, "--saliency", weights, "--detector", weights)
+    assert refused.returncode != 0 and "not a hazard detector" in refused.stderr
+
+
+def test_detector_needs_the_synthetic_boxes(tiny_dada, weights, tmp_path):
+    res = run(tiny_dada, "--saliency", weights, "--out", tmp_path / "h.pt", script=TRAIN / "hazard_detector.py")
+    assert res.returncode != 0 and "hazard boxes" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "h.pt").exists()

@@ -45,9 +45,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from drivex.attention.hazard import hazard_cells, load_hazard_net, map_peaks, points_in_boxes
 from drivex.attention.motion import divergence
 from drivex.attention.state import StateInputs, StateSpec, course_map, window_mean
-from drivex.metrics.accident import drive_protocol, strict_protocol
+from drivex.data.datasets import open_dataset
+from drivex.metrics.accident import drive_protocol, fixation_distance, strict_protocol
+from drivex.training.hazard import dangerous_steps, detect_clip, normalised_boxes
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from state_probe import cached, observe_clips, padded, probe_env  # noqa: E402 -- a sibling script
@@ -71,6 +74,7 @@ class ClipView:
     saliency: torch.Tensor  # (T, 1, h, w) bottom-up, normalised
     volume: torch.Tensor  # (T, C, h, w) G's bottom-up feature volume, fp16
     state: np.ndarray  # (T, D) the drivex state, looking at the centre
+    detector: torch.Tensor | None = None  # (T, 1, h, w) the hazard detector's logits, if one was given
 
 
 def view_split(bench: Path, split: str, saliency: Path, threads: int) -> list[ClipView]:
@@ -88,13 +92,7 @@ def view_split(bench: Path, split: str, saliency: Path, threads: int) -> list[Cl
         frames = np.asarray(clip.frame_indices)
         phase = (frames >= ann["distinct_frame"]).astype(int) if clip.label == 1 and ann["distinct_frame"] else \
             np.zeros(steps, int)
-        onset = ann.get("hazard_onset_frame")
-        dangerous = frames >= onset if onset is not None else np.zeros(steps, bool)
-        boxes = np.full((steps, 4), np.nan)
-        for t, b in enumerate(clip.hazard_boxes() or []):
-            if b is not None:
-                corners = lb.to_input(np.array([[b[0], b[1]], [b[2], b[3]]], np.float64))
-                boxes[t] = (corners / [w_in, h_in]).reshape(-1)
+        dangerous, boxes = dangerous_steps(clip), normalised_boxes(clip, (h_in, w_in))
         gaze = np.full((steps, 2), np.nan)
         fix = clip.fixations_input(lb)
         if fix is not None:
@@ -102,11 +100,22 @@ def view_split(bench: Path, split: str, saliency: Path, threads: int) -> list[Cl
             gaze[seen] = fix[seen] / [w_in, h_in]
         bu = env.bottom_up_of(clip)
         out.append(ClipView(clip.label, clip.toa_s, clip.step_fps, phase, dangerous, boxes, gaze,
-                            observer.sequence_motion(env.frames_of(clip)), bu.saliency.float(),
-                            bu.volume.half(), states[k]))
+                            observer.sequence_motion(env.frames_of(clip)), bu.saliency.float(), bu.volume.half(),
+                            states[k]))
         print(f"\r{split}: {k + 1}/{len(clips)} clips", end="", file=sys.stderr)
     print(file=sys.stderr)
     return out
+
+
+def add_detector(views: list[ClipView], bench: Path, split: str, detector: Path) -> None:
+    """Put the hazard detector's maps of each of ``split``'s clips into its view (``views`` in the split's order)."""
+    net = load_hazard_net(detector)[0]
+    clips = list(open_dataset(bench, split))
+    for k, (v, clip) in enumerate(zip(views, clips, strict=True)):
+        lb = clip.letterbox(net.input_shape)
+        v.detector = detect_clip(net, np.stack([lb.pad_image(f.rgb) for f in clip.frames()]))
+        print(f"\r{split}: detector on {k + 1}/{len(clips)} clips", end="", file=sys.stderr)
+    print(file=sys.stderr)
 
 
 def _with_lags(x: np.ndarray) -> np.ndarray:
@@ -116,6 +125,10 @@ def _with_lags(x: np.ndarray) -> np.ndarray:
 
 def _moves(xy: np.ndarray) -> np.ndarray:
     return np.nan_to_num(np.diff(xy, axis=0, prepend=xy[:1]))
+
+
+def _box_centre(boxes: np.ndarray) -> np.ndarray:
+    return np.stack([(boxes[:, 0] + boxes[:, 2]) / 2, (boxes[:, 1] + boxes[:, 3]) / 2], 1)
 
 
 def _box_foot(boxes: np.ndarray) -> np.ndarray:
@@ -153,13 +166,6 @@ def glance_features(v: ClipView, points: np.ndarray) -> np.ndarray:
     return np.concatenate([StateSpec("glance")(inputs).numpy(), pts], 1)
 
 
-def map_peaks(maps: torch.Tensor) -> np.ndarray:
-    """(T, 1, h, w) maps -> (T, 2) their maxima in [0, 1] (cell centres)."""
-    t, _, h, w = maps.shape
-    k = maps.reshape(t, -1).argmax(1).numpy()
-    return np.stack([(k % w + 0.5) / w, (k // w + 0.5) / h], 1)
-
-
 def saliency_peaks(v: ClipView) -> np.ndarray:
     return map_peaks(v.saliency)
 
@@ -172,7 +178,13 @@ def looming_peaks(v: ClipView) -> np.ndarray:
     return map_peaks(window_mean(divergence(v.flow).clamp(min=0) * v.saliency.clamp(min=0)))
 
 
+def detector_peaks(v: ClipView) -> np.ndarray:
+    return map_peaks(v.detector)
+
+
 LOCATORS = {"G's peak": saliency_peaks, "the course peak": course_peaks, "the salient looming peak": looming_peaks}
+#: The image detector's locator, there when the views hold its maps (``--detector``).
+DETECTOR = {"the image detector's peak": detector_peaks}
 #: Most negative cells per positive one in the learnt locator's fit (the rest are left out at random).
 LOCATOR_NEGATIVES = 4
 
@@ -200,13 +212,7 @@ def cell_features(v: ClipView) -> np.ndarray:
 
 def box_cells(v: ClipView) -> tuple[np.ndarray, np.ndarray]:
     """(T,) steps whose hazard box is seen from its onset on, and (T, h, w) whether each cell centre is inside."""
-    _, _, h, w = v.saliency.shape
-    seen = v.dangerous & np.isfinite(v.boxes).all(axis=1)
-    xs, ys = (np.arange(w) + 0.5) / w, (np.arange(h) + 0.5) / h
-    b = np.nan_to_num(v.boxes)
-    inside = ((xs[None, None, :] >= b[:, 0, None, None]) & (xs[None, None, :] <= b[:, 2, None, None])
-              & (ys[None, :, None] >= b[:, 1, None, None]) & (ys[None, :, None] <= b[:, 3, None, None]))
-    return seen, inside & seen[:, None, None]
+    return hazard_cells(v.boxes, v.dangerous, v.saliency.shape[2:])
 
 
 def volume_features(v: ClipView) -> np.ndarray:
@@ -257,13 +263,9 @@ LEARNT = {"the learnt locator's peak": (cell_features, "trees"),
 def peak_in_box(views: list[ClipView], peaks: list[np.ndarray]) -> float:
     """Share of the steps from a hazard's onset on (where its box is seen) whose located point, ``peaks``
     (T, 2) for each view, is inside it."""
-    hits = []
-    for v, points in zip(views, peaks, strict=True):
-        seen, _ = box_cells(v)
-        for t in np.flatnonzero(seen):
-            (x, y), b = points[t], v.boxes[t]
-            hits.append(b[0] <= x <= b[2] and b[1] <= y <= b[3])
-    return float(np.mean(hits)) if hits else float("nan")
+    hits = [points_in_boxes(points[seen], v.boxes[seen])
+            for v, points in zip(views, peaks, strict=True) if (seen := box_cells(v)[0]).any()]
+    return float(np.concatenate(hits).mean()) if hits else float("nan")
 
 
 def readouts(v: ClipView, rng: np.random.Generator, located: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -279,12 +281,60 @@ def readouts(v: ClipView, rng: np.random.Generator, located: dict[str, np.ndarra
     return {k: _with_lags(x) for k, x in out.items()}
 
 
-def ceiling(train: list[ClipView], test: list[ClipView]) -> tuple[list[dict], dict[str, float]]:
-    """The read-outs' scores on ``test``, and each locator's share of steps inside the hazard's box there."""
+def looked_at(views: list[ClipView], points: list[np.ndarray]) -> float:
+    """The ``drive`` protocol's fixation distance at 480x640 of looking at ``points`` (T, 2) in [0, 1] in each
+    view: step t's point against the driver's gaze of step t+1."""
+    steps = max(len(v.gaze) for v in views)
+    pred, truth = np.zeros((len(views), steps, 2)), np.zeros((len(views), steps, 2))
+    for i, (v, p) in enumerate(zip(views, points, strict=True)):
+        truth[i, : len(v.gaze) - 1] = np.nan_to_num(v.gaze[1:], nan=0.0) * [640, 480]  # 0: no gaze, not scored
+        pred[i, : len(p)] = p * [640, 480]
+    return fixation_distance(pred, truth)
+
+
+def gated(v: ClipView, points: np.ndarray, gate: np.ndarray, median: np.ndarray) -> np.ndarray:
+    """``points`` where ``gate`` (T,), ``median`` elsewhere."""
+    return np.where(gate[:, None], points, median[None, :])
+
+
+def detector_confidence(v: ClipView) -> np.ndarray:
+    """(T,) the detector's highest cell probability."""
+    return torch.sigmoid(v.detector.reshape(len(v.detector), -1).amax(1)).numpy()
+
+
+def fixations(train: list[ClipView], test: list[ClipView], train_at: list[dict], test_at: list[dict]) -> dict:
+    """Fixation distances (480x640) on ``test`` of predictors built on the locators: the training split's
+    median gaze; G's peak at every step; each locator's peak from the hazard's onset on while its box is
+    seen, the median otherwise (when to look told by the annotations); and, with a detector, its peak where
+    its confidence passes a threshold fitted on the training split (when to look told by itself)."""
+    median = np.nanmedian(np.concatenate([v.gaze for v in train]), axis=0)
+    out = {"the training split's median gaze": looked_at(test, [np.broadcast_to(median, v.gaze.shape)
+                                                                    for v in test]),
+           "G's peak at every step": looked_at(test, [at["G's peak"] for at in test_at]),
+           "the hazard box's centre from its onset on, the median before (a perfect locator)": looked_at(
+               test, [gated(v, np.nan_to_num(_box_centre(v.boxes)), box_cells(v)[0], median) for v in test])}
+    for name in test_at[0]:
+        out[f"{name} from the hazard's onset on, the median before"] = looked_at(
+            test, [gated(v, at[name], box_cells(v)[0], median) for v, at in zip(test, test_at, strict=True)])
+    if "the image detector's peak" in test_at[0]:
+        def at_threshold(views: list[ClipView], ats: list[dict], tau: float) -> float:
+            return looked_at(views, [gated(v, at["the image detector's peak"], detector_confidence(v) >= tau, median)
+                                     for v, at in zip(views, ats, strict=True)])
+
+        tau = min(np.linspace(0.05, 0.95, 19), key=lambda t: at_threshold(train, train_at, t))
+        out[f"the image detector's peak where its confidence is >= {tau:.2f} (fitted), the median elsewhere"] = \
+            at_threshold(test, test_at, tau)
+    return out
+
+
+def ceiling(train: list[ClipView], test: list[ClipView]) -> tuple[list[dict], dict[str, float], dict[str, float]]:
+    """The read-outs' scores on ``test``, each locator's share of steps inside the hazard's box there, and
+    the fixation distances of looking where the locators point (:func:`fixations`)."""
     from sklearn.ensemble import HistGradientBoostingClassifier
 
     learnt = {name: fit_locator(train, np.random.default_rng(1), f, m) for name, (f, m) in LEARNT.items()}
-    locators = {**LOCATORS, **learnt}  # the learnt ones draw from their own generator, so that the rows
+    detector = DETECTOR if all(v.detector is not None for v in (*train, *test)) else {}
+    locators = {**LOCATORS, **detector, **learnt}  # the learnt ones draw from their own generator, so that the rows
     rng = np.random.default_rng(0)  # with gaze noise stay what they were without it
     train_at = [{name: locate(v) for name, locate in locators.items()} for v in train]
     test_at = [{name: locate(v) for name, locate in locators.items()} for v in test]  # each located once
@@ -302,7 +352,8 @@ def ceiling(train: list[ClipView], test: list[ClipView]) -> tuple[list[dict], di
         drive, strict = drive_protocol(scores, labels, toa, fps), strict_protocol(scores, labels, toa, fps)
         rows.append({"read-out": name, "drive_ap": drive.ap, "f_auc": drive.f_auc, "strict_recall": strict.recall,
                      "strict_mtta": strict.mtta})
-    return rows, {name: peak_in_box(test, [at[name] for at in test_at]) for name in locators}
+    in_box = {name: peak_in_box(test, [at[name] for at in test_at]) for name in locators}
+    return rows, in_box, fixations(train, test, train_at, test_at)
 
 
 def main() -> None:
@@ -314,16 +365,21 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--cache", type=Path, default=None,
                         help="keep what the clips show in this file and reuse it when the inputs are the same")
+    parser.add_argument("--detector", type=Path, default=None,
+                        help="also read out at the peak of this hazard detector (train/hazard_detector.py's weights)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     key = [str(p.resolve()) for p in (args.bench, args.test_bench or args.bench, args.saliency)]
     train, test = cached(args.cache, ["ceiling, with G's volume", *key], lambda: (
         view_split(args.bench, "training", args.saliency, args.threads),
         view_split(args.test_bench or args.bench, "testing", args.saliency, args.threads)))
-    rows, in_box = ceiling(train, test)
+    if args.detector:
+        add_detector(train, args.bench, "training", args.detector)
+        add_detector(test, args.test_bench or args.bench, "testing", args.detector)
+    rows, in_box, looks = ceiling(train, test)
     if args.json:
         print(json.dumps({"readouts": rows, "g_peak_in_hazard_box": in_box["G's peak"],
-                          "peak_in_hazard_box": in_box}))
+                          "peak_in_hazard_box": in_box, "fixation_distance_480x640": looks}))
         return
     print("| read-out (with the previous three steps) | drive AP | f-AUC | strict recall | strict mTTA (s) |")
     print("|---|---|---|---|---|")
@@ -334,6 +390,11 @@ def main() -> None:
     for name, share in in_box.items():
         print(f"{name[0].upper()}{name[1:]} is inside the hazard's box on {share:.0%} of the testing steps from its "
               "onset on.")
+    print()
+    print("| looking at | fixation distance at 480x640 (px) |")
+    print("|---|---|")
+    for name, px in looks.items():
+        print(f"| {name} | {px:.1f} |")
 
 
 if __name__ == "__main__":

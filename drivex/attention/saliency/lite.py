@@ -63,6 +63,32 @@ class SeparableBlock(nn.Module):
         return F.relu(y + x if self.residual else y)
 
 
+def lite_backbone(cfg: LiteConfig, in_ch: int = 3) -> dict[str, nn.Module]:
+    """The lite backbone's levels by name (``stem`` 1/2, ``shallow`` 1/4, ``middle`` 1/8, ``deep`` 1/16), for a
+    network that reads ``in_ch`` input channels; :func:`lite_taps` runs them."""
+    return {"stem": conv_bn_relu(in_ch, cfg.stem, stride=2),
+            "shallow": nn.Sequential(SeparableBlock(cfg.stem, cfg.shallow, stride=2),
+                                     SeparableBlock(cfg.shallow, cfg.shallow)),
+            "middle": nn.Sequential(SeparableBlock(cfg.shallow, cfg.middle, stride=2),
+                                    SeparableBlock(cfg.middle, cfg.middle), SeparableBlock(cfg.middle, cfg.middle)),
+            "deep": nn.Sequential(SeparableBlock(cfg.middle, cfg.deep, stride=2),
+                                  SeparableBlock(cfg.deep, cfg.deep), SeparableBlock(cfg.deep, cfg.deep))}
+
+
+def taps_channels(cfg: LiteConfig) -> int:
+    """Channels of :func:`lite_taps`' output."""
+    return cfg.shallow + cfg.middle + cfg.deep
+
+
+def lite_taps(net: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """The levels of :func:`lite_backbone` held by ``net`` on ``x`` (B, C, H, W): the 1/4 level pooled to 1/8,
+    the 1/8 level and the 1/16 level brought back to 1/8, concatenated (B, shallow + middle + deep, H/8, W/8)."""
+    quarter = net.shallow(net.stem(x.contiguous(memory_format=torch.channels_last)))
+    eighth = net.middle(quarter)
+    deep = F.interpolate(net.deep(eighth), size=eighth.shape[2:], mode="bilinear", align_corners=False)
+    return torch.cat([F.avg_pool2d(quarter, 2), eighth, deep], dim=1)
+
+
 class LiteSaliency(nn.Module):
     """Multi-level depthwise-separable saliency network, ``forward(x (B, 3, H, W)) -> (S, V)``."""
 
@@ -75,17 +101,10 @@ class LiteSaliency(nn.Module):
         self.config = cfg
         self.input_shape = (int(input_shape[0]), int(input_shape[1]))
         self.output_shape = output_shape_for(self.input_shape, self.stride)
-        self.stem = conv_bn_relu(3, cfg.stem, stride=2)                        # 1/2
-        self.shallow = nn.Sequential(SeparableBlock(cfg.stem, cfg.shallow, stride=2),
-                                     SeparableBlock(cfg.shallow, cfg.shallow))  # 1/4
-        self.middle = nn.Sequential(SeparableBlock(cfg.shallow, cfg.middle, stride=2),
-                                    SeparableBlock(cfg.middle, cfg.middle),
-                                    SeparableBlock(cfg.middle, cfg.middle))     # 1/8
-        self.deep = nn.Sequential(SeparableBlock(cfg.middle, cfg.deep, stride=2),
-                                  SeparableBlock(cfg.deep, cfg.deep),
-                                  SeparableBlock(cfg.deep, cfg.deep))           # 1/16, wide context
+        for name, level in lite_backbone(cfg).items():  # stem, shallow, middle, deep (wide context)
+            setattr(self, name, level)
         self.dropout = nn.Dropout2d(p=cfg.dropout)
-        self.int_conv = nn.Conv2d(cfg.shallow + cfg.middle + cfg.deep, cfg.volume, 3, padding=1)
+        self.int_conv = nn.Conv2d(taps_channels(cfg), cfg.volume, 3, padding=1)
         self.pre_final_conv = nn.Conv2d(cfg.volume, 1, 1)
         self.prior = nn.Parameter(gaussian_prior(self.output_shape))
         for conv in (self.int_conv, self.pre_final_conv):
@@ -96,11 +115,7 @@ class LiteSaliency(nn.Module):
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``x`` (B, 3, H, W) -> ``(S (B, 1, H/8, W/8), V (B, 64, H/8, W/8))``; S is positive (softplus)."""
         assert x.dim() == 4 and x.shape[1] == 3, f"expected (B, 3, H, W), got {tuple(x.shape)}"
-        quarter = self.shallow(self.stem(x.contiguous(memory_format=torch.channels_last)))
-        eighth = self.middle(quarter)
-        deep = F.interpolate(self.deep(eighth), size=eighth.shape[2:], mode="bilinear", align_corners=False)
-        taps = torch.cat([F.avg_pool2d(quarter, 2), eighth, deep], dim=1)
-        volume = self.int_conv(self.dropout(taps))
+        volume = self.int_conv(self.dropout(lite_taps(self, x)))
         logits = self.pre_final_conv(volume)
         # softplus rather than ReLU: a rectified output can die at zero on sparse gaze maps (the trivial
         # minimum of the MLNet loss), after which no gradient reaches the network again.
