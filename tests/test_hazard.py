@@ -106,3 +106,17 @@ def test_weight_files_round_trip_and_refuse_g(tmp_path):
     save_saliency_weights(build_saliency_model("lite"), g_path)
     with pytest.raises(WeightsError, match="not a hazard detector"):
         load_hazard_net(g_path)
+
+
+def test_centre_targets_peak_at_the_box_centre():
+    from drivex.training.hazard import HazardTrainConfig, centre_heat
+
+    heat = centre_heat(np.array([0.5, 0.25, 1.0, 0.75]), (8, 12))
+    assert heat.shape == (8, 12) and heat.max() == 1.0
+    y, x = np.unravel_index(heat.argmax(), heat.shape)
+    assert (x, y) in {(8, 3), (8, 4), (9, 3), (9, 4)}  # the cells round the centre (0.75, 0.5)
+    assert heat[:, :3].max() < 1e-3  # far outside the box it is nearly 0
+    tiny = centre_heat(np.array([0.1, 0.1, 0.1, 0.1]), (8, 12))  # smaller than a cell: still a 1 somewhere
+    assert tiny.max() == 1.0 and tiny[0, 1] == 1.0
+    with pytest.raises(ValueError, match="target"):
+        HazardTrainConfig(target="corner")

@@ -136,7 +136,10 @@ def test_detector_trains_on_the_boxes_and_the_ceiling_reads_at_its_peak(bench, w
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)
     assert 0.0 <= result["peak_in_hazard_box"]["the image detector's peak"] <= 1.0
-    assert "glance at the image detector's peak" in [r["read-out"] for r in result["readouts"]]
+    names = [r["read-out"] for r in result["readouts"]]
+    assert names[-3:] == ["glance at the peak of a learnt head on G's features", "drivex state",
+                          "drivex state, the detector's confidence and glance at its peak"]
+    assert "glance at the image detector's peak" in names
     looks = result["fixation_distance_480x640"]
     assert "the image detector's peak from the hazard's onset on, the median before" in looks
     assert all(0.0 < px < 800.0 for px in looks.values())

@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 
 from drivex.errors import DrivexError
-from drivex.training.hazard import HazardTrainConfig, train_hazard
+from drivex.training.hazard import HAZARD_TARGETS, HazardTrainConfig, train_hazard
 
 
 def main() -> None:
@@ -27,6 +27,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True, help="where the detector's weights go")
     parser.add_argument("--epochs", type=int, default=HazardTrainConfig.epochs)
     parser.add_argument("--no-phases", action="store_true", help="train on phase 0 of the frame interval only")
+    parser.add_argument("--target", choices=HAZARD_TARGETS, default=HazardTrainConfig.target,
+                        help="mark every cell inside the hazard's box (box) or a Gaussian at its centre (centre)")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
@@ -34,7 +36,7 @@ def main() -> None:
         parser.error("--epochs must be >= 1")
     if args.threads:
         torch.set_num_threads(args.threads)
-    config = HazardTrainConfig(epochs=args.epochs, phases=not args.no_phases, seed=args.seed)
+    config = HazardTrainConfig(epochs=args.epochs, phases=not args.no_phases, target=args.target, seed=args.seed)
     try:
         rows = train_hazard(args.bench, args.saliency, args.out, config)
     except DrivexError as e:

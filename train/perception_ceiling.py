@@ -1,7 +1,8 @@
 """How far perception limits anticipation: read-outs of what is seen at the hazard, at the driver's gaze
 and at G's peak, scored like an agent (the README's perception-ceiling table).
 
-    python train/perception_ceiling.py BENCH --saliency RUN/saliency.pt [--test-bench OTHER] [--cache FILE] [--json]
+    python train/perception_ceiling.py BENCH --saliency RUN/saliency.pt [--test-bench OTHER] [--detector HAZARD.pt]
+                                       [--cache FILE] [--json]
 
 Needs drivex's synthetic benchmark (its annotations hold the hazard boxes and the frame from which an
 accident's motion differs from every near miss's, ``distinct_frame``). For every step of every clip a
@@ -25,12 +26,19 @@ read-out sees one set of per-step features together with the same features of th
   (saliency, flow, divergence, the collision-course map, the cell's position; :func:`cell_features`);
   ``glance at the peak of a learnt head on G's features``: the same with a logistic regression on G's feature
   volume at the cell (a 1x1 head on G);
+- ``glance at the image detector's peak`` (with ``--detector``): the same at the maximum of the hazard
+  detector of ``train/hazard_detector.py`` (a CNN on the frame and its change, trained on the boxes);
 - ``drivex state``: the whole ``state: drivex`` vector, observed as ``state_probe.py`` does (looking at
   the centre, previous score 0).
 
 They are scored on the testing split with the drive protocol (AP, f-AUC) and the strict protocol
 (recall and mTTA at the threshold where at most 10 % of the harmless clips alarm). A read-out is not the
 agent: the numbers say what the features make available when a perfect learner reads them.
+
+It also prints each locator's share of the steps from the hazard's onset on whose peak lies inside the
+hazard's box, and the fixation distance at 480x640 (the ``drive`` protocol's) of looking where the
+locators point: from the hazard's onset on (told by the annotations) or, for the detector, where its own
+confidence passes a threshold fitted on the training split; the training split's median gaze elsewhere.
 """
 
 from __future__ import annotations
@@ -278,6 +286,9 @@ def readouts(v: ClipView, rng: np.random.Generator, located: dict[str, np.ndarra
     for name, points in located.items():
         out[f"glance at {name}"] = glance_features(v, points)
     out["drivex state"] = v.state
+    if v.detector is not None and "the image detector's peak" in located:  # what a `hazard` state part would add
+        out["drivex state, the detector's confidence and glance at its peak"] = np.concatenate(
+            [v.state, detector_confidence(v)[:, None], out["glance at the image detector's peak"]], 1)
     return {k: _with_lags(x) for k, x in out.items()}
 
 

@@ -1,7 +1,8 @@
 """Training the hazard detector (:mod:`drivex.attention.hazard`) on a synthetic benchmark's hazard boxes.
 
 A sample is one step of a clip from the hazard's onset on whose box is seen: the letterboxed frame, the
-previous step's frame, and the cells of G's grid whose centre lies inside the box. The loss is the
+previous step's frame, and the cells of G's grid whose centre lies inside the box (or a Gaussian at its
+centre, ``target: centre``). The loss is the
 per-cell binary cross-entropy with the positives weighted up to balance the negatives; frames are
 flipped left-right at random (with their targets). Each epoch is scored on the validation split by the
 share of its samples whose detector peak lies inside the box, and the best epoch's weights are kept.
@@ -36,7 +37,30 @@ class HazardTrainConfig:
     weight_decay: float = 1e-4
     phases: bool = True
     """Train on every phase of the frame interval (``phase_variants``): up to ``interval`` times the samples."""
+    target: str = "box"
+    """What the detector is taught to mark: ``box``, every cell whose centre lies inside the hazard's box;
+    ``centre``, a Gaussian at the box's centre (a quarter of the box's size across, 1 at its highest cell),
+    so that the peak of the map is drawn to the middle of the hazard rather than anywhere inside it."""
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.target not in HAZARD_TARGETS:
+            raise ValueError(f"target must be one of {', '.join(HAZARD_TARGETS)}, got {self.target!r}")
+
+
+#: What :attr:`HazardTrainConfig.target` may be.
+HAZARD_TARGETS = ("box", "centre")
+
+
+def centre_heat(box: np.ndarray, map_hw: tuple[int, int]) -> np.ndarray:
+    """(h, w) a Gaussian at the centre of ``box`` (x0, y0, x1, y1 normalised), its sigma a quarter of the box's
+    size (at least half a cell), scaled so that its highest cell is 1."""
+    h, w = map_hw
+    xs, ys = (np.arange(w) + 0.5) / w, (np.arange(h) + 0.5) / h
+    sx, sy = max((box[2] - box[0]) / 4, 0.5 / w), max((box[3] - box[1]) / 4, 0.5 / h)
+    cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+    heat = np.exp(-((xs[None, :] - cx) ** 2 / (2 * sx ** 2) + (ys[:, None] - cy) ** 2 / (2 * sy ** 2)))
+    return heat / heat.max()
 
 
 def normalised_boxes(clip: Clip, input_hw: tuple[int, int]) -> np.ndarray:
@@ -62,7 +86,7 @@ class HazardSamples:
     sample its clip, step, target cells (h, w) and box (4,)."""
 
     def __init__(self, clips: Sequence[Clip], input_hw: tuple[int, int], map_hw: tuple[int, int],
-                 label: str = "loading frames", progress: bool = True):
+                 label: str = "loading frames", progress: bool = True, target: str = "box"):
         self.frames: list[np.ndarray] = []
         where, masks, boxes = [], [], []
         for clip in Progress(list(clips), label, enabled=progress):
@@ -78,7 +102,7 @@ class HazardSamples:
             self.frames.append(np.stack([lb.pad_image(f.rgb) for f in clip.frames()]))
             for t in np.flatnonzero(seen):
                 where.append((len(self.frames) - 1, t))
-                masks.append(inside[t])
+                masks.append(inside[t] if target == "box" else centre_heat(b[t], map_hw))
                 boxes.append(b[t])
         self.where = np.asarray(where, dtype=np.int64).reshape(-1, 2)
         self.masks = torch.from_numpy(np.asarray(masks, dtype=np.float32).reshape(-1, *map_hw))[:, None]
@@ -127,7 +151,7 @@ def train_hazard(data: str | Path, saliency: str | Path, out: str | Path, config
     train_clips = list(open_dataset(data, "training", interval=interval))
     if cfg.phases:
         train_clips = [c for group in phase_variants(data, "training", train_clips, interval) for c in group]
-    train = HazardSamples(train_clips, input_hw, map_hw, "loading training frames", progress)
+    train = HazardSamples(train_clips, input_hw, map_hw, "loading training frames", progress, cfg.target)
     val = HazardSamples(list(open_dataset(data, "validation", interval=interval)), input_hw, map_hw,
                         "loading validation frames", progress)
     if len(train) < cfg.batch_size:
