@@ -143,6 +143,7 @@ def test_detector_trains_on_the_boxes_and_the_ceiling_reads_at_its_peak(bench, w
     looks = result["fixation_distance_480x640"]
     assert "the image detector's peak from the hazard's onset on, the median before" in looks
     assert all(0.0 < px < 800.0 for px in looks.values())
+    assert 0.05 <= result["detector_threshold"] <= 0.95 and any("fitted on the training split" in k for k in looks)
     refused = run(bench, "--saliency", weights, "--detector", weights)
     assert refused.returncode != 0 and "not a hazard detector" in refused.stderr
 

@@ -313,11 +313,13 @@ def detector_confidence(v: ClipView) -> np.ndarray:
     return torch.sigmoid(v.detector.reshape(len(v.detector), -1).amax(1)).numpy()
 
 
-def fixations(train: list[ClipView], test: list[ClipView], train_at: list[dict], test_at: list[dict]) -> dict:
+def fixations(train: list[ClipView], test: list[ClipView], train_at: list[dict],
+              test_at: list[dict]) -> tuple[dict[str, float], float | None]:
     """Fixation distances (480x640) on ``test`` of predictors built on the locators: the training split's
     median gaze; G's peak at every step; each locator's peak from the hazard's onset on while its box is
     seen, the median otherwise (when to look told by the annotations); and, with a detector, its peak where
-    its confidence passes a threshold fitted on the training split (when to look told by itself)."""
+    its confidence passes a threshold fitted on the training split (when to look told by itself). Returns
+    the distances by predictor, and that threshold (None without a detector)."""
     median = np.nanmedian(np.concatenate([v.gaze for v in train]), axis=0)
     out = {"the training split's median gaze": looked_at(test, [np.broadcast_to(median, v.gaze.shape)
                                                                     for v in test]),
@@ -332,15 +334,22 @@ def fixations(train: list[ClipView], test: list[ClipView], train_at: list[dict],
             return looked_at(views, [gated(v, at["the image detector's peak"], detector_confidence(v) >= tau, median)
                                      for v, at in zip(views, ats, strict=True)])
 
-        tau = min(np.linspace(0.05, 0.95, 19), key=lambda t: at_threshold(train, train_at, t))
-        out[f"the image detector's peak where its confidence is >= {tau:.2f} (fitted), the median elsewhere"] = \
-            at_threshold(test, test_at, tau)
-    return out
+        tau = float(min(np.linspace(0.05, 0.95, 19), key=lambda t: at_threshold(train, train_at, t)))
+        out[CONFIDENT] = at_threshold(test, test_at, tau)
+        return out, tau
+    return out, None
 
 
-def ceiling(train: list[ClipView], test: list[ClipView]) -> tuple[list[dict], dict[str, float], dict[str, float]]:
+#: The fixation row of the detector gated on its own confidence (its threshold is ``detector threshold``).
+CONFIDENT = "the image detector's peak where its highest probability passes a threshold fitted on the training " \
+            "split, the median elsewhere"
+
+
+def ceiling(train: list[ClipView], test: list[ClipView]) -> tuple[list[dict], dict[str, float], dict[str, float],
+                                                                  float | None]:
     """The read-outs' scores on ``test``, each locator's share of steps inside the hazard's box there, and
-    the fixation distances of looking where the locators point (:func:`fixations`)."""
+    the fixation distances of looking where the locators point with the detector's threshold
+    (:func:`fixations`)."""
     from sklearn.ensemble import HistGradientBoostingClassifier
 
     learnt = {name: fit_locator(train, np.random.default_rng(1), f, m) for name, (f, m) in LEARNT.items()}
@@ -364,7 +373,7 @@ def ceiling(train: list[ClipView], test: list[ClipView]) -> tuple[list[dict], di
         rows.append({"read-out": name, "drive_ap": drive.ap, "f_auc": drive.f_auc, "strict_recall": strict.recall,
                      "strict_mtta": strict.mtta})
     in_box = {name: peak_in_box(test, [at[name] for at in test_at]) for name in locators}
-    return rows, in_box, fixations(train, test, train_at, test_at)
+    return rows, in_box, *fixations(train, test, train_at, test_at)
 
 
 def main() -> None:
@@ -387,10 +396,11 @@ def main() -> None:
     if args.detector:
         add_detector(train, args.bench, "training", args.detector)
         add_detector(test, args.test_bench or args.bench, "testing", args.detector)
-    rows, in_box, looks = ceiling(train, test)
+    rows, in_box, looks, threshold = ceiling(train, test)
     if args.json:
         print(json.dumps({"readouts": rows, "g_peak_in_hazard_box": in_box["G's peak"],
-                          "peak_in_hazard_box": in_box, "fixation_distance_480x640": looks}))
+                          "peak_in_hazard_box": in_box,
+                          "fixation_distance_480x640": looks, "detector_threshold": threshold}))
         return
     print("| read-out (with the previous three steps) | drive AP | f-AUC | strict recall | strict mTTA (s) |")
     print("|---|---|---|---|---|")
@@ -406,6 +416,8 @@ def main() -> None:
     print("|---|---|")
     for name, px in looks.items():
         print(f"| {name} | {px:.1f} |")
+    if threshold is not None:
+        print(f"\nThe detector's fitted threshold: {threshold:.2f}.")
 
 
 if __name__ == "__main__":
