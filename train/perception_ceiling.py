@@ -120,8 +120,7 @@ def add_detector(views: list[ClipView], bench: Path, split: str, detector: Path)
     net = load_hazard_net(detector)[0]
     clips = list(open_dataset(bench, split))
     for k, (v, clip) in enumerate(zip(views, clips, strict=True)):
-        lb = clip.letterbox(net.input_shape)
-        v.detector = detect_clip(net, np.stack([lb.pad_image(f.rgb) for f in clip.frames()]))
+        v.detector = detect_clip(net, clip.letterboxed_frames(clip.letterbox(net.input_shape)))
         print(f"\r{split}: detector on {k + 1}/{len(clips)} clips", end="", file=sys.stderr)
     print(file=sys.stderr)
 

@@ -107,6 +107,10 @@ class Clip:
         width, height = self.video_size
         return Letterbox(height, width, *input_hw)
 
+    def letterboxed_frames(self, letterbox: Letterbox) -> np.ndarray:
+        """(T, H, W, 3) uint8: every sampled frame decoded and fitted into the input by ``letterbox``."""
+        return np.stack([letterbox.pad_image(f.rgb) for f in self.frames()])
+
     def fixations_input(self, letterbox: Letterbox) -> np.ndarray | None:
         """(T, 2) fixations in model-input pixels, (0, 0) = none."""
         return None if self.fixations is None else letterbox.to_input(self.fixations)

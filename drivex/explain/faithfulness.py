@@ -278,8 +278,7 @@ def check_fractions(fractions: Sequence[float]) -> np.ndarray:
 
 
 def _clip_frames(clip: Clip, letterbox: Letterbox, device: torch.device) -> torch.Tensor:
-    padded = np.stack([letterbox.pad_image(frame.rgb) for frame in clip.frames()])
-    return model_input(padded, device)
+    return model_input(clip.letterboxed_frames(letterbox), device)
 
 
 def _clip_hazard(clip: Clip, letterbox: Letterbox, fused: torch.Tensor) -> float | None:

@@ -98,8 +98,7 @@ class HazardSamples:
             seen, inside = hazard_cells(b, dangerous_steps(clip), map_hw)
             if not seen.any():
                 continue
-            lb = clip.letterbox(input_hw)
-            self.frames.append(np.stack([lb.pad_image(f.rgb) for f in clip.frames()]))
+            self.frames.append(clip.letterboxed_frames(clip.letterbox(input_hw)))
             for t in np.flatnonzero(seen):
                 where.append((len(self.frames) - 1, t))
                 masks.append(inside[t] if target == "box" else centre_heat(b[t], map_hw))
