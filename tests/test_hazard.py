@@ -46,6 +46,14 @@ def test_targets_are_the_cells_inside_the_box_from_the_onset_on():
     assert inside[3].sum() == 2 * 3 and inside[3][2:, 3:].all()
 
 
+def test_a_hazard_smaller_than_a_cell_still_marks_the_cell_it_is_in():
+    # between the cell centres of a 4x6 grid: no centre lies inside it
+    tiny = np.array([[0.36, 0.3, 0.4, 0.36]])
+    seen, inside = hazard_cells(tiny, np.array([True]), (4, 6))
+    assert seen.tolist() == [True]
+    assert inside.sum() == 1 and inside[0, 1, 2]
+
+
 def test_peaks_and_whether_they_are_inside_boxes():
     maps = torch.zeros(2, 1, 4, 8)
     maps[0, 0, 1, 6] = 1.0

@@ -84,13 +84,17 @@ def previous_steps(frames: torch.Tensor) -> torch.Tensor:
 def hazard_cells(boxes: np.ndarray, dangerous: np.ndarray, map_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """The detector's targets: ``boxes`` (T, 4) hazard boxes x0, y0, x1, y1 normalised by the input (nan where
     unseen), ``dangerous`` (T,) from the hazard's onset on -> (T,) the steps whose box is seen from the onset
-    on, and (T, h, w) whether each cell centre lies inside that step's box (False on the other steps)."""
+    on, and (T, h, w) whether each cell centre lies inside that step's box, or the cell holds the box's
+    centre (so a far hazard smaller than a cell still has one; False on the other steps)."""
     h, w = map_hw
     seen = np.asarray(dangerous, bool) & np.isfinite(boxes).all(axis=1)
     xs, ys = (np.arange(w) + 0.5) / w, (np.arange(h) + 0.5) / h
     b = np.nan_to_num(boxes)
     inside = ((xs[None, None, :] >= b[:, 0, None, None]) & (xs[None, None, :] <= b[:, 2, None, None])
               & (ys[None, :, None] >= b[:, 1, None, None]) & (ys[None, :, None] <= b[:, 3, None, None]))
+    cx = np.clip(((b[:, 0] + b[:, 2]) / 2 * w).astype(int), 0, w - 1)
+    cy = np.clip(((b[:, 1] + b[:, 3]) / 2 * h).astype(int), 0, h - 1)
+    inside[np.arange(len(b)), cy, cx] = True
     return seen, inside & seen[:, None, None]
 
 
