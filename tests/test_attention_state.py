@@ -96,6 +96,35 @@ def test_change_is_each_step_less_the_mean_of_the_clips_earlier_steps():
     assert spec(same).abs().max() < 1e-5
 
 
+def test_past_is_each_step_less_each_of_the_previous_three():
+    spec, base = StateSpec("drivex+past"), StateSpec("where+motion")
+    assert spec.parts == (*DRIVEX_PARTS, "past") and spec.dim() == 179 + 3 * 47 and spec.history_dim == 3 * 48
+    assert StateSpec("past").needs_motion and StateSpec("change+past").history_dim == 48 + 3 * 48
+    steps = [inputs(seed=k, flow=torch.randn(2, 2, 12, 16, generator=torch.Generator().manual_seed(20 + k)) * 0.05)
+             for k in range(5)]
+    parts = torch.stack([base(inp) for inp in steps])  # (T, B, 47)
+    history = None
+    for t, inp in enumerate(steps):
+        state, history = spec.step(StateInputs(inp.saliency, inp.volume, inp.flow, history=history))
+        past = state[:, spec.slices()["past"]].view(2, 3, 47)
+        for lag in (1, 2, 3):
+            want = parts[t] - parts[t - lag] if t >= lag else torch.zeros(2, 47)  # nothing before the clip began
+            torch.testing.assert_close(past[:, lag - 1], want, atol=1e-5, rtol=1e-5)
+
+
+def test_change_and_past_keep_their_own_histories():
+    both, change, past = StateSpec("change+past"), StateSpec("change"), StateSpec("past")
+    steps = [inputs(seed=k, flow=torch.randn(2, 2, 12, 16, generator=torch.Generator().manual_seed(30 + k)) * 0.05)
+             for k in range(4)]
+    h_both = h_change = h_past = None
+    for inp in steps:
+        s_both, h_both = both.step(StateInputs(inp.saliency, inp.volume, inp.flow, history=h_both))
+        s_change, h_change = change.step(StateInputs(inp.saliency, inp.volume, inp.flow, history=h_change))
+        s_past, h_past = past.step(StateInputs(inp.saliency, inp.volume, inp.flow, history=h_past))
+        torch.testing.assert_close(s_both, torch.cat([s_change, s_past], dim=1))
+        torch.testing.assert_close(h_both, torch.cat([h_change, h_past], dim=1))
+
+
 def _blob_flow(h, w, cx, cy, k=0.1, radius=4):
     """Flow (1, 2, h, w) in widths per step: a patch of cells round (cx, cy) expands by k per step."""
     xs = ((torch.arange(w) + 0.5) / w).view(1, w).expand(h, w)

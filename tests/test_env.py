@@ -92,6 +92,23 @@ def test_change_state_is_centred_on_each_clips_own_past(clips, observer):
             torch.testing.assert_close(change[t, b], base[t, b] - base[:t, b].mean(0), atol=1e-5, rtol=1e-5)
 
 
+def test_past_state_compares_each_clip_with_its_own_previous_steps(clips, observer):
+    """``drivex+change+past``: both histories travel with each clip through a batch of clips of other lengths."""
+    stacked = AttentionObserver(observer.model, INPUT, state="drivex+change+past")
+    states = torch.stack(run_episode(DashcamEnv(clips, stacked), clips)[0])
+    layout = stacked.state_spec.slices()
+    base = torch.cat([states[..., layout["where"]], states[..., layout["motion"]]], dim=-1)
+    past = states[..., layout["past"]].unflatten(-1, (3, 47))
+    for b, n in enumerate(c.num_steps for c in clips):
+        for t in range(n):
+            for lag in (1, 2, 3):
+                want = base[t, b] - base[t - lag, b] if t >= lag else torch.zeros(47)
+                torch.testing.assert_close(past[t, b, lag - 1], want, atol=1e-5, rtol=1e-5)
+            if t:
+                change = states[t, b, layout["change"]]
+                torch.testing.assert_close(change, base[t, b] - base[:t, b].mean(0), atol=1e-5, rtol=1e-5)
+
+
 def test_rewards_follow_labels(clips, observer):
     env = DashcamEnv(clips, observer)
     env.reset(options={"clips": clips})

@@ -17,7 +17,7 @@ naming the parts: ``pooled+where+gaze``):
 - ``gaze``    (4) the fixation the top-down pass used (x, y in [-1, 1]), whether there was one, and the
   previous accident score (the fusion weight's source).
 
-Three more parts are not in ``drivex`` (runs made with it keep their state size); add them by name, e.g.
+Four more parts are not in ``drivex`` (runs made with it keep their state size); add them by name, e.g.
 ``drivex+glance``, ``drivex+course`` or ``drivex+change``:
 
 - ``glance``  (6) motion *where the agent looks*: the mean divergence in a small and a large window round
@@ -39,6 +39,11 @@ Three more parts are not in ``drivex`` (runs made with it keep their state size)
   throughout (a camera's mount, a road's own flow pattern, trees rushing past on one side) and leaves
   what is new, as a running mean carried from step to step (:attr:`StateInputs.history`, kept by
   whoever steps the clip: the environment, ``drivex explain``, the app's what-if).
+- ``past``    (141) how the scene moved over the last half second: this step's ``where`` and ``motion`` less
+  each of the previous :data:`PAST_LAGS` steps' (zeros for a step the clip has not had yet), carried like
+  ``change``'s mean. DRIVE's policy sees one step; whether the looming grows or levels off (a crash against
+  a near miss) is a change over steps, which a read-out of the state with its previous three steps finds
+  (the README's perception ceiling) and a one-step MLP can only learn from ``change``'s clip-long mean.
 
 Positions are in [-1, 1] over the whole model input (x right, y down).
 """
@@ -58,9 +63,11 @@ _CELLS = GRID[0] * GRID[1]
 #: What ``state: drivex`` is made of.
 DRIVEX_PARTS = ("pooled", "where", "motion", "gaze")
 #: Every part, in the order they are concatenated.
-ALL_PARTS = (*DRIVEX_PARTS, "glance", "course", "change")
-#: The parts ``change`` centres on the clip's running mean.
+ALL_PARTS = (*DRIVEX_PARTS, "glance", "course", "change", "past")
+#: The parts ``change`` centres on the clip's running mean and ``past`` compares with the previous steps.
 CHANGE_OF = ("where", "motion")
+#: How many previous steps ``past`` compares this step with (at 6 steps/s, the last half second).
+PAST_LAGS = 3
 #: Half-sizes of ``glance``'s windows as shares of the map width (2 and 4 cells of the lite model's 40).
 GLANCE_RADII = (0.05, 0.1)
 #: Width of ``course``'s windows as a share of the map width (5 cells of the lite model's 40).
@@ -226,6 +233,20 @@ def _centred(base: torch.Tensor, history: torch.Tensor | None) -> torch.Tensor:
     return torch.where(count > 0, base - total / count.clamp(min=1.0), torch.zeros_like(base))
 
 
+def _past(base: torch.Tensor, history: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """``base`` (B, d) less each of the previous :data:`PAST_LAGS` steps' kept in ``history`` (B, L * (d + 1),
+    each step's base and whether the clip had that step, most recent first) -> (B, L * d) the differences
+    (zeros for a step the clip has not had) and the history for the next step."""
+    b, d = base.shape
+    if history is None:
+        history = torch.zeros((b, PAST_LAGS * (d + 1)), device=base.device)
+    earlier = history.to(base).view(b, PAST_LAGS, d + 1)
+    had = earlier[:, :, d:]
+    diffs = torch.where(had > 0, base[:, None, :] - earlier[:, :, :d], torch.zeros_like(earlier[:, :, :d]))
+    now = torch.cat([base, torch.ones((b, 1), device=base.device)], dim=1)[:, None, :]
+    return diffs.reshape(b, -1), torch.cat([now, earlier[:, :-1]], dim=1).reshape(b, -1)
+
+
 def _gaze(inp: StateInputs) -> torch.Tensor:
     b, device = inp.saliency.shape[0], inp.saliency.device
     if inp.fixation is None:
@@ -244,6 +265,9 @@ _PART_DIMS: dict[str, Callable[[int], int]] = {
     "gaze": lambda c: 4, "glance": lambda c: 6,
     "course": lambda c: _CELLS + 5}
 _PART_DIMS["change"] = lambda c: sum(_PART_DIMS[p](c) for p in CHANGE_OF)
+_PART_DIMS["past"] = lambda c: PAST_LAGS * _PART_DIMS["change"](c)
+#: The parts that carry a history from step to step, in the order their histories are concatenated.
+_CARRIED = ("change", "past")
 _NAMED = {"drive": ("pooled",), "drivex": DRIVEX_PARTS}
 
 
@@ -270,27 +294,40 @@ class StateSpec:
 
     @property
     def needs_motion(self) -> bool:
-        return bool({"motion", "glance", "course", "change"} & set(self.parts))
+        return bool({"motion", "glance", "course", "change", "past"} & set(self.parts))
+
+    def _carried_dims(self) -> dict[str, int]:
+        base = _PART_DIMS["change"](0) + 1  # where + motion, and a count (change) or a flag (past) per step
+        return {p: base * (PAST_LAGS if p == "past" else 1) for p in _CARRIED if p in self.parts}
 
     @property
     def history_dim(self) -> int:
         """Length of the per-clip history the state carries from step to step (0: none, it is Markov in
-        the step's inputs)."""
-        return _PART_DIMS["change"](0) + 1 if "change" in self.parts else 0
+        the step's inputs): ``change``'s running sum and count, then ``past``'s previous steps."""
+        return sum(self._carried_dims().values())
 
     def step(self, inputs: StateInputs) -> tuple[torch.Tensor, torch.Tensor]:
         """The state (B, dim) of one step and the history (B, :attr:`history_dim`) for the clip's next step
-        (``inputs.history`` with this step added). Each part is computed once, ``change``'s ``where`` and
-        ``motion`` included."""
+        (``inputs.history`` with this step added). Each part is computed once, the ``where`` and ``motion``
+        that ``change`` and ``past`` read included."""
         b, device = inputs.saliency.shape[0], inputs.saliency.device
-        done = {p: _PART_FNS[p](inputs) for p in self.parts if p != "change"}
-        if "change" not in self.parts:
+        done = {p: _PART_FNS[p](inputs) for p in self.parts if p not in _CARRIED}
+        carried = self._carried_dims()
+        if not carried:
             return torch.cat(list(done.values()), dim=1), torch.zeros((b, 0), device=device)
         base = torch.cat([done[p] if p in done else _PART_FNS[p](inputs) for p in CHANGE_OF], dim=1)
-        done["change"] = _centred(base, inputs.history)
-        now = torch.cat([base, torch.ones((b, 1), device=device)], dim=1)
-        history = now if inputs.history is None else inputs.history.to(now) + now
-        return torch.cat([done[p] for p in self.parts], dim=1), history
+        segments = dict(zip(carried, (None,) * len(carried), strict=True))
+        if inputs.history is not None:
+            segments = dict(zip(carried, inputs.history.split(list(carried.values()), dim=1), strict=True))
+        histories = []
+        if "change" in carried:
+            done["change"] = _centred(base, segments["change"])
+            now = torch.cat([base, torch.ones((b, 1), device=device)], dim=1)
+            histories.append(now if segments["change"] is None else segments["change"].to(now) + now)
+        if "past" in carried:
+            done["past"], kept = _past(base, segments["past"])
+            histories.append(kept)
+        return torch.cat([done[p] for p in self.parts], dim=1), torch.cat(histories, dim=1)
 
     def dim(self, channels: int = 64) -> int:
         """Length of the state vector for a ``channels``-deep feature volume."""
