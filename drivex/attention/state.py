@@ -104,8 +104,9 @@ class StateInputs:
     prev_score: torch.Tensor | None = None
     """(B,) the previous accident score; None at the first step."""
     history: torch.Tensor | None = None
-    """(B, :attr:`StateSpec.history_dim`) what ``change`` keeps of the clip's earlier steps (the running sum
-    of their :data:`CHANGE_OF` parts and, last, their count); None at the first step."""
+    """(B, :attr:`StateSpec.history_dim`) what ``change`` and ``past`` keep of the clip's earlier steps
+    (``change``'s running sum of their :data:`CHANGE_OF` parts and count, then ``past``'s last steps' parts);
+    None at the first step."""
 
 
 def _grid_coords(h: int, w: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
@@ -225,26 +226,31 @@ def _course(inp: StateInputs) -> torch.Tensor:
     return torch.cat([torch.log1p(100.0 * _grid(c)), summary], dim=1)
 
 
-def _centred(base: torch.Tensor, history: torch.Tensor | None) -> torch.Tensor:
-    """``base`` (B, d) less the mean of the clip's earlier steps kept in ``history`` (zeros without one)."""
+# A carried part reads ``now`` (B, d + 1), this step's CHANGE_OF parts and a 1, and its segment of the
+# history (None at a clip's first step) -> (its values, its segment of the next step's history).
+
+def _change(now: torch.Tensor, history: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """This step's parts less the mean of the clip's earlier steps (zeros at the first step); ``history`` (B,
+    d + 1) is their running sum and, last, their count."""
+    base = now[:, :-1]
     if history is None:
-        return torch.zeros_like(base)
-    total, count = history[:, :-1].to(base), history[:, -1:].to(base)
-    return torch.where(count > 0, base - total / count.clamp(min=1.0), torch.zeros_like(base))
+        return torch.zeros_like(base), now
+    history = history.to(now)
+    total, count = history[:, :-1], history[:, -1:]
+    return torch.where(count > 0, base - total / count.clamp(min=1.0), torch.zeros_like(base)), history + now
 
 
-def _past(base: torch.Tensor, history: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
-    """``base`` (B, d) less each of the previous :data:`PAST_LAGS` steps' kept in ``history`` (B, L * (d + 1),
-    each step's base and whether the clip had that step, most recent first) -> (B, L * d) the differences
-    (zeros for a step the clip has not had) and the history for the next step."""
-    b, d = base.shape
+def _past(now: torch.Tensor, history: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """This step's parts less each of the previous :data:`PAST_LAGS` steps' (zeros for a step the clip has not
+    had); ``history`` (B, L * (d + 1)) holds those steps' parts, each with whether the clip had it, most
+    recent first."""
+    b, d = now.shape[0], now.shape[1] - 1
     if history is None:
-        history = torch.zeros((b, PAST_LAGS * (d + 1)), device=base.device)
-    earlier = history.to(base).view(b, PAST_LAGS, d + 1)
+        history = torch.zeros((b, PAST_LAGS * (d + 1)), device=now.device)
+    earlier = history.to(now).view(b, PAST_LAGS, d + 1)
     had = earlier[:, :, d:]
-    diffs = torch.where(had > 0, base[:, None, :] - earlier[:, :, :d], torch.zeros_like(earlier[:, :, :d]))
-    now = torch.cat([base, torch.ones((b, 1), device=base.device)], dim=1)[:, None, :]
-    return diffs.reshape(b, -1), torch.cat([now, earlier[:, :-1]], dim=1).reshape(b, -1)
+    diffs = torch.where(had > 0, now[:, None, :d] - earlier[:, :, :d], torch.zeros_like(earlier[:, :, :d]))
+    return diffs.reshape(b, -1), torch.cat([now[:, None, :], earlier[:, :-1]], dim=1).reshape(b, -1)
 
 
 def _gaze(inp: StateInputs) -> torch.Tensor:
@@ -259,15 +265,17 @@ def _gaze(inp: StateInputs) -> torch.Tensor:
 
 _PART_FNS: dict[str, Callable[[StateInputs], torch.Tensor]] = {
     "pooled": _pooled, "where": _where, "motion": _motion, "gaze": _gaze, "glance": _glance,
-    "course": _course}  # change: StateSpec.step
+    "course": _course}  # change and past: _CARRIED, through StateSpec.step
 _PART_DIMS: dict[str, Callable[[int], int]] = {
     "pooled": lambda c: 2 * c, "where": lambda c: 4 + _CELLS, "motion": lambda c: 2 * _CELLS + 4 + 3,
     "gaze": lambda c: 4, "glance": lambda c: 6,
     "course": lambda c: _CELLS + 5}
 _PART_DIMS["change"] = lambda c: sum(_PART_DIMS[p](c) for p in CHANGE_OF)
 _PART_DIMS["past"] = lambda c: PAST_LAGS * _PART_DIMS["change"](c)
-#: The parts that carry a history from step to step, in the order their histories are concatenated.
-_CARRIED = ("change", "past")
+#: The parts that carry a history from step to step, in the order their histories are concatenated: each
+#: part's function and how many steps of ``now`` its segment holds.
+_CARRIED: dict[str, tuple[Callable[[torch.Tensor, torch.Tensor | None], tuple[torch.Tensor, torch.Tensor]], int]] = {
+    "change": (_change, 1), "past": (_past, PAST_LAGS)}
 _NAMED = {"drive": ("pooled",), "drivex": DRIVEX_PARTS}
 
 
@@ -297,8 +305,8 @@ class StateSpec:
         return bool({"motion", "glance", "course", "change", "past"} & set(self.parts))
 
     def _carried_dims(self) -> dict[str, int]:
-        base = _PART_DIMS["change"](0) + 1  # where + motion, and a count (change) or a flag (past) per step
-        return {p: base * (PAST_LAGS if p == "past" else 1) for p in _CARRIED if p in self.parts}
+        step = _PART_DIMS["change"](0) + 1  # where + motion, and a count (change) or a flag (past)
+        return {p: step * steps for p, (_, steps) in _CARRIED.items() if p in self.parts}
 
     @property
     def history_dim(self) -> int:
@@ -315,17 +323,13 @@ class StateSpec:
         carried = self._carried_dims()
         if not carried:
             return torch.cat(list(done.values()), dim=1), torch.zeros((b, 0), device=device)
-        base = torch.cat([done[p] if p in done else _PART_FNS[p](inputs) for p in CHANGE_OF], dim=1)
-        segments = dict(zip(carried, (None,) * len(carried), strict=True))
-        if inputs.history is not None:
-            segments = dict(zip(carried, inputs.history.split(list(carried.values()), dim=1), strict=True))
+        base = [done[p] if p in done else _PART_FNS[p](inputs) for p in CHANGE_OF]
+        now = torch.cat([*base, base[0].new_ones((b, 1))], dim=1)
+        segments = ((None,) * len(carried) if inputs.history is None
+                    else inputs.history.split(list(carried.values()), dim=1))
         histories = []
-        if "change" in carried:
-            done["change"] = _centred(base, segments["change"])
-            now = torch.cat([base, torch.ones((b, 1), device=device)], dim=1)
-            histories.append(now if segments["change"] is None else segments["change"].to(now) + now)
-        if "past" in carried:
-            done["past"], kept = _past(base, segments["past"])
+        for p, segment in zip(carried, segments, strict=True):
+            done[p], kept = _CARRIED[p][0](now, segment)
             histories.append(kept)
         return torch.cat([done[p] for p in self.parts], dim=1), torch.cat(histories, dim=1)
 
