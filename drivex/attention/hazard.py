@@ -54,8 +54,9 @@ class HazardNet(nn.Module):
         channels start small and random (seeded), the head fresh."""
         if not isinstance(g, LiteSaliency):
             raise WeightsError(f"the hazard detector starts from a lite G, not {getattr(g, 'name', type(g).__name__)}")
-        torch.manual_seed(seed)
-        net = cls(g.input_shape, g.config)
+        with torch.random.fork_rng(devices=[]):  # the head's seeded start leaves the caller's generator alone
+            torch.manual_seed(seed)
+            net = cls(g.input_shape, g.config)
         own = net.state_dict()
         for key, value in g.state_dict().items():
             if key.startswith(("stem.", "shallow.", "middle.", "deep.")) and key != "stem.0.weight":
