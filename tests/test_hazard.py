@@ -32,6 +32,18 @@ def test_starts_from_g_and_sees_the_frame_as_g_does():
         assert net(still).shape == (2, 1, 8, 12)
 
 
+def test_starting_from_g_is_seeded_and_leaves_the_global_generator_alone():
+    g = build_saliency_model("lite", (64, 96))
+    torch.manual_seed(5)
+    expected = torch.rand(4)
+    torch.manual_seed(5)
+    first = HazardNet.from_saliency(g, seed=1)
+    assert torch.equal(torch.rand(4), expected)
+    again, other = HazardNet.from_saliency(g, seed=1), HazardNet.from_saliency(g, seed=2)
+    assert all(torch.equal(a, b) for a, b in zip(first.state_dict().values(), again.state_dict().values(), strict=True))
+    assert not torch.equal(first.head[0].weight, other.head[0].weight)
+
+
 def test_refuses_a_g_other_than_lite():
     with pytest.raises(WeightsError, match="lite G"):
         HazardNet.from_saliency(torch.nn.Conv2d(3, 1, 1))
