@@ -351,3 +351,29 @@ def test_phase_jitter_plays_every_clip_at_random_phases_and_validates_at_phase_z
     played.clear()
     train_agent(load_recipe(None, common + ["train.epochs=1"]), tiny_data, tmp_path / "off", progress=False)
     assert len(played) == 6 and {s for _, s in played} == {0}
+
+
+def test_mirror_plays_a_random_half_flipped_and_validates_unflipped(trained, tiny_data, tmp_path, monkeypatch):
+    import drivex.training.agent as agent_module
+    from drivex.training.agent import train_agent
+
+    played, validated = [], []
+    real_train, real_predict = agent_module.train_episode, agent_module.predict
+
+    def recording(env, learner, clips, *args, **kw):
+        played.extend((c.clip_id, c.mirrored) for c in clips)
+        return real_train(env, learner, clips, *args, **kw)
+
+    def predicting(env, learner, clips, *args, **kw):
+        validated.extend(c.mirrored for c in clips)
+        return real_predict(env, learner, clips, *args, **kw)
+
+    monkeypatch.setattr(agent_module, "train_episode", recording)
+    monkeypatch.setattr(agent_module, "predict", predicting)
+    common = [o for o in TINY if o != "--set"]
+    common += ["train.log_rerun=false", f"saliency.weights={trained / 'saliency.pt'}"]
+    row = train_agent(load_recipe(None, common + ["train.epochs=4", "train.mirror=true"]), tiny_data,
+                      tmp_path / "m", progress=False)
+    assert np.isfinite(row["val/ap"])
+    assert len(played) == 4 * 6 and 0 < sum(m for _, m in played) < len(played)
+    assert validated and not any(validated)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -60,6 +60,20 @@ class Clip:
     annotation_path: Path | None = None
     source_line: int | None = None
     """Line of the phase file this clip came from (1-based), for error messages."""
+    mirrored: bool = False
+    """The clip as seen in a mirror (a training augmentation, :meth:`mirror`): its frames, attention maps
+    and hazard boxes are flipped left-right as they are read, and ``fixations`` hold the flipped points."""
+
+    def mirror(self) -> Clip:
+        """The same clip flipped left-right (and a mirrored clip's mirror is the clip): the same event with
+        the traffic on the other side. Fixations move to ``width - x``; none stays none."""
+        fix = self.fixations
+        if fix is not None:
+            fix = np.array(fix, dtype=np.float64, copy=True)
+            seen = has_fixation(fix)
+            # a point on the right edge would land on x = 0, which reads as "no fixation"
+            fix[seen, 0] = np.clip(self.video_size[0] - fix[seen, 0], 1.0, self.video_size[0])
+        return replace(self, mirrored=not self.mirrored, fixations=fix)
 
     # -- sampling --------------------------------------------------------------------------------
     @property
@@ -99,8 +113,9 @@ class Clip:
 
     # -- content ---------------------------------------------------------------------------------
     def frames(self) -> Iterator[Frame]:
-        """Decode the sampled frames (RGB uint8), one at a time."""
-        return read_frames(self.video.path, self.frame_indices)
+        """Decode the sampled frames (RGB uint8), one at a time (flipped left-right for a mirrored clip)."""
+        frames = read_frames(self.video.path, self.frame_indices)
+        return (f._replace(rgb=np.ascontiguousarray(f.rgb[:, ::-1])) for f in frames) if self.mirrored else frames
 
     def letterbox(self, input_hw: tuple[int, int]) -> Letterbox:
         """The geometry that fits this clip's video into an (H, W) model input."""
@@ -135,7 +150,8 @@ class Clip:
             if size_hw is not None:
                 gray = cv2.resize(gray, (size_hw[1], size_hw[0]), interpolation=cv2.INTER_AREA)
             maps.append(gray.astype(np.float32) / 255.0)
-        return np.stack(maps)
+        maps = np.stack(maps)
+        return np.ascontiguousarray(maps[:, :, ::-1]) if self.mirrored else maps
 
     @cached_property
     def annotation(self) -> dict | None:
@@ -152,8 +168,14 @@ class Clip:
         ann = self.annotation
         if ann is None or "hazard_boxes" not in ann:
             return None
-        boxes = ann["hazard_boxes"]
-        return [None if boxes[i] is None else tuple(boxes[i]) for i in self.frame_indices if i < len(boxes)]
+        boxes, width = ann["hazard_boxes"], self.video_size[0]
+
+        def step_box(b):
+            if b is None or not self.mirrored:
+                return None if b is None else tuple(b)
+            return (width - b[2], b[1], width - b[0], b[3])
+
+        return [step_box(boxes[i]) for i in self.frame_indices if i < len(boxes)]
 
 
 class ClipSet:

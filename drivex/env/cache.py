@@ -67,20 +67,21 @@ class LRUStore:
 
 
 class FrameCache:
-    """Letterboxed uint8 frames (H, W, 3) keyed by (video, frame index, input shape)."""
+    """Letterboxed uint8 frames (H, W, 3) keyed by (video, frame index, input shape, variant)."""
 
     def __init__(self, max_bytes: int = 2 << 30):
         self.store = LRUStore(max_bytes)
 
     def get_many(self, video: str | Path, indices: Sequence[int], input_shape: tuple[int, int],
-                 load: Callable[[list[int]], list[np.ndarray]]) -> list[np.ndarray]:
-        """Frames at ``indices``; the missing ones come from ``load(missing_indices)`` in one call."""
+                 load: Callable[[list[int]], list[np.ndarray]], variant: object = None) -> list[np.ndarray]:
+        """Frames at ``indices``; the missing ones come from ``load(missing_indices)`` in one call.
+        ``variant`` keeps other renderings of the same frames apart (a mirrored clip's)."""
         vkey = video_key(video)
-        found = {i: self.store.get((vkey, i, input_shape)) for i in indices}
+        found = {i: self.store.get((vkey, i, input_shape, variant)) for i in indices}
         missing = [i for i, v in found.items() if v is None]
         if missing:
             for i, frame in zip(missing, load(missing), strict=True):
-                self.store.put((vkey, i, input_shape), frame, frame.nbytes)
+                self.store.put((vkey, i, input_shape, variant), frame, frame.nbytes)
                 found[i] = frame
         return [found[i] for i in indices]
 

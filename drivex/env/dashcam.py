@@ -107,12 +107,14 @@ class DashcamEnv:
         lb = self.letterbox(clip)
 
         def load(indices: list[int]) -> list[np.ndarray]:
-            return [lb.pad_image(f.rgb) for f in read_frames(clip.video.path, indices)]
+            return [lb.pad_image(np.ascontiguousarray(f.rgb[:, ::-1]) if clip.mirrored else f.rgb)
+                    for f in read_frames(clip.video.path, indices)]
 
         indices = list(clip.frame_indices)
         if self.frame_cache is None:
             return np.stack(load(indices))
-        return np.stack(self.frame_cache.get_many(clip.video.path, indices, self.input_shape, load))
+        return np.stack(self.frame_cache.get_many(clip.video.path, indices, self.input_shape, load,
+                                                  variant=clip.mirrored))
 
     def normalise(self, frames_uint8: torch.Tensor) -> torch.Tensor:
         """(N, H, W, 3) uint8 -> (N, 3, H, W) float32 standardised with DRIVE's statistics."""
@@ -124,7 +126,7 @@ class DashcamEnv:
         indices = list(clip.frame_indices)
         stored: list[np.ndarray | None] = [None] * n
         if cache is not None:
-            vkey = video_key(clip.video.path)
+            vkey = video_key(clip.video.path) + ("-mirror" if clip.mirrored else "")
             stored = [cache.get(vkey, i) for i in indices]
         missing = [k for k, v in enumerate(stored) if v is None]
         for lo in range(0, len(missing), self.config.bottom_up_chunk):
@@ -190,7 +192,7 @@ class DashcamEnv:
         )
 
     def _flow(self, clip: Clip, frames: np.ndarray) -> torch.Tensor:
-        key = (str(clip.video.path), tuple(clip.frame_indices))
+        key = (str(clip.video.path), tuple(clip.frame_indices), clip.mirrored)
         flow = self._flows.get(key)
         if flow is None:
             flow = self.observer.sequence_motion(frames).half()

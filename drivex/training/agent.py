@@ -306,6 +306,9 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         t0 = time.monotonic()
         order = rng.permutation(len(train))
         played = train if phases is None else [group[rng.integers(len(group))] for group in phases]
+        if recipe.train.mirror:  # half of the episodes, drawn afresh each epoch, seen in a mirror
+            played = [c.mirror() if flip else c for c, flip in zip(played, rng.random(len(played)) < 0.5,
+                                                                    strict=True)]
         batches = [[played[i] for i in order[k:k + recipe.env.batch_size]]
                    for k in range(0, len(order), recipe.env.batch_size)]
         bar = Progress(batches, f"epoch {epoch + 1}/{epochs}", enabled=progress)

@@ -101,6 +101,10 @@ class TrainSection:
     """Each epoch, play every training clip from a random phase of the frame interval (its first frame
     0 to ``env.interval - 1`` frames later): the same event seen through other frames, up to ``interval``
     times as many distinct episodes for no extra annotation. Validation and testing keep phase 0."""
+    mirror: bool = False
+    """Each epoch, play a random half of the training clips flipped left-right (frames, fixations and
+    attention alike; :meth:`drivex.data.clip.Clip.mirror`): the same events with the traffic on the other
+    side. Validation and testing are never mirrored."""
     val_every: int = 1
     """Validate every this many epochs (and always after the last)."""
     max_train_clips: int | None = None
