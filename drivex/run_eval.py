@@ -20,7 +20,7 @@ from drivex.metrics.results import EvalResults, save_results
 from drivex.report.report import ExtraSection, ReportFiles, write_report
 from drivex.runs import load_run
 from drivex.training.agent import make_env
-from drivex.training.rollout import predict
+from drivex.training.rollout import ensemble_predictions, predict
 
 
 @dataclass
@@ -91,32 +91,53 @@ def phases_section(phases: Mapping[str, float]) -> ExtraSection:
     return ExtraSection("Scores by phase", body)
 
 
-def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out: str | Path | None = None,
-                 progress: bool = True, extra_sections: tuple[ExtraSection, ...] = (),
+def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split: str = "testing",
+                 out: str | Path | None = None, progress: bool = True, extra_sections: tuple[ExtraSection, ...] = (),
                  faithfulness_clips: int = 0, precision: str | None = None,
                  protocols: Sequence[str] = tuple(PROTOCOLS), seed: int = DEFAULT_SEED) -> RunEvaluation:
     """Run ``run`` deterministically over ``data``'s ``split``; write results.npz, metrics.json, report.md.
 
-    With ``faithfulness_clips`` > 0 the report also gets deletion / insertion curves on that many
-    accident clips (:mod:`drivex.explain.faithfulness`). ``precision`` is G's (None: the run's own);
-    ``protocols`` are the protocols to score, ``seed`` the random baseline's.
+    ``run`` may be several runs: an ensemble (:func:`~drivex.training.rollout.ensemble_predictions`), each
+    member playing every clip on its own, scored by the mean of their scores and fixations; its report
+    goes by default to the first run's ``eval_<split>_ensemble<N>``. With ``faithfulness_clips`` > 0 (one
+    run only) the report also gets deletion / insertion curves on that many accident clips
+    (:mod:`drivex.explain.faithfulness`). ``precision`` is G's (None: each run's own); ``protocols`` are
+    the protocols to score, ``seed`` the random baseline's.
     """
-    agent = load_run(run, precision=precision)
+    runs = [run] if isinstance(run, (str, Path)) else list(run)
+    if not runs:
+        raise DrivexError("no run to evaluate")
+    if faithfulness_clips and len(runs) > 1:
+        raise DrivexError("--faithfulness explains one run's attention: give a single RUN")
+    agents = [load_run(r, precision=precision) for r in runs]
+    agent = agents[0]
+    for other in agents[1:]:
+        if other.recipe.env.interval != agent.recipe.env.interval or other.input_shape != agent.input_shape:
+            raise DrivexError(f"{other.path.name} cannot join an ensemble with {agent.path.name}: frame interval "
+                              f"{other.recipe.env.interval} and input {other.input_shape} against "
+                              f"{agent.recipe.env.interval} and {agent.input_shape} (the steps must line up)")
     clips = list(open_dataset(data, split, interval=agent.recipe.env.interval))
     if not clips:
         raise DrivexError(f"{data}/{split}: no clips")
     if not any(c.label == 1 for c in clips):
         raise DrivexError(f"{data}/{split}: no accident clip, so AP and TTA are undefined")
     has_fix = detect_kind(data) == "dada"
-    env = make_env(agent.recipe, clips, agent.observer, None, has_fix)
-    pred = predict(env, agent.learner, clips, agent.recipe.env.batch_size, progress=progress)
-    out = Path(out) if out is not None else agent.path / f"eval_{split}"
+    members = []
+    for k, member in enumerate(agents):
+        env = make_env(member.recipe, clips, member.observer, None, has_fix)
+        members.append(predict(env, member.learner, clips, member.recipe.env.batch_size, progress=progress,
+                               label="evaluating" if len(agents) == 1 else f"member {k + 1}/{len(agents)}"))
+    pred = members[0] if len(members) == 1 else ensemble_predictions(members)
+    default = f"eval_{split}" if len(agents) == 1 else f"eval_{split}_ensemble{len(agents)}"
+    out = Path(out) if out is not None else agent.path / default
     out.mkdir(parents=True, exist_ok=True)
     save_results(out / "results.npz", pred.results)
     evaluation = evaluate(pred.results, pred.step_fps, protocols, seed=seed)
     extra = synthetic_figures(pred.results.scores, clips)
     if pred.hazard_ratio is not None:
         extra["attention"] = {"hazard_ratio": pred.hazard_ratio}
+    if len(agents) > 1:
+        extra["ensemble"] = {"members": len(agents)}
     evaluation = dataclasses.replace(evaluation, extra=extra)
     sections = (hazard_section(pred.hazard_ratio),
                 *([negatives_section(extra["negatives"])] if "negatives" in extra else []),
@@ -126,7 +147,9 @@ def evaluate_run(run: str | Path, data: str | Path, split: str = "testing", out:
         from drivex.explain.faithfulness import faithfulness_curves, select_clips
 
         faithfulness = faithfulness_curves(agent, select_clips(clips, faithfulness_clips), progress=progress).curves()
+    name = agent.path.name if len(agents) == 1 else f"ensemble of {', '.join(m.path.name for m in agents)}"
+    source = agent.checkpoint if len(agents) == 1 else ", ".join(str(m.checkpoint) for m in agents)
     report = write_report(out, pred.results, evaluation, extra_sections=sections, faithfulness=faithfulness,
-                          title=f"drivex evaluation: {agent.path.name} on {Path(data).name}/{split}",
-                          source=f"{agent.checkpoint} on {data} ({split}, {len(clips)} clips)")
+                          title=f"drivex evaluation: {name} on {Path(data).name}/{split}",
+                          source=f"{source} on {data} ({split}, {len(clips)} clips)")
     return RunEvaluation(pred.results, evaluation, pred.hazard_ratio, report)

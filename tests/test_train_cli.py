@@ -377,3 +377,33 @@ def test_mirror_plays_a_random_half_flipped_and_validates_unflipped(trained, tin
     assert np.isfinite(row["val/ap"])
     assert len(played) == 4 * 6 and 0 < sum(m for _, m in played) < len(played)
     assert validated and not any(validated)
+
+
+def test_eval_of_several_runs_scores_their_ensemble(trained, tiny_data, tmp_path):
+    other = tmp_path / "other"
+    shutil.copytree(trained, other)
+    res = drivex("state-bounds", other, "--data", tiny_data, "--percentile", "30", "--quiet")  # other inputs
+    assert res.returncode == 0, res.stderr
+    alone = {}
+    for name, run in (("a", trained), ("b", other)):
+        res = drivex("eval", run, "--data", tiny_data, "--out", tmp_path / name, "--json")
+        assert res.returncode == 0, res.stderr
+        alone[name] = np.load(tmp_path / name / "results.npz")
+    assert not np.allclose(alone["a"]["pred_scores"], alone["b"]["pred_scores"])
+    res = drivex("eval", other, trained, "--data", tiny_data, "--json")  # default out: the first run's folder
+    assert res.returncode == 0, res.stderr
+    metrics = json.loads(res.stdout)
+    assert metrics["ensemble"] == {"members": 2} and {"drive", "classic", "strict"} <= set(metrics)
+    both = np.load(other / "eval_testing_ensemble2" / "results.npz")
+    for key in ("pred_scores", "pred_fixations"):
+        np.testing.assert_allclose(both[key], (alone["a"][key] + alone["b"][key]) / 2, rtol=1e-5, atol=1e-5)
+    np.testing.assert_array_equal(both["gt_labels"], alone["a"]["gt_labels"])
+    # members whose steps do not line up, and faithfulness (one run's attention), are refused on one line
+    shifted = tmp_path / "shifted"
+    shutil.copytree(trained, shifted)
+    recipe = yaml.safe_load((shifted / "recipe.yaml").read_text())
+    recipe["env"]["interval"] += 1
+    (shifted / "recipe.yaml").write_text(yaml.safe_dump(recipe))
+    for args in ((shifted,), (other, "--faithfulness", "1")):
+        res = drivex("eval", trained, *args, "--data", tiny_data, "--out", tmp_path / "bad")
+        assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1

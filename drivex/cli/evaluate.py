@@ -24,7 +24,7 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
 
 
 @click.command("eval")
-@click.argument("run", required=False, type=click.Path(path_type=Path))
+@click.argument("runs", nargs=-1, type=click.Path(path_type=Path))
 @click.option("--data", "data", type=click.Path(path_type=Path), default=None,
               help="With RUN: the dataset root to evaluate on.")
 @click.option("--split", default="testing", show_default=True, help="With RUN: the split to evaluate.")
@@ -44,13 +44,14 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
                    "report (about a minute per clip on CPU with the lite model).")
 @click.option("--precision", type=click.Choice(PRECISIONS), default=None,
               help="What the saliency model runs in (auto, fp32, bf16, fp16); default: the run's train.precision.")
-def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path | None, fps: float | None,
+def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path: Path | None, fps: float | None,
              protocol: str, as_json: bool, out_dir: Path | None, seed: int, faithfulness_clips: int,
              precision: str | None) -> None:
     """Evaluate saved predictions, or a trained RUN on a dataset split, with the protocols of SPEC §7.
 
     \b
     drivex eval RUN --data ROOT [--split testing] [--out DIR]
+    drivex eval RUN RUN2 RUN3 --data ROOT     # an ensemble: the mean of the runs' scores
     drivex eval --results results.npz --fps 6 [--protocol drive|classic|strict|all] [--json]
 
     Metrics: mTTA@0.5, AP, precision/recall@0.5, v-AUC, f-AUC, fixation distance (drive protocol, as
@@ -58,6 +59,11 @@ def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path
     most 10 % of the harmless clips alarm (strict protocol, drivex's); baselines beside. On drivex's
     synthetic benchmark a RUN also gets attention on the hazard, false alarms by kind of harmless clip
     (plain drives, near misses) and its mean peak score in each of `drivex oracle`'s phases.
+
+    Several RUNs are scored as an ensemble: each plays every clip on its own (its own fixations and
+    top-down maps) and the ensemble's score and fixation at each step are the mean of theirs (the runs
+    must share the frame interval and model input; the report goes to the first run's
+    eval_<split>_ensemble<N> unless --out says).
     """
     from drivex.io.writable import require_writable
     from drivex.metrics.evaluation import evaluate, resolve_protocols
@@ -65,15 +71,16 @@ def eval_cmd(run: Path | None, data: Path | None, split: str, results_path: Path
 
     if out_dir is not None:
         require_writable(out_dir)
-    if run is not None:
+    if runs:
         if results_path is not None:
             raise DrivexError("give either RUN (with --data) or --results, not both")
         if data is None:
             raise DrivexError("RUN needs --data ROOT (the dataset to evaluate on)")
         from drivex.run_eval import evaluate_run
 
-        done = evaluate_run(run, data, split, out_dir, progress=not as_json, faithfulness_clips=faithfulness_clips,
-                            precision=precision, protocols=resolve_protocols(protocol), seed=seed)
+        done = evaluate_run(list(runs), data, split, out_dir, progress=not as_json,
+                            faithfulness_clips=faithfulness_clips, precision=precision,
+                            protocols=resolve_protocols(protocol), seed=seed)
         if as_json:
             click.echo(json.dumps(done.evaluation.metrics_dict()))
             return

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -121,7 +121,7 @@ def observed_states(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], ba
 
 @torch.no_grad()
 def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size: int, progress: bool = False,
-            on_step: Callable[[int, dict], None] | None = None) -> Predictions:
+            on_step: Callable[[int, dict], None] | None = None, label: str = "evaluating") -> Predictions:
     """Deterministic actions on every clip; scores (N, T) and fixations padded to the longest clip.
 
     Shorter clips repeat their last score (and have no ground-truth fixation) in the padding, so
@@ -136,7 +136,7 @@ def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size
     gt_fix = np.zeros((n, t_max, 2), np.float32)
     ratios: list[float] = []
     batches = [list(range(i, min(n, i + batch_size))) for i in range(0, n, batch_size)]
-    for rows in Progress(batches, "evaluating", enabled=progress):
+    for rows in Progress(batches, label, enabled=progress):
         batch = [clips[i] for i in rows]
         fused = []
         for t, _, info in _play(env, learner, batch):
@@ -166,3 +166,23 @@ def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size
     step_fps = float(np.median([c.step_fps for c in clips]))
     return Predictions(results, step_fps, float(np.mean(ratios)) if ratios else None,
                        np.array([c.num_steps for c in clips], np.int64))
+
+
+def ensemble_predictions(members: Sequence[Predictions]) -> Predictions:
+    """Several agents' predictions on the same clips -> an ensemble's: at each step the mean of their
+    scores and of their fixations (each member played every clip on its own, with its own fixations and
+    top-down maps), attention on the hazard the members' mean. The members must share the clips, the
+    step rate and the model input the fixations are in."""
+    first = members[0]
+    for m in members[1:]:
+        if m.results.scores.shape != first.results.scores.shape or not np.array_equal(m.results.vids,
+                                                                                       first.results.vids):
+            raise ValueError("the ensemble's members were played on different clips")
+        if m.step_fps != first.step_fps or m.results.input_hw != first.results.input_hw:
+            raise ValueError("the ensemble's members differ in step rate or model input")
+    ratios = [m.hazard_ratio for m in members if m.hazard_ratio is not None]
+    results = replace(first.results, scores=np.mean([m.results.scores for m in members], axis=0, dtype=np.float64)
+                      .astype(np.float32),
+                      pred_fixations=None if first.results.pred_fixations is None else
+                      np.mean([m.results.pred_fixations for m in members], axis=0).astype(np.float32))
+    return Predictions(results, first.step_fps, float(np.mean(ratios)) if ratios else None, first.num_steps)
