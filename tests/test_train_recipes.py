@@ -94,3 +94,22 @@ def test_unknown_selection_rule_is_one_line(tiny_data, tmp_path):
     res = drivex("train", "--data", tiny_data, "--out", tmp_path / "x", "--set", "train.select=luck", *TINY)
     assert res.returncode == 2 and "train.select must be one of ap, accident_loss" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "x").exists()
+
+
+@pytest.mark.slow
+def test_ensemble_script_trains_members_on_one_g_and_scores_them_together(tiny_data, tmp_path):
+    script = Path(__file__).resolve().parents[1] / "train" / "ensemble.sh"
+    env = dict(os.environ, RERUN_ANALYTICS="0", MEMBERS="2", SEED="4", EPOCHS="1",
+               PATH=os.path.dirname(sys.executable) + os.pathsep + os.environ["PATH"])
+    res = subprocess.run(["bash", str(script), str(tiny_data), str(tmp_path), *TINY, "--quiet"],
+                         capture_output=True, text=True, env=env)
+    assert res.returncode == 0, res.stderr[-2000:]
+    for k in (0, 1):
+        recipe = yaml.safe_load((tmp_path / f"m{k}" / "recipe.yaml").read_text())
+        assert recipe["seed"] == 4 + k and recipe["train"]["epochs"] == 1
+        assert recipe["saliency"]["weights"] == (None if k == 0 else str(tmp_path / "m0" / "saliency.pt"))
+    assert json.loads((tmp_path / "eval_testing" / "metrics.json").read_text())["ensemble"] == {"members": 2}
+    for bad in (dict(MEMBERS="1"), dict(EPOCHS="x")):
+        res = subprocess.run(["bash", str(script), str(tiny_data), str(tmp_path / "bad")], capture_output=True,
+                             text=True, env=dict(env, **bad))
+        assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
