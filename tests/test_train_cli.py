@@ -327,19 +327,26 @@ def _first_tensor(tree):
     return tree
 
 
+def _record_clips(monkeypatch, name, sink, what):
+    """Wrap drivex.training.agent's ``name`` (called as ``name(env, learner, clips, ...)``) so that
+    ``what(clip)`` of every clip it is given lands in ``sink``."""
+    import drivex.training.agent as agent_module
+
+    real = getattr(agent_module, name)
+
+    def recording(env, learner, clips, *args, **kw):
+        sink.extend(what(c) for c in clips)
+        return real(env, learner, clips, *args, **kw)
+
+    monkeypatch.setattr(agent_module, name, recording)
+
+
 def test_phase_jitter_plays_every_clip_at_random_phases_and_validates_at_phase_zero(trained, tiny_data, tmp_path,
                                                                                     monkeypatch):
-    import drivex.training.agent as agent_module
     from drivex.training.agent import train_agent
 
     played: list[tuple[str, int]] = []
-    real = agent_module.train_episode
-
-    def recording(env, learner, clips, *args, **kw):
-        played.extend((c.clip_id, c.start) for c in clips)
-        return real(env, learner, clips, *args, **kw)
-
-    monkeypatch.setattr(agent_module, "train_episode", recording)
+    _record_clips(monkeypatch, "train_episode", played, lambda c: (c.clip_id, c.start))
     common = [o for o in TINY if o != "--set"]
     common += ["train.log_rerun=false", f"saliency.weights={trained / 'saliency.pt'}"]
     row = train_agent(load_recipe(None, common + ["train.epochs=3", "train.phase_jitter=true"]), tiny_data,
@@ -354,22 +361,11 @@ def test_phase_jitter_plays_every_clip_at_random_phases_and_validates_at_phase_z
 
 
 def test_mirror_plays_a_random_half_flipped_and_validates_unflipped(trained, tiny_data, tmp_path, monkeypatch):
-    import drivex.training.agent as agent_module
     from drivex.training.agent import train_agent
 
     played, validated = [], []
-    real_train, real_predict = agent_module.train_episode, agent_module.predict
-
-    def recording(env, learner, clips, *args, **kw):
-        played.extend((c.clip_id, c.mirrored) for c in clips)
-        return real_train(env, learner, clips, *args, **kw)
-
-    def predicting(env, learner, clips, *args, **kw):
-        validated.extend(c.mirrored for c in clips)
-        return real_predict(env, learner, clips, *args, **kw)
-
-    monkeypatch.setattr(agent_module, "train_episode", recording)
-    monkeypatch.setattr(agent_module, "predict", predicting)
+    _record_clips(monkeypatch, "train_episode", played, lambda c: (c.clip_id, c.mirrored))
+    _record_clips(monkeypatch, "predict", validated, lambda c: c.mirrored)
     common = [o for o in TINY if o != "--set"]
     common += ["train.log_rerun=false", f"saliency.weights={trained / 'saliency.pt'}"]
     row = train_agent(load_recipe(None, common + ["train.epochs=4", "train.mirror=true"]), tiny_data,
