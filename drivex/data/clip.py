@@ -8,7 +8,7 @@ frames are decoded.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
@@ -113,8 +113,13 @@ class Clip:
 
     # -- content ---------------------------------------------------------------------------------
     def frames(self) -> Iterator[Frame]:
-        """Decode the sampled frames (RGB uint8), one at a time (flipped left-right for a mirrored clip)."""
-        frames = read_frames(self.video.path, self.frame_indices)
+        """Decode the sampled frames (RGB uint8), one at a time, as the clip shows them (:meth:`read`)."""
+        return self.read(self.frame_indices)
+
+    def read(self, indices: Sequence[int]) -> Iterator[Frame]:
+        """Decode the video's frames ``indices`` (RGB uint8), one at a time, flipped left-right for a
+        mirrored clip."""
+        frames = read_frames(self.video.path, indices)
         return (f._replace(rgb=np.ascontiguousarray(f.rgb[:, ::-1])) for f in frames) if self.mirrored else frames
 
     def letterbox(self, input_hw: tuple[int, int]) -> Letterbox:

@@ -24,7 +24,6 @@ from drivex.data.clip import Clip
 from drivex.data.preprocess import Letterbox
 from drivex.env.cache import BottomUpCache, FrameCache, LRUStore, video_key
 from drivex.env.observer import AttentionObserver, BottomUp, Observation, model_input
-from drivex.io.video import read_frames
 from drivex.rewards import Reward, RewardConfig, step_reward
 
 RewardFn = Callable[..., Reward]
@@ -107,8 +106,7 @@ class DashcamEnv:
         lb = self.letterbox(clip)
 
         def load(indices: list[int]) -> list[np.ndarray]:
-            return [lb.pad_image(np.ascontiguousarray(f.rgb[:, ::-1]) if clip.mirrored else f.rgb)
-                    for f in read_frames(clip.video.path, indices)]
+            return [lb.pad_image(f.rgb) for f in clip.read(indices)]
 
         indices = list(clip.frame_indices)
         if self.frame_cache is None:
