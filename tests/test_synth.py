@@ -91,7 +91,7 @@ def test_force_replaces(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("args", [["--seconds", "2"], ["--size", "12"], ["--splits", "1,2"],
                                   ["--accident-ratio", "1.5"], ["--near-miss-ratio", "2"],
-                                  ["--sensor", "-1"]])
+                                  ["--sensor", "-1"], ["--passing", "-1"], ["--ground", "wet"]])
 def test_bad_options_are_one_line_errors(tmp_path: Path, args: list[str]) -> None:
     r = run_cli(str(tmp_path / "x"), *args)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
@@ -186,7 +186,8 @@ def test_full_fixations_option(tmp_path: Path) -> None:
 def test_help_lists_knobs() -> None:
     r = run_cli("--help")
     for knob in ("--clips", "--seconds", "--fps", "--size", "--splits", "--seed", "--weather", "--light",
-                 "--density", "--shake", "--scene", "--sensor", "--fixed-camera", "--accident-ratio",
+                 "--density", "--passing", "--shake", "--scene", "--sensor", "--ground", "--fixed-camera",
+                 "--accident-ratio",
                  "--near-miss-ratio", "--full-fixations", "--force"):
         assert knob in r.stdout
 
@@ -332,3 +333,70 @@ def test_hazard_boxes_follow_the_drawn_hazard_with_a_varied_camera() -> None:
             ys, xs = np.nonzero(magenta)
             x1, y1, x2, y2 = boxes[t]
             assert x1 - 2 <= xs.min() and xs.max() <= x2 + 2 and y1 - 2 <= ys.min() and ys.max() <= y2 + 2, t
+
+
+def test_passing_traffic_overtakes_in_side_lanes_and_leaves_the_clip_otherwise_alone() -> None:
+    """Passers ride the same-direction side lanes faster or slower than the ego car, some enter the picture
+    from beside the camera; the hazard stays first and untouched, and no passer comes near it."""
+    from drivex.synth.world import passing_traffic
+
+    added, overtaking, overtaken = 0, 0, 0
+    for seed in range(20):
+        world = _world(seed, "cut_in", label=seed % 2, scene="highway", frames=150)
+        actors = passing_traffic(world, 2.0, np.random.default_rng(seed))
+        assert actors[0] is world.actors[0]
+        new = [a for a in actors if not any(a is b for b in world.actors)]
+        kept = [a for a in actors if any(a is b for b in world.actors)]
+        assert len(kept) + len(new) == len(actors) and len(kept) <= len(world.actors)
+        road, hazard = world.road, world.actors[world.hazard]
+        side_lanes = np.array([road.lane_x(k) for k in range(road.oncoming, road.lanes) if k != road.ego_lane])
+        for a in new:
+            assert np.abs(side_lanes - a.x[0]).min() <= 0.3 + 1e-9 and np.all(a.yaw == 0)
+            assert not np.any((np.abs(a.x - hazard.x) < 2.6) & (np.abs(a.z - hazard.z) < 10))
+            closing = np.diff(a.z[: world.toa if world.toa > 0 else None])
+            overtaking += bool(np.all(closing > 0) and a.z[0] < 0 < a.z[-1])  # from behind the camera, ahead
+            overtaken += bool(np.all(closing < 0) and a.z[0] > 0 > a.z[-1])  # drifts back past the camera
+        added += len(new)
+    assert added >= 20 and overtaking >= 5 and overtaken >= 2
+    assert passing_traffic(world, 0.0, np.random.default_rng(0)) == world.actors
+
+
+def test_passing_and_moving_ground_keep_the_rest_of_each_clip(tmp_path: Path) -> None:
+    """Both knobs draw from their own random streams: the labels, timing and hazard boxes of every clip
+    are those of the default world, and the default world is the one every earlier benchmark was made in."""
+    args = [*TINY, "--seed", "2", "--size", "264x110"]
+    for name, extra in (("plain", []), ("pass", ["--passing", "1.5"]), ("ground", ["--ground", "moving"])):
+        r = run_cli(str(tmp_path / name), *args, *extra)
+        assert r.returncode == 0, r.stderr
+    plain, passing, ground = (digest(tmp_path / n) for n in ("plain", "pass", "ground"))
+    notes = [k for k in plain if k.endswith(".json") and "annotations" in k]
+    assert notes
+    for k in notes:
+        a, b, c = (json.loads((tmp_path / n / k).read_text()) for n in ("plain", "pass", "ground"))
+        assert a == c  # the ground is drawn, not simulated
+        assert {key: v for key, v in a.items() if key != "hazard_boxes"} == \
+            {key: v for key, v in b.items() if key != "hazard_boxes"}
+        assert a["hazard_boxes"] == b["hazard_boxes"]
+    videos = [k for k in plain if k.startswith("training/rgb_videos")]
+    assert any(plain[k] != ground[k] for k in videos) and any(plain[k] != passing[k] for k in videos)
+
+
+def test_moving_ground_streams_towards_the_camera() -> None:
+    """With ``ground_rng`` the road's grain moves with the distance travelled: the sky is untouched, and the
+    road rows of two frames a step apart differ far more than with the grain fixed in the image."""
+    from dataclasses import replace
+
+    from drivex.synth.camera import Camera
+    from drivex.synth.render import Renderer
+
+    world = _world(4, "rear_end", label=0, scene="highway", frames=90)
+    world = replace(world, actors=world.actors[:1], props=(), shake=np.zeros_like(world.shake))
+    camera = Camera(396, 165)
+    fixed = Renderer(world, camera, np.random.default_rng(0), 0.0)
+    moving = Renderer(world, camera, np.random.default_rng(0), 0.0, ground_rng=np.random.default_rng(1))
+    horizon = int(camera.cy)
+    a, b = fixed.frame(20).astype(int), moving.frame(20).astype(int)
+    assert np.array_equal(a[: horizon - 1], b[: horizon - 1]) and not np.array_equal(a[horizon + 5:], b[horizon + 5:])
+    road = slice(int(camera.height_px * 0.8), int(camera.height_px * 0.95)), slice(150, 250)
+    change = [np.abs(r.frame(25).astype(int)[road] - r.frame(20).astype(int)[road]).mean() for r in (fixed, moving)]
+    assert change[1] > 3 * change[0] + 1.0, change

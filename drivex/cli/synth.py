@@ -41,6 +41,9 @@ def _shares(text: str) -> tuple[float, float, float]:
 @click.option("--light", type=click.Choice(["day", "dusk", "night", "mix"]), default="mix", show_default=True,
               help="Daylight, dusk or night (headlights), or a random mix.")
 @click.option("--density", default=1.0, show_default=True, help="Background traffic multiplier (0 = none).")
+@click.option("--passing", default=0.0, show_default=True,
+              help="Vehicles per same-direction side lane and clip that overtake the ego car or that it "
+                   "overtakes, entering or leaving the picture at its edge (0 = none).")
 @click.option("--shake", default=1.0, show_default=True, help="Camera shake multiplier (0 = steady camera).")
 @click.option("--scene", default="mix", show_default=True,
               help="Street setting of every clip: city, suburb or highway (a highway hosts only rear-end and "
@@ -48,6 +51,9 @@ def _shares(text: str) -> tuple[float, float, float]:
                    "scenario); or other shares, e.g. highway=3,city=1,suburb=1.")
 @click.option("--sensor", default=1.0, show_default=True,
               help="Lens and sensor effects (blur, noise, exposure drift, JPEG quality, glare), 0-2; 0 = ideal.")
+@click.option("--ground", type=click.Choice(["static", "moving"]), default="static", show_default=True,
+              help="The ground's grain: fixed in the image (only the road's marks flow past), or moving: a "
+                   "texture fixed to the ground streams towards the camera as real asphalt does.")
 @click.option("--fixed-camera", is_flag=True,
               help="One camera for every clip (default: field of view, mount height and pitch vary per clip).")
 @click.option("--accident-ratio", default=0.5, show_default=True, help="Share of accident clips per split.")
@@ -58,8 +64,9 @@ def _shares(text: str) -> tuple[float, float, float]:
 @click.option("--force", is_flag=True, help="Replace a non-empty OUT.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: str, seed: int, weather: str,
-          light: str, density: float, shake: float, scene: str, sensor: float, fixed_camera: bool,
-          accident_ratio: float, near_miss_ratio: float, full_fixations: bool, force: bool, quiet: bool) -> None:
+          light: str, density: float, passing: float, shake: float, scene: str, sensor: float, ground: str,
+          fixed_camera: bool, accident_ratio: float, near_miss_ratio: float, full_fixations: bool, force: bool,
+          quiet: bool) -> None:
     """Generate a synthetic dashcam accident benchmark in the DADA-2000-small layout under OUT.
 
     Scenario folders: 1 rear-end, 2 cut-in, 3 junction crossing, 4 pedestrian/cyclist crossing,
@@ -70,9 +77,9 @@ def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: st
 
     width, height = _size(size)
     cfg = SynthConfig(clips=clips, seconds=seconds, fps=fps, width=width, height=height, splits=_shares(splits),
-                      seed=seed, weather=weather, light=light, density=density, shake=shake, scene=scene,
-                      sensor=sensor, vary_camera=not fixed_camera, accident_ratio=accident_ratio,
-                      near_miss_ratio=near_miss_ratio, full_fixations=full_fixations)
+                      seed=seed, weather=weather, light=light, density=density, passing=passing, shake=shake,
+                      scene=scene, sensor=sensor, ground=ground, vary_camera=not fixed_camera,
+                      accident_ratio=accident_ratio, near_miss_ratio=near_miss_ratio, full_fixations=full_fixations)
     metas = generate(out, cfg, progress=not quiet, force=force)
     n_acc = sum(m.label for m in metas)
     click.echo(f"wrote {len(metas)} clips ({n_acc} accidents, {sum(m.near_miss for m in metas)} near misses) to {out}")

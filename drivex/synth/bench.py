@@ -13,16 +13,17 @@ from drivex.synth.generate import ClipPlan, make_clip
 
 
 def bench_synth(seconds: float = 20.0, size: tuple[int, int] = (792, 330), clip_seconds: float = 5.0,
-                verbose: bool = True) -> dict:
+                verbose: bool = True, **knobs) -> dict:
     """Generate clips (cycling scenarios, labels and the weather/light mix) for about ``seconds`` of wall time
     in this process with one OpenCV thread, and return frames per second.
 
     ``fps_wall`` is frames over wall time, ``fps_cpu`` frames over this process's CPU time: on a shared
     machine the latter is the per-core figure (the wall clock also counts time other processes took).
     Everything a clip costs is included: simulation, gaze, rendering, encoding both videos, writing files.
+    ``knobs`` are further :class:`SynthConfig` fields (e.g. ``ground="moving"``, ``passing=1.0``).
     """
     cv2.setNumThreads(1)
-    cfg = SynthConfig(seconds=clip_seconds, width=size[0], height=size[1])
+    cfg = SynthConfig(seconds=clip_seconds, width=size[0], height=size[1], **knobs)
     names = list(SCENARIOS.values())
     frames = clips = 0
     with tempfile.TemporaryDirectory() as tmp:

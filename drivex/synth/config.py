@@ -34,6 +34,7 @@ LIGHTS = ("day", "dusk", "night")
 WEATHER_MIX = {"clear": 0.45, "rain": 0.2, "fog": 0.15, "snow": 0.2}
 LIGHT_MIX = {"day": 0.55, "dusk": 0.2, "night": 0.25}
 SPLITS = ("training", "validation", "testing")
+GROUNDS = ("static", "moving")
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,11 @@ class SynthConfig:
     """One of day, dusk, night, or mix (drawn per clip)."""
     density: float = 1.0
     """Multiplier of the background traffic (0 = only the hazard actor)."""
+    passing: float = 0.0
+    """Vehicles per same-direction side lane and clip that overtake the ego car or that it overtakes
+    (:func:`drivex.synth.world.passing_traffic`); 0 = none, the world every benchmark so far was made with.
+    Drawn from their own random stream, so the rest of each clip is the one ``passing=0`` gives, less any
+    background vehicle a passer would drive through."""
     shake: float = 1.0
     """Multiplier of the camera shake (0 = a perfectly steady camera; the crash jolt scales too)."""
     accident_ratio: float = 0.5
@@ -71,6 +77,10 @@ class SynthConfig:
     scene: str = "mix"
     """One of city, suburb, highway, mix (drawn per clip among the settings that host its scenario), or
     weights such as "highway=3,city=1" for a mix of other shares (:func:`drivex.synth.world.setting_weights`)."""
+    ground: str = "static"
+    """How the ground's grain behaves: ``static`` (fixed in the image, as every benchmark before it: only the
+    road's marks flow past) or ``moving`` (a texture fixed to the ground also streams towards the camera,
+    as real asphalt and grass do; drawn from its own random stream, so the clip is otherwise the same)."""
     sensor: float = 1.0
     """Strength of the lens and sensor effects: blur, noise, exposure drift, JPEG quality, sun glare
     (0 = an ideal camera)."""
@@ -89,7 +99,9 @@ class SynthConfig:
             f"weather must be one of {', '.join(WEATHERS)}, mix": self.weather in (*WEATHERS, "mix"),
             f"light must be one of {', '.join(LIGHTS)}, mix": self.light in (*LIGHTS, "mix"),
             "density must be >= 0": self.density >= 0,
+            "passing must be between 0 and 10": 0 <= self.passing <= 10,
             "sensor must be between 0 and 2": 0 <= self.sensor <= 2,
+            f"ground must be one of {', '.join(GROUNDS)}": self.ground in GROUNDS,
             "shake must be >= 0": self.shake >= 0,
             "accident-ratio must be in [0, 1]": 0 <= self.accident_ratio <= 1,
             "near-miss-ratio must be in [0, 1]": 0 <= self.near_miss_ratio <= 1,

@@ -9,7 +9,7 @@ from __future__ import annotations
 import shutil
 import sys
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -20,7 +20,7 @@ from drivex.synth.camera import actor_boxes, draw_camera
 from drivex.synth.config import LIGHT_MIX, SCENARIO_IDS, SPLITS, WEATHER_MIX, SynthConfig
 from drivex.synth.gaze import AttentionPainter, simulate_scanpath
 from drivex.synth.render import Renderer, camera_offsets
-from drivex.synth.world import build_world
+from drivex.synth.world import build_world, passing_traffic
 from drivex.synth.writer import ClipPaths, boxes_to_json, open_video, write_annotation, write_coordinates
 
 
@@ -120,12 +120,16 @@ def make_clip(cfg: SynthConfig, plan: ClipPlan, root: Path) -> ClipMeta:
     weather, light = _draw_from(cfg.weather, WEATHER_MIX, rng), _draw_from(cfg.light, LIGHT_MIX, rng)
     world = build_world(plan.scenario, plan.label, plan.near_miss, cfg.frames, cfg.fps, weather, light,
                         cfg.density, cfg.shake, rng, cfg.scene)
+    if cfg.passing > 0:  # its own random stream: the rest of the clip is the one passing=0 gives
+        actors = passing_traffic(world, cfg.passing, np.random.default_rng((cfg.seed, 2, plan.index)))
+        world = replace(world, actors=actors)
     camera = draw_camera((cfg.width, cfg.height), rng, cfg.vary_camera)
     boxes = actor_boxes(world, camera)
     offsets = camera_offsets(world, camera)
     vanishing = np.array([camera.cx, camera.cy]) + offsets
     gaze = simulate_scanpath(world, boxes, vanishing, (cfg.width, cfg.height), rng)
-    renderer = Renderer(world, camera, rng, cfg.sensor)
+    ground_rng = np.random.default_rng((cfg.seed, 3, plan.index)) if cfg.ground == "moving" else None
+    renderer = Renderer(world, camera, rng, cfg.sensor, ground_rng)
     acc = str(SCENARIO_IDS[plan.scenario])
     paths = ClipPaths(root, plan.split, acc, plan.vid)
     write_videos(renderer, gaze.xy, paths, cfg)

@@ -35,6 +35,11 @@ MIN_EXTENT = {"shadow": 3, "tail": 3, "head": 3, "glass": 3, "solid": 2}  # px: 
 PARKED_FAR_Z = 45.0
 """Parked vehicles farther than this (m) are not drawn: rows of them hide each other and cost draw calls."""
 MARK_Z = (1.5, 90.0)
+#: Moving ground texture (``Renderer(ground_rng=...)``): drawn up to this distance (m), its contrast halving
+#: every ``GROUND_FADE`` metres (farther rows would alias it), in cells of ``GROUND_CELL`` metres.
+GROUND_Z, GROUND_FADE, GROUND_CELL = 40.0, 12.0, 0.2
+#: Standard deviation of its brightness gain next to the camera (real asphalt in sun: a few per cent to 10).
+GROUND_CONTRAST = 0.2
 """Road marks (seams, cracks, patches) are drawn between these distances (m)."""
 
 
@@ -76,7 +81,11 @@ class Renderer:
     """Draws the frames of one clip. ``frame(t)`` returns a (H, W, 3) uint8 BGR image as the clip's camera
     records it (lens and sensor effects of strength ``sensor``, see :mod:`drivex.synth.sensor`)."""
 
-    def __init__(self, world: ClipWorld, camera: Camera, rng: np.random.Generator, sensor: float = 0.0):
+    def __init__(self, world: ClipWorld, camera: Camera, rng: np.random.Generator, sensor: float = 0.0,
+                 ground_rng: np.random.Generator | None = None):
+        """``ground_rng``: also lay a texture fixed to the ground that flows past as the car drives (drawn
+        from this generator, so that the rest of the clip is the one without it); None keeps the ground's
+        grain fixed in the image, as every benchmark before it."""
         self.world, self.camera = world, camera
         self.atm: Atmosphere = make_atmosphere(world.weather, world.light, rng)
         self.sensor = SensorPipeline(make_sensor(world.light, world.frames, world.fps, sensor, rng),
@@ -92,6 +101,7 @@ class Renderer:
         self.buildings, self.objects = self._objects()
         self.precipitation = self._precipitation(rng)
         self.hood = self._hood()
+        self.ground = None if ground_rng is None else self._ground_texture(ground_rng)
 
     # ----------------------------------------------------------------------------------------- per frame
     def frame(self, t: int) -> np.ndarray:
@@ -99,6 +109,8 @@ class Renderer:
         W, H, m = self.camera.width, self.camera.height_px, self.margin
         ox, oy = self.offsets[t]
         img = self.background[m - oy:m - oy + H, m - ox:m - ox + W].copy()
+        if self.ground is not None:
+            self._draw_ground(img, t)
         for quads, zs, colour in self.marks:
             near = (zs[t, :, 1] > MARK_Z[0]) & (zs[t, :, 0] < MARK_Z[1])
             if near.any():
@@ -112,6 +124,48 @@ class Renderer:
             cv2.fillPoly(img, [self.hood[0]], self.hood[1])
         self._draw_weather(img, t)
         return self.sensor.apply(img, t)
+
+    def _draw_ground(self, img: np.ndarray, t: int) -> None:
+        """Modulate the ground rows by the world-fixed texture at this frame's distance travelled: asphalt
+        blotches, stains and grass that stream towards the camera, as real ground does (Farneback then sees
+        the road's own flow, not only its marks'). Sampled at half resolution and shifted with the shake."""
+        tex, map_x, map_z, rows, amp = self.ground
+        ox, oy = (int(v) for v in self.offsets[t])
+        r0, r1 = rows[0] + oy, min(img.shape[0], rows[-1] + 1 + oy)
+        if r1 <= r0:
+            return
+        shift = np.float32(self.world.ego_s[t] / GROUND_CELL)
+        half = cv2.remap(tex, map_x, map_z + shift, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        m, W = self.margin, img.shape[1]
+        gain = cv2.resize(half, (map_x.shape[1] * 2, len(rows)), interpolation=cv2.INTER_LINEAR)
+        gain = gain[: r1 - r0, m - ox:m - ox + W] * amp[: r1 - r0, None] + np.float32(1.0)
+        img[r0:r1] = cv2.multiply(img[r0:r1], cv2.merge([gain, gain, gain]), dtype=cv2.CV_8U)  # saturates
+
+    def _ground_texture(self, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+        """What :meth:`_draw_ground` samples: a texture (Z, X) float32 of unit spread over the ground plane
+        (fine grain, blotches and stains of a few metres, fixed to the world), its half-resolution sampling
+        maps for the unshaken image rows it covers (with the shake margin each side), those rows and their
+        contrast (fading with distance)."""
+        cam, road, m = self.camera, self.world.road, self.margin
+        length = float(self.world.ego_s[-1]) + GROUND_Z + 5.0
+        x0, x1 = road.kerb_left - 40.0, road.kerb_right + 40.0
+        shape = (int(length / GROUND_CELL) + 2, int((x1 - x0) / GROUND_CELL) + 2)
+        tex = np.zeros(shape, np.float32)
+        for sigma_m, weight in ((0.2, 0.35), (0.6, 0.45), (2.0, 0.6)):
+            noise = rng.normal(0.0, 1.0, shape).astype(np.float32)
+            blurred = cv2.GaussianBlur(noise, (0, 0), sigma_m / GROUND_CELL)
+            tex += weight * blurred / max(float(blurred.std()), 1e-6)
+        tex /= max(float(tex.std()), 1e-6)
+        first = int(np.ceil(cam.cy + cam.f * cam.height / GROUND_Z))
+        rows = np.arange(first, cam.height_px)
+        zs = (cam.f * cam.height / np.maximum(rows - cam.cy, 1e-3)).astype(np.float32)
+        width = cam.width + 2 * m + (cam.width + 2 * m) % 2
+        u = (np.arange(width, dtype=np.float32)[::2] - m - np.float32(cam.cx))[None, :]
+        z_half = np.resize(zs, 2 * ((len(zs) + 1) // 2))[::2, None]  # every other row
+        map_x = np.ascontiguousarray((u * z_half / cam.f - x0) / GROUND_CELL, dtype=np.float32)
+        map_z = np.ascontiguousarray(np.broadcast_to(z_half / GROUND_CELL, map_x.shape), dtype=np.float32)
+        amp = (GROUND_CONTRAST * np.exp2(-zs / GROUND_FADE)).astype(np.float32)
+        return tex, map_x, map_z, rows, amp
 
     def _draw_objects(self, img: np.ndarray, group: tuple[list[_Object], np.ndarray], t: int) -> None:
         objects, depth = group

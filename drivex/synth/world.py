@@ -520,6 +520,56 @@ def _lane_traffic(rng, road: Road, ego_v: np.ndarray, fps: int, density: float, 
     return actors
 
 
+def passing_traffic(world: ClipWorld, rate: float, rng: np.random.Generator) -> tuple[Actor, ...]:
+    """The clip's road users with vehicles added in the same-direction side lanes that overtake the ego car
+    from behind, or that it overtakes.
+
+    A steady flow per lane (:func:`_lane_traffic`) starts every vehicle ahead and keeps its distance, so
+    nothing ever enters the picture at its edge; on a real multi-lane road cars do all the time, close and
+    large, as they pass. ``rate`` is the expected number per side lane and clip. Each moves at a constant
+    speed 3-9 m/s faster (two in three, level with the camera 0 to 1.2 s before the clip's end, so that it
+    is seen pulling ahead) or 3-7 m/s slower than the ego's cruise (level 1.2 s in or later: it is seen
+    drifting back out of the picture). A background vehicle it would drive through is taken out; one that
+    would come near the hazard, or another passer, is not added. The hazard, label and timing are untouched,
+    so the actors' order is kept: ``actors[hazard]`` stays the hazard.
+    """
+    road, fps, frames = world.road, world.fps, world.frames
+    t = np.arange(frames) / fps
+    cruise = float(world.ego_v[0])
+    actors = list(world.actors)
+    keep = [True] * len(actors)
+    protected = {world.hazard}
+
+    def near(a: Actor, x: np.ndarray, z: np.ndarray) -> bool:
+        return bool(np.any((np.abs(x - a.x) < 2.6) & (np.abs(z - a.z) < 10)))
+
+    for lane in range(road.oncoming, road.lanes):
+        if lane == road.ego_lane:
+            continue
+        for _ in range(int(rng.poisson(rate))):
+            if rng.random() < 2 / 3:
+                rel_v, t_level = rng.uniform(3.0, 9.0), rng.uniform(0.0, t[-1] - 1.2)
+            else:
+                rel_v, t_level = -min(rng.uniform(3.0, 7.0), cruise - 1.0), rng.uniform(1.2, t[-1])
+            level = int(np.clip(round(t_level * fps), 0, frames - 1))
+            # a constant speed of its own; the ego's distance (ego_s) carries its crash stop
+            z = (cruise + rel_v) * (t - t_level) - (world.ego_s - world.ego_s[level])
+            u = rng.random()
+            kind = "truck" if u < 0.13 else _two_wheeler(rng, (0.15, 0.5, 0.35)) if u < 0.3 else "car"
+            size = actor_size(kind, rng)
+            x = np.full(frames, road.lane_x(lane) + rng.uniform(-0.3, 0.3))
+            colour = vehicle_colour(rng)
+            hits = [k for k, a in enumerate(actors) if keep[k] and near(a, x, z)]
+            if any(k in protected for k in hits):
+                continue
+            for k in hits:
+                keep[k] = False
+            protected.add(len(actors))
+            actors.append(Actor(kind, size, colour, x, z, np.zeros(frames), np.zeros(frames, bool)))
+            keep.append(True)
+    return tuple(a for a, k in zip(actors, keep, strict=True) if k)
+
+
 def _walkers(rng, road: Road, ego_s: np.ndarray, fps: int, density: float) -> list[Actor]:
     """Pedestrians strolling along the pavements (salient, but never dangerous); crowds in the city, none
     on a highway."""
