@@ -363,7 +363,7 @@ def test_passing_traffic_overtakes_in_side_lanes_and_leaves_the_clip_otherwise_a
 
 def test_passing_and_moving_ground_keep_the_rest_of_each_clip(tmp_path: Path) -> None:
     """Both knobs draw from their own random streams: the labels, timing and hazard boxes of every clip
-    are those of the default world, and the default world is the one every earlier benchmark was made in."""
+    are those of the default world; only the pictures differ."""
     args = [*TINY, "--seed", "2", "--size", "264x110"]
     for name, extra in (("plain", []), ("pass", ["--passing", "1.5"]), ("ground", ["--ground", "moving"])):
         r = run_cli(str(tmp_path / name), *args, *extra)
@@ -373,10 +373,7 @@ def test_passing_and_moving_ground_keep_the_rest_of_each_clip(tmp_path: Path) ->
     assert notes
     for k in notes:
         a, b, c = (json.loads((tmp_path / n / k).read_text()) for n in ("plain", "pass", "ground"))
-        assert a == c  # the ground is drawn, not simulated
-        assert {key: v for key, v in a.items() if key != "hazard_boxes"} == \
-            {key: v for key, v in b.items() if key != "hazard_boxes"}
-        assert a["hazard_boxes"] == b["hazard_boxes"]
+        assert a == b == c
     videos = [k for k in plain if k.startswith("training/rgb_videos")]
     assert any(plain[k] != ground[k] for k in videos) and any(plain[k] != passing[k] for k in videos)
 

@@ -35,12 +35,13 @@ MIN_EXTENT = {"shadow": 3, "tail": 3, "head": 3, "glass": 3, "solid": 2}  # px: 
 PARKED_FAR_Z = 45.0
 """Parked vehicles farther than this (m) are not drawn: rows of them hide each other and cost draw calls."""
 MARK_Z = (1.5, 90.0)
+"""Road marks (seams, cracks, patches) are drawn between these distances (m)."""
 #: Moving ground texture (``Renderer(ground_rng=...)``): drawn up to this distance (m), its contrast halving
 #: every ``GROUND_FADE`` metres (farther rows would alias it), in cells of ``GROUND_CELL`` metres.
 GROUND_Z, GROUND_FADE, GROUND_CELL = 40.0, 12.0, 0.2
-#: Standard deviation of its brightness gain next to the camera (real asphalt in sun: a few per cent to 10).
+#: Standard deviation of its brightness gain where the ground texture starts to fade (it is 0.2 x 2^(-z/12)
+#: at distance z: about 15 % at the bottom of a typical frame, 5 % at 25 m).
 GROUND_CONTRAST = 0.2
-"""Road marks (seams, cracks, patches) are drawn between these distances (m)."""
 
 
 def camera_offsets(world: ClipWorld, camera: Camera) -> np.ndarray:
