@@ -187,8 +187,7 @@ def test_help_lists_knobs() -> None:
     r = run_cli("--help")
     for knob in ("--clips", "--seconds", "--fps", "--size", "--splits", "--seed", "--weather", "--light",
                  "--density", "--passing", "--shake", "--scene", "--sensor", "--ground", "--fixed-camera",
-                 "--accident-ratio",
-                 "--near-miss-ratio", "--full-fixations", "--force"):
+                 "--accident-ratio", "--near-miss-ratio", "--full-fixations", "--force"):
         assert knob in r.stdout
 
 

@@ -162,7 +162,7 @@ class Renderer:
         zs = (cam.f * cam.height / np.maximum(rows - cam.cy, 1e-3)).astype(np.float32)
         width = cam.width + 2 * m + (cam.width + 2 * m) % 2
         u = (np.arange(width, dtype=np.float32)[::2] - m - np.float32(cam.cx))[None, :]
-        z_half = np.resize(zs, 2 * ((len(zs) + 1) // 2))[::2, None]  # every other row
+        z_half = zs[::2, None]  # every other row
         map_x = np.ascontiguousarray((u * z_half / cam.f - x0) / GROUND_CELL, dtype=np.float32)
         map_z = np.ascontiguousarray(np.broadcast_to(z_half / GROUND_CELL, map_x.shape), dtype=np.float32)
         amp = (GROUND_CONTRAST * np.exp2(-zs / GROUND_FADE)).astype(np.float32)

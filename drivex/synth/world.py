@@ -493,6 +493,12 @@ def _hazard_actor(path: HazardPath, f: np.ndarray, timing: Timing, ego_v: np.nda
     return Actor(path.kind, path.size, colour, x, z, yaw, braking)
 
 
+def _traffic_kind(rng: np.random.Generator) -> str:
+    """What a vehicle in traffic is: a truck (13 %), a two-wheeler (17 %, mostly scooters) or a car."""
+    u = rng.random()
+    return "truck" if u < 0.13 else _two_wheeler(rng, (0.15, 0.5, 0.35)) if u < 0.3 else "car"
+
+
 def _lane_traffic(rng, road: Road, ego_v: np.ndarray, fps: int, density: float, hazard: Actor) -> list[Actor]:
     """Background vehicles: a steady flow per lane (one speed per lane, so they never collide)."""
     frames = len(ego_v)
@@ -507,8 +513,7 @@ def _lane_traffic(rng, road: Road, ego_v: np.ndarray, fps: int, density: float, 
             z0 = float(rng.uniform(zmin, 220.0 if oncoming else 110.0))
             if any(abs(z0 - p) < 14 for p in placed):
                 continue
-            u = rng.random()
-            kind = "truck" if u < 0.13 else _two_wheeler(rng, (0.15, 0.5, 0.35)) if u < 0.3 else "car"
+            kind = _traffic_kind(rng)
             size = actor_size(kind, rng)
             x = np.full(frames, road.lane_x(lane) + rng.uniform(-0.3, 0.3))
             z = z0 + rel_v * t
@@ -554,8 +559,7 @@ def passing_traffic(world: ClipWorld, rate: float, rng: np.random.Generator) -> 
             level = int(np.clip(round(t_level * fps), 0, frames - 1))
             # a constant speed of its own; the ego's distance (ego_s) carries its crash stop
             z = (cruise + rel_v) * (t - t_level) - (world.ego_s - world.ego_s[level])
-            u = rng.random()
-            kind = "truck" if u < 0.13 else _two_wheeler(rng, (0.15, 0.5, 0.35)) if u < 0.3 else "car"
+            kind = _traffic_kind(rng)
             size = actor_size(kind, rng)
             x = np.full(frames, road.lane_x(lane) + rng.uniform(-0.3, 0.3))
             colour = vehicle_colour(rng)
