@@ -91,7 +91,8 @@ def test_force_replaces(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("args", [["--seconds", "2"], ["--size", "12"], ["--splits", "1,2"],
                                   ["--accident-ratio", "1.5"], ["--near-miss-ratio", "2"],
-                                  ["--sensor", "-1"], ["--passing", "-1"], ["--ground", "wet"]])
+                                  ["--sensor", "-1"], ["--passing", "-1"], ["--ground", "wet"],
+                                  ["--shade", "-2"]])
 def test_bad_options_are_one_line_errors(tmp_path: Path, args: list[str]) -> None:
     r = run_cli(str(tmp_path / "x"), *args)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
@@ -186,7 +187,8 @@ def test_full_fixations_option(tmp_path: Path) -> None:
 def test_help_lists_knobs() -> None:
     r = run_cli("--help")
     for knob in ("--clips", "--seconds", "--fps", "--size", "--splits", "--seed", "--weather", "--light",
-                 "--density", "--passing", "--shake", "--scene", "--sensor", "--ground", "--fixed-camera",
+                 "--density", "--passing", "--shake", "--scene", "--sensor", "--ground", "--shade",
+                 "--fixed-camera",
                  "--accident-ratio", "--near-miss-ratio", "--full-fixations", "--force"):
         assert knob in r.stdout
 
@@ -360,21 +362,24 @@ def test_passing_traffic_overtakes_in_side_lanes_and_leaves_the_clip_otherwise_a
     assert passing_traffic(world, 0.0, np.random.default_rng(0)) == world.actors
 
 
-def test_passing_and_moving_ground_keep_the_rest_of_each_clip(tmp_path: Path) -> None:
-    """Both knobs draw from their own random streams: the labels, timing and hazard boxes of every clip
+def test_passing_moving_ground_and_shade_keep_the_rest_of_each_clip(tmp_path: Path) -> None:
+    """The knobs draw from their own random streams: the labels, timing and hazard boxes of every clip
     are those of the default world; only the pictures differ."""
-    args = [*TINY, "--seed", "2", "--size", "264x110"]
-    for name, extra in (("plain", []), ("pass", ["--passing", "1.5"]), ("ground", ["--ground", "moving"])):
+    args = [*TINY, "--seed", "2", "--size", "264x110", "--weather", "clear", "--light", "day"]
+    knobs = {"pass": ["--passing", "1.5"], "ground": ["--ground", "moving"], "shade": ["--shade", "4"]}
+    for name, extra in (("plain", []), *knobs.items()):
         r = run_cli(str(tmp_path / name), *args, *extra)
         assert r.returncode == 0, r.stderr
-    plain, passing, ground = (digest(tmp_path / n) for n in ("plain", "pass", "ground"))
+    plain = digest(tmp_path / "plain")
     notes = [k for k in plain if k.endswith(".json") and "annotations" in k]
     assert notes
     for k in notes:
-        a, b, c = (json.loads((tmp_path / n / k).read_text()) for n in ("plain", "pass", "ground"))
-        assert a == b == c
+        want = json.loads((tmp_path / "plain" / k).read_text())
+        assert all(json.loads((tmp_path / n / k).read_text()) == want for n in knobs)
     videos = [k for k in plain if k.startswith("training/rgb_videos")]
-    assert any(plain[k] != ground[k] for k in videos) and any(plain[k] != passing[k] for k in videos)
+    for name in knobs:
+        other = digest(tmp_path / name)
+        assert any(plain[k] != other[k] for k in videos), name
 
 
 def test_moving_ground_streams_towards_the_camera() -> None:
@@ -396,3 +401,30 @@ def test_moving_ground_streams_towards_the_camera() -> None:
     road = slice(int(camera.height_px * 0.8), int(camera.height_px * 0.95)), slice(150, 250)
     change = [np.abs(r.frame(25).astype(int)[road] - r.frame(20).astype(int)[road]).mean() for r in (fixed, moving)]
     assert change[1] > 3 * change[0] + 1.0, change
+
+
+def test_shade_streams_past_with_the_road_and_needs_a_sun_for_shadows() -> None:
+    """Shadows and surface changes lie on the road, fixed in the world: the sky is untouched, the shaded
+    rows move between frames, the shadows darken by up to 75 % and come only where a sun casts them."""
+    from dataclasses import replace
+
+    from drivex.synth.camera import Camera
+    from drivex.synth.render import Renderer
+
+    world = _world(4, "rear_end", label=0, scene="highway", frames=150)
+    world = replace(world, actors=world.actors[:1], props=(), shake=np.zeros_like(world.shake))
+    camera = Camera(396, 165)
+    plain = Renderer(world, camera, np.random.default_rng(0), 0.0)
+    shaded = Renderer(world, camera, np.random.default_rng(0), 0.0, shade=(6.0, np.random.default_rng(3)))
+    horizon = int(camera.cy)
+    ratios = []
+    for t in range(0, 150, 10):
+        a, b = plain.frame(t).astype(float), shaded.frame(t).astype(float)
+        assert np.array_equal(a[: horizon - 1], b[: horizon - 1])
+        ratios.append((b[horizon + 2:] + 1) / (a[horizon + 2:] + 1))
+    darker = [(r < 0.6).any(axis=(1, 2)) for r in ratios]  # rows a shadow darkens, frame by frame
+    assert any(d.any() for d in darker) and min(r.min() for r in ratios) > 0.2
+    assert len({tuple(np.flatnonzero(d)) for d in darker if d.any()}) > 3  # the shade moves in the picture
+    night = Renderer(replace(world, light="night"), camera, np.random.default_rng(0), 0.0,
+                     shade=(6.0, np.random.default_rng(3)))
+    assert all(polys.shape[2] == 4 for polys, _, _ in night.shades)  # surface changes only, no shadows

@@ -54,6 +54,9 @@ def _shares(text: str) -> tuple[float, float, float]:
 @click.option("--ground", type=click.Choice(["static", "moving"]), default="static", show_default=True,
               help="The ground's grain: fixed in the image (only the road's marks flow past), or moving: a "
                    "texture fixed to the ground streams towards the camera as real asphalt does.")
+@click.option("--shade", default=0.0, show_default=True,
+              help="Shadows of trees and bridges cast across the road (on clear days and at dusk) and changes of "
+                   "its surface (concrete, fresh asphalt), about this many per 100 m of road (0 = none).")
 @click.option("--fixed-camera", is_flag=True,
               help="One camera for every clip (default: field of view, mount height and pitch vary per clip).")
 @click.option("--accident-ratio", default=0.5, show_default=True, help="Share of accident clips per split.")
@@ -65,8 +68,8 @@ def _shares(text: str) -> tuple[float, float, float]:
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: str, seed: int, weather: str,
           light: str, density: float, passing: float, shake: float, scene: str, sensor: float, ground: str,
-          fixed_camera: bool, accident_ratio: float, near_miss_ratio: float, full_fixations: bool, force: bool,
-          quiet: bool) -> None:
+          shade: float, fixed_camera: bool, accident_ratio: float, near_miss_ratio: float, full_fixations: bool,
+          force: bool, quiet: bool) -> None:
     """Generate a synthetic dashcam accident benchmark in the DADA-2000-small layout under OUT.
 
     Scenario folders: 1 rear-end, 2 cut-in, 3 junction crossing, 4 pedestrian/cyclist crossing,
@@ -78,7 +81,7 @@ def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: st
     width, height = _size(size)
     cfg = SynthConfig(clips=clips, seconds=seconds, fps=fps, width=width, height=height, splits=_shares(splits),
                       seed=seed, weather=weather, light=light, density=density, passing=passing, shake=shake,
-                      scene=scene, sensor=sensor, ground=ground, vary_camera=not fixed_camera,
+                      scene=scene, sensor=sensor, ground=ground, shade=shade, vary_camera=not fixed_camera,
                       accident_ratio=accident_ratio, near_miss_ratio=near_miss_ratio, full_fixations=full_fixations)
     metas = generate(out, cfg, progress=not quiet, force=force)
     n_acc = sum(m.label for m in metas)

@@ -81,6 +81,10 @@ class SynthConfig:
     """How the ground's grain behaves: ``static`` (fixed in the image, as every benchmark before it: only the
     road's marks flow past) or ``moving`` (a texture fixed to the ground also streams towards the camera,
     as real asphalt and grass do; drawn from its own random stream, so the clip is otherwise the same)."""
+    shade: float = 0.0
+    """Shadows cast across the road and changes of its surface, about this many per 100 m of road
+    (:meth:`drivex.synth.render.Renderer._shades`); 0 = none, as every benchmark before it. Drawn from their
+    own random stream, so the clip is otherwise the same."""
     sensor: float = 1.0
     """Strength of the lens and sensor effects: blur, noise, exposure drift, JPEG quality, sun glare
     (0 = an ideal camera)."""
@@ -100,6 +104,7 @@ class SynthConfig:
             f"light must be one of {', '.join(LIGHTS)}, mix": self.light in (*LIGHTS, "mix"),
             "density must be >= 0": self.density >= 0,
             "passing must be between 0 and 10": 0 <= self.passing <= 10,
+            "shade must be between 0 and 10": 0 <= self.shade <= 10,
             "sensor must be between 0 and 2": 0 <= self.sensor <= 2,
             f"ground must be one of {', '.join(GROUNDS)}": self.ground in GROUNDS,
             "shake must be >= 0": self.shake >= 0,

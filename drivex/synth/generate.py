@@ -129,7 +129,8 @@ def make_clip(cfg: SynthConfig, plan: ClipPlan, root: Path) -> ClipMeta:
     vanishing = np.array([camera.cx, camera.cy]) + offsets
     gaze = simulate_scanpath(world, boxes, vanishing, (cfg.width, cfg.height), rng)
     ground_rng = np.random.default_rng((cfg.seed, 3, plan.index)) if cfg.ground == "moving" else None
-    renderer = Renderer(world, camera, rng, cfg.sensor, ground_rng)
+    shade = (cfg.shade, np.random.default_rng((cfg.seed, 4, plan.index))) if cfg.shade > 0 else None
+    renderer = Renderer(world, camera, rng, cfg.sensor, ground_rng, shade)
     acc = str(SCENARIO_IDS[plan.scenario])
     paths = ClipPaths(root, plan.split, acc, plan.vid)
     write_videos(renderer, gaze.xy, paths, cfg)

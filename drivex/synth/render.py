@@ -42,6 +42,9 @@ GROUND_Z, GROUND_FADE, GROUND_CELL = 40.0, 12.0, 0.2
 #: Standard deviation of its brightness gain where the ground texture starts to fade (it is 0.2 x 2^(-z/12)
 #: at distance z: about 15 % at the bottom of a typical frame, 5 % at 25 m).
 GROUND_CONTRAST = 0.2
+#: Shade (``Renderer(shade=...)``): shadows and surface changes are drawn up to this distance (m), their
+#: contrast fading to nothing over the last ``SHADE_FADE`` metres so that they never pop into view.
+SHADE_Z, SHADE_FADE = 120.0, 30.0
 
 
 def camera_offsets(world: ClipWorld, camera: Camera) -> np.ndarray:
@@ -83,10 +86,13 @@ class Renderer:
     records it (lens and sensor effects of strength ``sensor``, see :mod:`drivex.synth.sensor`)."""
 
     def __init__(self, world: ClipWorld, camera: Camera, rng: np.random.Generator, sensor: float = 0.0,
-                 ground_rng: np.random.Generator | None = None):
+                 ground_rng: np.random.Generator | None = None,
+                 shade: tuple[float, np.random.Generator] | None = None):
         """``ground_rng``: also lay a texture fixed to the ground that flows past as the car drives (drawn
         from this generator, so that the rest of the clip is the one without it); None keeps the ground's
-        grain fixed in the image, as every benchmark before it."""
+        grain fixed in the image, as every benchmark before it. ``shade``: (features per 100 m, generator)
+        of shadows cast across the road and changes of its surface (:meth:`_shades`), also drawn from their
+        own generator; None draws none."""
         self.world, self.camera = world, camera
         self.atm: Atmosphere = make_atmosphere(world.weather, world.light, rng)
         self.sensor = SensorPipeline(make_sensor(world.light, world.frames, world.fps, sensor, rng),
@@ -103,6 +109,7 @@ class Renderer:
         self.precipitation = self._precipitation(rng)
         self.hood = self._hood()
         self.ground = None if ground_rng is None else self._ground_texture(ground_rng)
+        self.shades = [] if shade is None else self._shades(*shade)
 
     # ----------------------------------------------------------------------------------------- per frame
     def frame(self, t: int) -> np.ndarray:
@@ -119,6 +126,8 @@ class Renderer:
         if self.crossing is not None:
             cv2.fillPoly(img, self.crossing[0][t], self.crossing[1])
         cv2.fillPoly(img, self.dashes[0][t], self.dashes[1])
+        if self.shades:
+            self._draw_shades(img, t)
         for group in (self.buildings, self.objects):
             self._draw_objects(img, group, t)
         if self.camera.hood > 0.005:
@@ -141,6 +150,72 @@ class Renderer:
         gain = cv2.resize(half, (map_x.shape[1] * 2, len(rows)), interpolation=cv2.INTER_LINEAR)
         gain = gain[: r1 - r0, m - ox:m - ox + W] * amp[: r1 - r0, None] + np.float32(1.0)
         img[r0:r1] = cv2.multiply(img[r0:r1], cv2.merge([gain, gain, gain]), dtype=cv2.CV_8U)  # saturates
+
+    def _draw_shades(self, img: np.ndarray, t: int) -> None:
+        """Multiply the road under this frame's shadows and surface changes by their gains (lines, marks and
+        grain alike, as a real shadow darkens everything it falls on; vehicles are drawn after it)."""
+        near = [np.flatnonzero((zs[t, :, 1] > MARK_Z[0]) & (zs[t, :, 0] < SHADE_Z)) for _, zs, _ in self.shades]
+        tops = [int(polys[t, k, :, 1].min()) for (polys, _, _), k in zip(self.shades, near, strict=True) if len(k)]
+        top = max(0, min(tops, default=img.shape[0]))
+        if top >= img.shape[0]:
+            return
+        gain = None
+        for (polys, _, gains), k in zip(self.shades, near, strict=True):  # surface changes, then shadows on them
+            if not len(k):
+                continue
+            layer = np.ones((img.shape[0] - top, img.shape[1]), np.float32)
+            for i in k:
+                cv2.fillPoly(layer, [polys[t, i]], float(gains[t, i]), offset=(0, -top))
+            gain = layer if gain is None else gain * layer
+        img[top:] = cv2.multiply(img[top:], cv2.merge([gain, gain, gain]), dtype=cv2.CV_8U)  # saturates
+
+    def _shades(self, rate: float, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Shade fixed in the world that streams past with the road, about ``rate`` features per 100 m: a
+        third are changes of surface across the whole carriageway (15-80 m of lighter concrete or darker
+        fresh asphalt, in any light), the rest shadows, where a sun casts them (clear day or dusk): trees
+        reaching in from either verge as clusters of elliptic blobs, or a bridge's band across the road.
+        Real dashcam footage is full of both, and to optical flow an edge of shade that sweeps towards the
+        camera looks like something coming closer. Per kind: (T, N, K, 2) int32 polygons, (T, N, 2) their
+        near and far distance, (T, N) gains after haze and the fade towards :data:`SHADE_Z`."""
+        w = self.world
+        road, s = w.road, w.ego_s
+        length = float(s[-1]) + SHADE_Z
+        sun = {"day": 1.0, "dusk": 0.6}.get(w.light, 0.0) if w.weather == "clear" else 0.0
+        sections, blobs = [], []
+        for _ in range(int(rng.poisson(rate * length / 300))):
+            z0 = rng.uniform(-40, length)
+            g = rng.uniform(1.3, 2.0) if rng.random() < 0.6 else rng.uniform(0.6, 0.85)
+            sections.append((road.kerb_left - 0.5, road.kerb_right + 0.5, z0, z0 + rng.uniform(15, 80), g))
+        for _ in range(int(rng.poisson(rate * length / 150)) if sun else 0):
+            z, g = rng.uniform(-10, length), 1.0 - sun * rng.uniform(0.45, 0.75)
+            if rng.random() < 0.15:  # a bridge or a dense row of trees: a band across the road
+                half = (road.kerb_right - road.kerb_left) / 2 + 4
+                blobs.append(((road.kerb_left + road.kerb_right) / 2, z + 4, half, rng.uniform(3, 9), g))
+                continue
+            side = rng.choice([-1.0, 1.0])
+            edge = road.kerb_right if side > 0 else road.kerb_left
+            reach = rng.uniform(3.0, 14.0)
+            for _ in range(int(rng.integers(2, 6))):  # a crown as a few overlapping blobs
+                r = reach * rng.uniform(0.4, 1.0)
+                blobs.append((edge - side * (r / 2 - 1.0), z + rng.uniform(0, 8), r / 2 + 1.0,
+                              rng.uniform(1.5, 5.0), g))
+        out = []
+        angle = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+        shapes = [(np.array([(x0, z0), (x1, z0), (x1, z1), (x0, z1)]), g) for x0, x1, z0, z1, g in sections]
+        shapes_b = [(np.stack([x + a * np.cos(angle), z + b * np.sin(angle)], 1), g) for x, z, a, b, g in blobs]
+        for group in (shapes, shapes_b):
+            if not group:
+                continue
+            xz = np.stack([p for p, _ in group])  # (N, K, 2) world x, z
+            zw = xz[None, :, :, 1] - s[:, None, None]  # (T, N, K) distance ahead
+            pts = np.stack([np.broadcast_to(xz[None, :, :, 0], zw.shape), 0 * zw, np.maximum(zw, 1.0)], -1)
+            polys = np.round(self.camera.project(pts, self.offsets[:, None, None, :])).astype(np.int32)
+            zs = np.stack([zw.min(2), zw.max(2)], -1)
+            near_z = np.clip(zs[..., 0], 0.0, None)
+            visible = (1 - self.atm.haze(near_z)) * np.clip((SHADE_Z - near_z) / SHADE_FADE, 0, 1)
+            gains = 1.0 + (np.array([g for _, g in group])[None, :] - 1.0) * visible
+            out.append((polys, zs, gains.astype(np.float32)))
+        return out
 
     def _ground_texture(self, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
         """What :meth:`_draw_ground` samples: a texture (Z, X) float32 of unit spread over the ground plane
