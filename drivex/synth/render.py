@@ -208,8 +208,7 @@ class Renderer:
                 continue
             xz = np.stack([p for p, _ in group])  # (N, K, 2) world x, z
             zw = xz[None, :, :, 1] - s[:, None, None]  # (T, N, K) distance ahead
-            pts = np.stack([np.broadcast_to(xz[None, :, :, 0], zw.shape), 0 * zw, np.maximum(zw, 1.0)], -1)
-            polys = np.round(self.camera.project(pts, self.offsets[:, None, None, :])).astype(np.int32)
+            polys = self._ground_points(xz[None, :, :, 0], zw)
             zs = np.stack([zw.min(2), zw.max(2)], -1)
             near_z = np.clip(zs[..., 0], 0.0, None)
             visible = (1 - self.atm.haze(near_z)) * np.clip((SHADE_Z - near_z) / SHADE_FADE, 0, 1)
@@ -396,14 +395,18 @@ class Renderer:
         out[first:] = np.clip(ground, 0, 255).astype(np.uint8)
         return out
 
+    def _ground_points(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """(T, ...) points (x, z) on the road at each frame -> (T, ..., 2) int32 pixels, shaken with the
+        frame (z clipped to >= 1 m, so that a polygon reaching behind the camera still covers the bottom)."""
+        z = np.maximum(z, 1.0)
+        p = np.stack([np.broadcast_to(x, z.shape), 0 * z, z], -1)
+        uv = self.camera.project(p, self.offsets.reshape(len(self.offsets), *(1,) * (z.ndim - 1), 2))
+        return np.round(uv).astype(np.int32)
+
     def _ground_strips(self, xs: np.ndarray, z0: np.ndarray, z1: np.ndarray) -> np.ndarray:
         """(T, N) strips [xs0, xs1] x [z0, z1] on the road -> (T, N, 4, 2) int32 quads (z clipped to >= 1 m)."""
-        z0, z1 = np.maximum(z0, 1.0), np.maximum(z1, 1.0)
         x0, x1 = xs
-        quad = np.stack([np.stack([x0, 0 * z0, z0], -1), np.stack([x1, 0 * z0, z0], -1),
-                         np.stack([x1, 0 * z1, z1], -1), np.stack([x0, 0 * z1, z1], -1)], axis=-2)
-        uv = self.camera.project(quad, self.offsets[:, None, None, :])
-        return np.round(uv).astype(np.int32)
+        return self._ground_points(np.stack([x0, x1, x1, x0], -1), np.stack([z0, z0, z1, z1], -1))
 
     def _dashes(self) -> tuple[np.ndarray, tuple]:
         """Dashed lane boundaries that flow with the ego distance travelled."""
