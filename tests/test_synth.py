@@ -188,8 +188,7 @@ def test_help_lists_knobs() -> None:
     r = run_cli("--help")
     for knob in ("--clips", "--seconds", "--fps", "--size", "--splits", "--seed", "--weather", "--light",
                  "--density", "--passing", "--shake", "--scene", "--sensor", "--ground", "--shade",
-                 "--fixed-camera",
-                 "--accident-ratio", "--near-miss-ratio", "--full-fixations", "--force"):
+                 "--fixed-camera", "--accident-ratio", "--near-miss-ratio", "--full-fixations", "--force"):
         assert knob in r.stdout
 
 
