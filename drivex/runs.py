@@ -3,6 +3,8 @@
     RUN/recipe.yaml        the resolved recipe (every field, overrides applied)
     RUN/saliency.pt        the saliency model G the agent looks through
     RUN/agent_best.pt      the learner at its best validation AP ("best"), RUN/agent_last.pt the latest
+    RUN/agent_average.pt   with train.average_from: the mean of the epochs' weights (train.select: average
+                           makes it agent_best.pt)
     RUN/state_last.pt      everything needed to resume exactly (learner, replay, RNGs, epoch)
     RUN/metrics.jsonl      one JSON line per epoch
     RUN/train.rrd          training curves (Rerun)

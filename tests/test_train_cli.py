@@ -321,6 +321,52 @@ def test_select_by_accident_loss_keeps_the_lowest_and_every_epoch(trained, tiny_
     assert res.returncode == 0, res.stderr
 
 
+def test_select_average_keeps_the_mean_of_the_epochs_and_resumes_exactly(trained, tiny_data, tmp_path):
+    from drivex.data.datasets import open_dataset
+
+    common = ["--set", "train.select=average", "--set", "train.average_from=2", "--set", "train.keep_epochs=true",
+              "--set", f"saliency.weights={trained / 'saliency.pt'}", *TINY, "--quiet"]
+    out = tmp_path / "avg"
+    res = drivex("train", "--data", tiny_data, "--out", out, "--set", "train.epochs=3", *common)
+    assert res.returncode == 0, res.stderr
+    assert "average of epochs 2-3: mtta_at_05=" in res.stdout
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert "val_average/ap" not in rows[0] and all(np.isfinite(r["val_average/ap"]) for r in rows[1:])
+    best = torch.load(out / "agent_best.pt", weights_only=True)
+    assert best["meta"]["averaged_epochs"] == [2, 3] and best["meta"]["val"]["val/ap"] == rows[2]["val_average/ap"]
+    epochs = [torch.load(out / f"agent_epoch{k}.pt", weights_only=True)["learner"]["networks"] for k in (2, 3)]
+    averaged = best["learner"]["networks"]
+    for name, value in averaged.items():
+        torch.testing.assert_close(value, (epochs[0][name] + epochs[1][name]) / 2)
+    assert not torch.equal(averaged["accident.mean_linear.weight"], epochs[1]["accident.mean_linear.weight"])
+    assert (out / "agent_average.pt").read_bytes() == (out / "agent_best.pt").read_bytes()
+    res = drivex("eval", out, "--data", tiny_data, "--json")
+    assert res.returncode == 0, res.stderr
+    video = next(iter(open_dataset(tiny_data, "testing"))).video.path  # a checkpoint explains as its run does
+    res = drivex("explain", video, "--run", out / "agent_epoch2.pt", "--rrd", tmp_path / "e2.rrd", "--json")
+    assert res.returncode == 0 and json.loads(res.stdout)["steps"] > 0, res.stderr
+    # stopped after epoch 2 and resumed: the same mean as the run never interrupted
+    cut = tmp_path / "cut"
+    for epochs in (2, 3):
+        res = drivex("train", "--data", tiny_data, "--out", cut, "--set", f"train.epochs={epochs}", *common,
+                     *(["--resume"] if epochs == 3 else []))
+        assert res.returncode == 0, res.stderr
+    resumed = torch.load(cut / "agent_best.pt", weights_only=True)["learner"]["networks"]
+    assert all(torch.equal(resumed[k], averaged[k]) for k in averaged)
+
+
+@pytest.mark.parametrize("sets, said", [
+    (["train.select=average"], "train.select: average needs train.average_from"),
+    (["train.average_from=0"], "train.average_from must be an epoch >= 1"),
+    (["train.average_from=4", "train.epochs=3"], "after the last epoch (3)"),
+])
+def test_bad_averaging_is_one_line(tiny_data, tmp_path, sets, said):
+    res = drivex("train", "--data", tiny_data, "--out", tmp_path / "r", *(a for s in sets for a in ("--set", s)),
+                 *TINY, "--quiet")
+    assert res.returncode == 2 and said in res.stderr and res.stderr.count("\n") == 1, res.stderr
+    assert not (tmp_path / "r").exists()
+
+
 def _first_tensor(tree):
     while isinstance(tree, dict):
         tree = next(iter(tree.values()))

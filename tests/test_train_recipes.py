@@ -92,7 +92,7 @@ def test_held_out_validation_is_the_same_at_every_interval(tiny_data, tmp_path):
 
 def test_unknown_selection_rule_is_one_line(tiny_data, tmp_path):
     res = drivex("train", "--data", tiny_data, "--out", tmp_path / "x", "--set", "train.select=luck", *TINY)
-    assert res.returncode == 2 and "train.select must be one of ap, accident_loss" in res.stderr
+    assert res.returncode == 2 and "train.select must be one of ap, accident_loss, average" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "x").exists()
 
 

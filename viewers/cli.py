@@ -61,8 +61,9 @@ def format_summary(s: dict) -> str:
                    "per clip, summary.csv, summary.json and index.html sorted by max score.")
 @click.option("--force", is_flag=True, help="With --out: write into a DIR that is not empty.")
 @click.option("--quiet", is_flag=True, help="With --out: no progress bar.")
-@click.option("--run", "run", type=click.Path(exists=True, file_okay=False, path_type=Path),
-              help="Trained run folder (default: the bundled model, trained on drivex's synthetic scenes only).")
+@click.option("--run", "run", type=click.Path(exists=True, path_type=Path),
+              help="Trained run folder, or one of its agent_*.pt checkpoints (default: the bundled model, trained "
+                   "on drivex's synthetic scenes only).")
 @click.option("--interval", type=click.IntRange(min=1), default=None,
               help="Explain every K-th frame (default: the video's fps over the run's step rate, e.g. 30/6 = 5).")
 @click.option("--annotations", type=click.Path(path_type=Path), default=None,

@@ -46,12 +46,14 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     ./runs/td3_lite-N), and prints the commands to evaluate and explain the run.
 
     If the recipe gives no saliency weights, G is first trained on the dataset's attention maps. Each
-    epoch ends with validation by the `drive` protocol; OUT holds agent_best.pt (best validation AP),
-    agent_last.pt, state_last.pt (for --resume), metrics.jsonl, recipe.yaml, saliency.pt and train.rrd.
+    epoch ends with validation by the `drive` protocol; OUT holds agent_best.pt (best validation AP, or
+    with train.select=average the mean of the weights of the epochs from train.average_from on, also kept
+    as agent_average.pt), agent_last.pt, state_last.pt (for --resume), metrics.jsonl, recipe.yaml,
+    saliency.pt and train.rrd.
     """
     from drivex.distributed import env_rank, teardown
     from drivex.training import defaults
-    from drivex.training.agent import STATE, remove_stale_temporaries, train_agent
+    from drivex.training.agent import AVERAGE, STATE, remove_stale_temporaries, train_agent
     from drivex.training.preflight import check_training_inputs
     from drivex.training.recipe import load_recipe, resumed_recipe
 
@@ -82,7 +84,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
         raise DrivexError(f"{out}: already holds a run; pass --resume to continue it or --force to start afresh")
     check_training_inputs(recipe, data, out)
     if force and not resume and main:
-        for name in (STATE, "agent_best.pt", "agent_last.pt", "saliency.pt", *(p.name for p in
+        for name in (STATE, "agent_best.pt", "agent_last.pt", AVERAGE, "saliency.pt", *(p.name for p in
                      out.glob("state_last.rank*.pt"))):
             (out / name).unlink(missing_ok=True)
     if out.is_dir() and main:  # what a killed run left half-written; rank 0's alone: another rank cleaning
@@ -102,6 +104,8 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     if not main:
         return
     shown = {k: v for k, v in best.items() if k.startswith("val/") and v is not None}
-    click.echo(f"best epoch {best.get('epoch', '-')}: " + ", ".join(f"{k[4:]}={v:.4g}" for k, v in shown.items()))
+    which = (f"average of epochs {best['averaged_epochs'][0]}-{best['averaged_epochs'][1]}" if "averaged_epochs" in best
+             else f"best epoch {best.get('epoch', '-')}")
+    click.echo(f"{which}: " + ", ".join(f"{k[4:]}={v:.4g}" for k, v in shown.items()))
     click.echo(f"run: {out}  (evaluate: drivex eval {out} --data {data})")
     click.echo("next:\n" + "\n".join(f"  {line}" for line in defaults.next_steps(out, data)))

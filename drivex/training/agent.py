@@ -4,7 +4,9 @@ Per epoch the training clips are shuffled into batches of B episodes; at each en
 learner acts (with exploration), the transition of every active clip is stored, and once the replay
 holds a batch the learner runs ``updates_per_step`` updates. After each epoch the agent is validated
 with the ``drive`` protocol; ``agent_last.pt`` and ``state_last.pt`` are written atomically, and
-``agent_best.pt`` when the validation figure ``train.select`` names improves (AP by default).
+``agent_best.pt`` when the validation figure ``train.select`` names improves (AP by default). With
+``train.average_from`` the mean of the epochs' weights is kept and validated too (``agent_average.pt``,
+:mod:`drivex.training.average`), and ``train.select: average`` makes it ``agent_best.pt``.
 ``--resume`` restarts from the last finished epoch and reproduces an uninterrupted run exactly on CPU.
 
 Under ``torchrun`` (see :mod:`drivex.distributed`) each process trains on its shard of the clips with
@@ -53,12 +55,14 @@ from drivex.runs import (
     save_agent,
     save_recipe,
 )
+from drivex.training.average import WeightAverage
 from drivex.training.progress import Progress
 from drivex.training.recipe import SELECT_RULES, Recipe
 from drivex.training.rollout import Predictions, predict, train_episode
 from drivex.weights_check import require_finite
 
 STATE = "state_last.pt"
+AVERAGE = "agent_average.pt"
 
 
 def rank_state(rank: int) -> str:
@@ -260,7 +264,10 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     buffer = ReplayBuffer(r.capacity, dim_state=net.dim_state, dim_lstm=net.hidden, device=device,
                           states_fp16=r.states_fp16, seed=recipe.seed + ctx.rank)
     rng = np.random.default_rng(recipe.seed + ctx.rank)
-    select_key, higher_is_better = SELECT_RULES[recipe.train.select]
+    averaged = recipe.train.select == "average"
+    select_key, higher_is_better = SELECT_RULES.get(recipe.train.select, ("val_average/ap", True))
+    average_from = recipe.train.average_from
+    average = WeightAverage() if average_from is not None else None
     start_epoch, best_value, best_row = 0, -math.inf if higher_is_better else math.inf, {}
     history: list[dict] = []  # metrics.jsonl's rows, kept in the resume state too
 
@@ -281,6 +288,8 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         require_finite(state["learner"], state_file, "the saved learner's weights")
         learner.load_state_dict(state["learner"])
         buffer.load_state_dict(state["buffer"])
+        if average is not None and state.get("average") is not None:
+            average.load_state_dict(state["average"])
         rng.bit_generator.state = json.loads(state["rng"])
         torch.set_rng_state(state["torch_rng"])
         # resume files from before train.select kept the best AP as "best_ap"
@@ -327,8 +336,15 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
                                         **{n: float(np.mean(v)) for n, v in losses.items()},
                                         "time/epoch_s": time.monotonic() - t0}
         row = _across_ranks(ctx, row, learner)
+        averaging = average is not None and epoch + 1 >= average_from
+        if averaging:
+            average.update(learner.networks)
         if ctx.is_main and ((epoch + 1) % recipe.train.val_every == 0 or epoch + 1 == epochs):
             row.update(validation_row(predict(val_env, learner, val, recipe.env.batch_size)))
+            if averaging:
+                with average.swapped_into(learner.networks):
+                    pred = predict(val_env, learner, val, recipe.env.batch_size)
+                row.update({k.replace("val/", "val_average/"): v for k, v in validation_row(pred).items()})
         meta = {"epoch": epoch + 1, "image_hw": list(image_hw), "learner": recipe.learner,
                 "step_fps": step_fps, "data": str(Path(data).resolve()),
                 "val": {k: v for k, v in row.items() if k.startswith("val/")}}
@@ -336,7 +352,15 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
             save_agent(out / LAST, learner, meta)
             if recipe.train.keep_epochs:
                 _copy_atomic(out / LAST, out / epoch_checkpoint(epoch + 1))
-        if ctx.is_main and better(row.get(select_key), best_value, higher_is_better):
+            if averaging:
+                with average.swapped_into(learner.networks):
+                    save_agent(out / AVERAGE, learner, dict(meta, averaged_epochs=[average_from, epoch + 1],
+                                                            val=_average_validation(row)))
+        if ctx.is_main and averaged and averaging:  # the mean so far is the run's agent, whatever it scores
+            best_value = row.get(select_key, best_value)
+            best_row = {"epoch": epoch + 1, "averaged_epochs": [average_from, epoch + 1], **_average_validation(row)}
+            _copy_atomic(out / AVERAGE, out / BEST)
+        elif ctx.is_main and not averaged and better(row.get(select_key), best_value, higher_is_better):
             best_value, best_row = row[select_key], row
             _copy_atomic(out / LAST, out / BEST)
         # The resume state goes first and holds the log's rows: a logged epoch always has its checkpoint, and
@@ -345,7 +369,8 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         with atomic_path(state_file) as tmp:
             torch.save({"learner": learner.state_dict(), "buffer": buffer.state_dict(), "rng": _rng_state(rng),
                         "torch_rng": torch.get_rng_state(), "epoch": epoch + 1, "best_value": best_value,
-                        "best_row": best_row, "world_size": ctx.world_size, "rows": history}, tmp)
+                        "best_row": best_row, "world_size": ctx.world_size, "rows": history,
+                        "average": None if average is None else average.state_dict()}, tmp)
         ctx.barrier()  # every rank's resume file of this epoch exists before the epoch is logged
         if not ctx.is_main:
             continue
@@ -357,6 +382,11 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     if ctx.is_main:
         write_domain_model(out, env, train, val_env, val)
     return best_row
+
+
+def _average_validation(row: dict) -> dict:
+    """The averaged agent's validation figures of an epoch's row, under the usual ``val/`` names."""
+    return {"val/" + k.removeprefix("val_average/"): v for k, v in row.items() if k.startswith("val_average/")}
 
 
 def _modules(learner) -> list[torch.nn.Module]:
@@ -391,7 +421,7 @@ def write_domain_model(out: Path, env: DashcamEnv, train: Sequence[Clip], held_e
 
 
 #: Files of a run folder (and of its G pretraining in RUN/saliency) that are written through a temporary file.
-RUN_FILES = (STATE, METRICS, LAST, BEST, SALIENCY, "recipe.yaml", HELD_OUT)
+RUN_FILES = (STATE, METRICS, LAST, BEST, AVERAGE, SALIENCY, "recipe.yaml", HELD_OUT)
 SALIENCY_RUN_FILES = ("best.pt", "last.pt", "state.pt", "metrics.jsonl", "config.json")
 
 

@@ -78,8 +78,10 @@ class EnvSection:
             raise ValueError("env.batch_size must be >= 1")
 
 
-#: train.select's rules: the validation row's key, and whether higher is better.
+#: train.select's rules that pick an epoch: the validation row's key, and whether higher is better.
 SELECT_RULES = {"ap": ("val/ap", True), "accident_loss": ("val/accident_loss", False)}
+#: Every train.select: the rules above, or ``average`` (no pick: the mean of the epochs' weights).
+SELECT_CHOICES = (*SELECT_RULES, "average")
 
 
 @dataclass(frozen=True)
@@ -94,7 +96,12 @@ class TrainSection:
     """What picks ``agent_best.pt`` on the validation split: ``ap`` (the drive protocol's AP, highest wins:
     DRIVE's rule) or ``accident_loss`` (the accident head's own time-weighted cross-entropy averaged over
     every validation step, lowest wins: it scores calibration, so confident false alarms count, and it is
-    an average over hundreds of steps rather than a ranking of a dozen clips)."""
+    an average over hundreds of steps rather than a ranking of a dozen clips) pick an epoch; ``average``
+    picks none: ``agent_best.pt`` is the mean of the weights of every epoch from ``average_from`` on."""
+    average_from: int | None = None
+    """From this epoch on, also keep the running mean of the agent's weights at the end of each epoch
+    (stochastic weight averaging) as ``agent_average.pt``, validated every epoch as ``val_average/*``;
+    null keeps none. ``select: average`` makes it the run's ``agent_best.pt``."""
     keep_epochs: bool = False
     """Also keep every epoch's agent as ``agent_epoch<N>.pt`` (to compare selection rules afterwards)."""
     phase_jitter: bool = False
@@ -125,8 +132,15 @@ class TrainSection:
     def __post_init__(self) -> None:
         from drivex.precision import PRECISIONS
 
-        if self.select not in SELECT_RULES:
-            raise ValueError(f"train.select must be one of {', '.join(SELECT_RULES)}, got {self.select!r}")
+        if self.select not in SELECT_CHOICES:
+            raise ValueError(f"train.select must be one of {', '.join(SELECT_CHOICES)}, got {self.select!r}")
+        if self.average_from is not None and self.average_from < 1:
+            raise ValueError(f"train.average_from must be an epoch >= 1 (or null), got {self.average_from}")
+        if self.average_from is not None and self.average_from > self.epochs:
+            raise ValueError(f"train.average_from is {self.average_from}, after the last epoch ({self.epochs}): "
+                             "lower it or raise train.epochs")
+        if self.select == "average" and self.average_from is None:
+            raise ValueError("train.select: average needs train.average_from, the first epoch to average")
         if self.precision not in PRECISIONS:
             raise ValueError(f"train.precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}")
 
