@@ -265,7 +265,7 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
                           states_fp16=r.states_fp16, seed=recipe.seed + ctx.rank)
     rng = np.random.default_rng(recipe.seed + ctx.rank)
     averaged = recipe.train.select == "average"
-    select_key, higher_is_better = SELECT_RULES.get(recipe.train.select, ("val_average/ap", True))
+    select_key, higher_is_better = SELECT_RULES.get(recipe.train.select, SELECT_RULES["ap"])  # average: no pick
     average_from = recipe.train.average_from
     average = WeightAverage() if average_from is not None else None
     start_epoch, best_value, best_row = 0, -math.inf if higher_is_better else math.inf, {}
@@ -339,12 +339,9 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
         averaging = average is not None and epoch + 1 >= average_from
         if averaging:
             average.update(learner.networks)
-        if ctx.is_main and ((epoch + 1) % recipe.train.val_every == 0 or epoch + 1 == epochs):
+        validating = ctx.is_main and ((epoch + 1) % recipe.train.val_every == 0 or epoch + 1 == epochs)
+        if validating:
             row.update(validation_row(predict(val_env, learner, val, recipe.env.batch_size)))
-            if averaging:
-                with average.swapped_into(learner.networks):
-                    pred = predict(val_env, learner, val, recipe.env.batch_size)
-                row.update({k.replace("val/", "val_average/"): v for k, v in validation_row(pred).items()})
         meta = {"epoch": epoch + 1, "image_hw": list(image_hw), "learner": recipe.learner,
                 "step_fps": step_fps, "data": str(Path(data).resolve()),
                 "val": {k: v for k, v in row.items() if k.startswith("val/")}}
@@ -352,15 +349,17 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
             save_agent(out / LAST, learner, meta)
             if recipe.train.keep_epochs:
                 _copy_atomic(out / LAST, out / epoch_checkpoint(epoch + 1))
-            if averaging:
-                with average.swapped_into(learner.networks):
-                    save_agent(out / AVERAGE, learner, dict(meta, averaged_epochs=[average_from, epoch + 1],
-                                                            val=_average_validation(row)))
-        if ctx.is_main and averaged and averaging:  # the mean so far is the run's agent, whatever it scores
-            best_value = row.get(select_key, best_value)
-            best_row = {"epoch": epoch + 1, "averaged_epochs": [average_from, epoch + 1], **_average_validation(row)}
-            _copy_atomic(out / AVERAGE, out / BEST)
-        elif ctx.is_main and not averaged and better(row.get(select_key), best_value, higher_is_better):
+        if ctx.is_main and averaging:  # the mean is validated and saved under its own names
+            averaged_epochs = [average_from, epoch + 1]
+            with average.swapped_into(learner.networks):
+                average_val = {} if not validating else validation_row(
+                    predict(val_env, learner, val, recipe.env.batch_size))
+                save_agent(out / AVERAGE, learner, dict(meta, averaged_epochs=averaged_epochs, val=average_val))
+            row.update({"val_average/" + k.removeprefix("val/"): v for k, v in average_val.items()})
+            if averaged:  # the mean so far is the run's agent, whatever it scores
+                best_row = {"epoch": epoch + 1, "averaged_epochs": averaged_epochs, **average_val}
+                _copy_atomic(out / AVERAGE, out / BEST)
+        if ctx.is_main and not averaged and better(row.get(select_key), best_value, higher_is_better):
             best_value, best_row = row[select_key], row
             _copy_atomic(out / LAST, out / BEST)
         # The resume state goes first and holds the log's rows: a logged epoch always has its checkpoint, and
@@ -382,11 +381,6 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     if ctx.is_main:
         write_domain_model(out, env, train, val_env, val)
     return best_row
-
-
-def _average_validation(row: dict) -> dict:
-    """The averaged agent's validation figures of an epoch's row, under the usual ``val/`` names."""
-    return {"val/" + k.removeprefix("val_average/"): v for k, v in row.items() if k.startswith("val_average/")}
 
 
 def _modules(learner) -> list[torch.nn.Module]:
