@@ -18,7 +18,7 @@ from drivex.metrics.evaluation import PROTOCOLS, Evaluation, evaluate
 from drivex.metrics.oracle import PHASES, clip_phases, phase_peaks
 from drivex.metrics.results import EvalResults, save_results
 from drivex.report.report import ExtraSection, ReportFiles, write_report
-from drivex.runs import load_run
+from drivex.runs import load_ensemble
 from drivex.training.agent import make_env
 from drivex.training.rollout import ensemble_predictions, predict
 
@@ -109,13 +109,8 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
         raise DrivexError("no run to evaluate")
     if faithfulness_clips and len(runs) > 1:
         raise DrivexError("--faithfulness explains one run's attention: give a single RUN")
-    agents = [load_run(r, precision=precision) for r in runs]
+    agents = load_ensemble(runs, precision=precision)
     agent = agents[0]
-    for other in agents[1:]:
-        if other.recipe.env.interval != agent.recipe.env.interval or other.input_shape != agent.input_shape:
-            raise DrivexError(f"{other.path.name} cannot join an ensemble with {agent.path.name}: frame interval "
-                              f"{other.recipe.env.interval} and input {other.input_shape} against "
-                              f"{agent.recipe.env.interval} and {agent.input_shape} (the steps must line up)")
     clips = list(open_dataset(data, split, interval=agent.recipe.env.interval))
     if not clips:
         raise DrivexError(f"{data}/{split}: no clips")

@@ -16,6 +16,7 @@ A checkpoint file ``agent_*.pt`` may be given instead of a folder: its run is th
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -160,6 +161,23 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
         raise WeightsError(f"{folder / DOMAIN}: has {domain_model.mean.shape[0]} features, not what this run's G "
                            f"gives; refit it with: drivex domain-fit {folder} --data DATA")
     return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta), domain_model)
+
+
+def load_ensemble(runs: Sequence[str | Path], device: str = "cpu", precision: str | None = None) -> list[LoadedRun]:
+    """Load several runs (folders or ``agent_*.pt``) that play a clip as one ensemble, inference-only.
+
+    Each member plays on its own; their steps must line up, so they must share the frame interval and the
+    model input their fixations are in (a run's epochs, or runs of one recipe, do)."""
+    if not runs:
+        raise DrivexError("no run given")
+    agents = [load_run(r, device=device, precision=precision) for r in runs]
+    first = agents[0]
+    for other in agents[1:]:
+        if other.recipe.env.interval != first.recipe.env.interval or other.input_shape != first.input_shape:
+            raise DrivexError(f"{other.checkpoint} cannot join an ensemble with {first.checkpoint}: frame interval "
+                              f"{other.recipe.env.interval} and input {other.input_shape} against "
+                              f"{first.recipe.env.interval} and {first.input_shape} (the steps must line up)")
+    return agents
 
 
 def save_agent(path: Path, learner: Learner, meta: dict) -> None:

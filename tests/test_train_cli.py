@@ -449,3 +449,56 @@ def test_eval_of_several_runs_scores_their_ensemble(trained, tiny_data, tmp_path
     for args in ((shifted,), (other, "--faithfulness", "1")):
         res = drivex("eval", trained, *args, "--data", tiny_data, "--out", tmp_path / "bad")
         assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_explain_and_app_of_several_runs_play_their_ensemble(trained, tiny_data, tmp_path):
+    """``--run A --run B``: each member plays the video on its own; the record is the mean of theirs (as
+    ``drivex eval A B`` scores an ensemble), with each member's score kept, in one video, in bulk and in
+    the app's what-if; members whose steps do not line up are refused on one line."""
+    from drivex.data.datasets import open_dataset
+    from drivex.explain.runner import VideoExplainer, make_session
+
+    other = tmp_path / "other"
+    shutil.copytree(trained, other)
+    res = drivex("state-bounds", other, "--data", tiny_data, "--percentile", "30", "--quiet")  # other inputs
+    assert res.returncode == 0, res.stderr
+    clip = next(c for c in open_dataset(tiny_data, "testing") if c.label == 1)
+    video = clip.video.path
+    alone = [list(VideoExplainer(load_run(r), video)) for r in (trained, other)]
+    scores = np.array([[r.score for r in recs] for recs in alone])
+    assert not np.allclose(scores[0], scores[1])
+
+    res = drivex("explain", video, "--run", trained, "--run", other, "--rrd", tmp_path / "e.rrd", "--json")
+    assert res.returncode == 0, res.stderr
+    s = json.loads(res.stdout)
+    assert s["steps"] == scores.shape[1] and (tmp_path / "e.rrd").stat().st_size > 0
+    np.testing.assert_allclose(s["max_score"], scores.mean(axis=0).max(), atol=1e-6)
+    np.testing.assert_allclose(s["member_max_scores"], scores.max(axis=1), atol=1e-6)
+
+    session = make_session(video, run=[trained, other])
+    rec = session.records[2]
+    assert rec.member_scores == pytest.approx(tuple(scores[:, 2]), abs=1e-6)
+    assert rec.score == pytest.approx(scores[:, 2].mean(), abs=1e-6)
+    for field in ("fixation_video_xy", "fixation_input_xy"):
+        np.testing.assert_allclose(getattr(rec, field), np.mean([getattr(a[2], field) for a in alone], axis=0),
+                                   atol=1e-4)
+    np.testing.assert_allclose(rec.fused, (alone[0][2].fused + alone[1][2].fused) / 2, atol=1e-6)
+    point = (20.0, 30.0)
+    single = [make_session(video, run=r).whatif(2, point) for r in (trained, other)]
+    both = session.whatif(2, point)
+    assert both.score == pytest.approx((single[0].score + single[1].score) / 2, abs=1e-6)
+    np.testing.assert_allclose(both.fused, (single[0].fused + single[1].fused) / 2, atol=1e-6)
+
+    res = drivex("explain", video.parent, "--run", trained, "--run", other, "--out", tmp_path / "bulk", "--quiet")
+    assert res.returncode == 0, res.stderr
+    summary = json.loads((tmp_path / "bulk" / "summary.json").read_text())
+    assert summary["run"] == f"{trained}, {other}" and summary["failed"] == 0
+
+    shifted = tmp_path / "shifted"
+    shutil.copytree(trained, shifted)
+    recipe = yaml.safe_load((shifted / "recipe.yaml").read_text())
+    recipe["env"]["interval"] += 1
+    (shifted / "recipe.yaml").write_text(yaml.safe_dump(recipe))
+    res = drivex("explain", video, "--run", trained, "--run", shifted, "--rrd", tmp_path / "bad.rrd")
+    assert res.returncode == 2 and "cannot join an ensemble" in res.stderr and "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "bad.rrd").exists()

@@ -231,11 +231,18 @@ def _domain_row(rec: ExplanationRecord) -> list[tuple[str, str]]:
     return [("domain shift", f"{rec.domain_shift:.2f}{flag}")]
 
 
+def _members_row(rec: ExplanationRecord) -> list[tuple[str, str]]:
+    """An ensemble's members' own scores (the accident score is their mean); nothing for one agent."""
+    if not rec.member_scores:
+        return []
+    return [(f"members ({len(rec.member_scores)})", " / ".join(f"{v:.2f}" for v in rec.member_scores))]
+
+
 def numbers_markdown(rec: ExplanationRecord, threshold: float) -> str:
     """Per-frame numbers as a small Markdown table."""
     alarm = " **ALARM**" if rec.score >= threshold else ""
     rows = [("step / frame", f"{rec.step} / {rec.frame_index}"), ("time", f"{rec.time_s:.2f} s"),
-            ("accident score", f"{rec.score:.3f}{alarm}"), *_domain_row(rec),
+            ("accident score", f"{rec.score:.3f}{alarm}"), *_members_row(rec), *_domain_row(rec),
             ("fusion weight", f"{rec.fusion_weight:.3f}"),
             ("agent fixation", _fmt_xy(rec.fixation_video_xy)),
             ("human fixation", _fmt_xy(rec.gt_fixation_video_xy))]

@@ -23,8 +23,8 @@ from drivex.training.progress import Progress
 class BulkOptions:
     """How each clip is explained."""
 
-    run: Path | None = None
-    """Run folder (None: the bundled model)."""
+    runs: tuple[Path, ...] = ()
+    """Run folders or agent checkpoints, several for an ensemble (none: the bundled model)."""
     interval: int | None = None
     """Explain every K-th frame (None: keep the run's step rate)."""
     threshold: float = 0.5
@@ -41,13 +41,13 @@ def prepare_out(out: Path, force: bool) -> None:
     (out / CLIPS).mkdir(parents=True, exist_ok=True)
 
 
-def explain_clip(agent, video: Path, name: str, out: Path, options: BulkOptions) -> ClipSummary:
+def explain_clip(agents, video: Path, name: str, out: Path, options: BulkOptions) -> ClipSummary:
     """Explain one video into ``OUT/clips/<name>.*``; raise on failure (nothing of it is left then)."""
-    from drivex.explain.runner import VideoExplainer
+    from drivex.explain.runner import EnsembleExplainer
     from drivex.report.footage import thumbnail_jpg, timeline_png
     from viewers.rerun_log import ExplanationLogger
 
-    explainer = VideoExplainer(agent, video, options.interval)  # probes the video: bad files fail here
+    explainer = EnsembleExplainer(agents, video, options.interval)  # probes the video: bad files fail here
     row = ClipSummary(clip=name, video=str(video), duration_s=float(explainer.info.duration_s))
     rrd = out / CLIPS / f"{name}.rrd"
     tracker = PeakTracker()
@@ -76,17 +76,17 @@ def _failed(name: str, video: Path, error: BaseException) -> ClipSummary:
 
 def explain_many(videos: Sequence[Path], out: Path, options: BulkOptions, progress: bool = True) -> list[ClipSummary]:
     """Explain every video into ``out``; returns one row per video (failed ones included), in input order."""
-    from drivex.explain.runner import resolve_run
+    from drivex.explain.runner import resolve_runs
     from drivex.report.footage import write_index
 
     os.environ.setdefault("RERUN_ANALYTICS", "0")
-    agent = resolve_run(options.run)  # once for all clips; a bad run fails here, before any clip
+    agents = resolve_runs(options.runs or None)  # once for all clips; a bad run fails here, before any clip
     rows: list[ClipSummary] = []
-    meta = {"run": str(options.run) if options.run is not None else "bundled model", "threshold": options.threshold}
+    meta = {"run": ", ".join(map(str, options.runs)) or "bundled model", "threshold": options.threshold}
     bar = Progress(list(zip(videos, clip_names(videos), strict=True)), "explain", enabled=progress)
     for video, name in bar:
         try:
-            row = explain_clip(agent, video, name, out, options)
+            row = explain_clip(agents, video, name, out, options)
         except (KeyboardInterrupt, SystemExit):
             raise
         except Exception as e:  # one bad clip must not stop the others; its row says why

@@ -61,9 +61,11 @@ def format_summary(s: dict) -> str:
                    "per clip, summary.csv, summary.json and index.html sorted by max score.")
 @click.option("--force", is_flag=True, help="With --out: write into a DIR that is not empty.")
 @click.option("--quiet", is_flag=True, help="With --out: no progress bar.")
-@click.option("--run", "run", type=click.Path(exists=True, path_type=Path),
+@click.option("--run", "run", type=click.Path(exists=True, path_type=Path), multiple=True,
               help="Trained run folder, or one of its agent_*.pt checkpoints (default: the bundled model, trained "
-                   "on drivex's synthetic scenes only).")
+                   "on drivex's synthetic scenes only). Give it several times for an ensemble: each plays the "
+                   "video on its own and the recording shows the mean of their scores, fixations and maps, "
+                   "with each member's score beside (as `drivex eval RUN RUN2` scores one; N times the time).")
 @click.option("--interval", type=click.IntRange(min=1), default=None,
               help="Explain every K-th frame (default: the video's fps over the run's step rate, e.g. 30/6 = 5).")
 @click.option("--annotations", type=click.Path(path_type=Path), default=None,
@@ -80,7 +82,8 @@ def format_summary(s: dict) -> str:
                    "else fp32.")
 @click.option("--device", default="cpu", show_default=True, help="cpu or cuda[:N].")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
-def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force: bool, quiet: bool, run: Path | None,
+def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force: bool, quiet: bool,
+            run: tuple[Path, ...],
             interval: int | None, annotations: Path | None, spawn: bool, connect: str | None, threshold: float,
             precision: str, device: str, as_json: bool) -> None:
     """Run the agent over VIDEO and record its attention maps, fixations and accident score.
@@ -120,8 +123,8 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
 
     from viewers.rerun_log import ExplanationLogger
 
-    records = runner.explain_video(video, run=run, interval=interval, annotations=annotations, precision=precision,
-                                   device=device)
+    records = runner.explain_video(video, run=run or None, interval=interval, annotations=annotations,
+                                   precision=precision, device=device)
     with ExplanationLogger(rrd, spawn=spawn, connect=connect, ground_truth=ground_truth, threshold=threshold,
                            recording_name=video.stem) as logger:
         for rec in records:
@@ -142,7 +145,7 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
         click.echo(format_summary(s))
 
 
-def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet: bool, run: Path | None,
+def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet: bool, run: tuple[Path, ...],
                   interval: int | None, annotations: Path | None, rrd: Path | None, spawn: bool, connect: str | None,
                   threshold: float, as_json: bool) -> None:
     if out is None:
@@ -159,7 +162,7 @@ def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet
     prepare_out(out, force)
     if not quiet:
         click.echo(f"explaining {len(videos)} video(s) into {out}", err=True)
-    rows = explain_many(videos, out, BulkOptions(run=run, interval=interval, threshold=threshold), progress=not quiet)
+    rows = explain_many(videos, out, BulkOptions(runs=run, interval=interval, threshold=threshold), progress=not quiet)
     failed = [r for r in rows if r.status != "ok"]
     if as_json:
         click.echo(json.dumps({"out": str(out), "clips": [r.row() for r in rows]}))
@@ -180,8 +183,9 @@ def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address to bind; anything but loopback exposes the app to the network.")
 @click.option("--port", type=click.IntRange(1, 65535), default=8080, show_default=True)
-@click.option("--run", "run", type=click.Path(exists=True, path_type=Path), default=None,
-              help="Run to explain VIDEO with (default: the bundled model, trained on synthetic scenes only).")
+@click.option("--run", "run", type=click.Path(exists=True, path_type=Path), multiple=True,
+              help="Run (or agent_*.pt checkpoint) to explain VIDEO with (default: the bundled model, trained on "
+                   "synthetic scenes only); several times for an ensemble, as for `drivex explain`.")
 @click.option("--annotations", type=click.Path(path_type=Path), default=None,
               help="Ground truth of VIDEO from a DADA-layout clip (as for `drivex explain`).")
 @click.option("--interval", type=click.IntRange(min=1), default=None,
@@ -189,13 +193,13 @@ def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet
 @click.option("--precision", type=click.Choice(PRECISIONS), default="auto", show_default=True,
               help="What the saliency model runs in: auto = bf16 where the CPU (AMX / AVX512-BF16) or GPU has it, "
                    "else fp32.")
-def app(source: Path | None, host: str, port: int, run: Path | None, annotations: Path | None,
+def app(source: Path | None, host: str, port: int, run: tuple[Path, ...], annotations: Path | None,
         interval: int | None, precision: str) -> None:
     """Interactive browser app: play an explained video, switch attention layers, click to ask
     "what if it had looked here?".
 
-    SOURCE is a video (explained with the bundled model), a run folder (its own model and example video)
-    or a recording written by `drivex explain`.
+    SOURCE is a video (explained with the bundled model, or --run), a run folder (its own model and example
+    video) or a recording written by `drivex explain`.
     """
     if source is not None and source.suffix == ".rrd":
         raise DrivexError(f"{source}: opening a recording in the app is not supported yet; "
@@ -206,10 +210,10 @@ def app(source: Path | None, host: str, port: int, run: Path | None, annotations
         probe(source)  # a bad video fails before the model is loaded
     runner = _runner()
     if source is None or source.is_file():
-        session = runner.make_session(video_path=source, run=run, annotations=annotations, interval=interval,
+        session = runner.make_session(video_path=source, run=run or None, annotations=annotations, interval=interval,
                                       precision=precision)
-    else:
-        session = runner.make_session(video_path=None, run=source, interval=interval, precision=precision)
+    else:  # a run folder: its own example clip (with any --run beside it, as an ensemble)
+        session = runner.make_session(video_path=None, run=(source, *run), interval=interval, precision=precision)
     if host not in ("127.0.0.1", "localhost", "::1"):
         click.echo(f"drivex: warning: serving on {host}, reachable from other machines", err=True)
 

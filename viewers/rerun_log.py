@@ -14,6 +14,7 @@ step. Entity layout (see :mod:`viewers.blueprint`)::
     score/threshold                      constant alarm threshold (there is no vertical-line primitive)
     score/accident_time                  one diamond at the ground-truth time of accident
     score/first_alarm                    one triangle at the first score >= threshold
+    score/members/<k>                    an ensemble's member k's own score (the accident score is their mean)
     domain/shift                         how unlike the run's training inputs the frame is (runs with a domain model)
     domain/warn                          the level above which a clip counts as far outside training
     events                               text log of those two events
@@ -49,6 +50,7 @@ THRESHOLD_COLOR = (150, 150, 150)
 ACCIDENT_COLOR = (255, 170, 0)
 ALARM_COLOR = (80, 160, 255)
 DOMAIN_COLOR = (170, 110, 230)
+MEMBER_COLOR = (240, 160, 160)
 
 
 def grpc_url(addr: str) -> str:
@@ -123,6 +125,7 @@ class ExplanationLogger:
         self._times: list[float] = []
         self._scores: list[float] = []
         self._shifts: list[float] = []
+        self._member_scores: list[tuple[float, ...]] = []
         self._frame_size: tuple[int, int] | None = None
         self._map_size: tuple[int, int] | None = None
         self._gt_shown = self._hazard_shown = False
@@ -231,6 +234,14 @@ class ExplanationLogger:
             self._toa_logged = True
         self._times.append(float(r.time_s))
         self._scores.append(score)
+        if r.member_scores:
+            if not self._member_scores:  # an ensemble: style its members' lines once, on its first step
+                for k in range(1, len(r.member_scores) + 1):
+                    rec.log(f"{bp.SCORE}/members/{k}", rr.SeriesLines(names=f"member {k}", colors=MEMBER_COLOR,
+                                                                      widths=1.0), static=True)
+            for k, v in enumerate(r.member_scores, start=1):
+                rec.log(f"{bp.SCORE}/members/{k}", rr.Scalars(float(v)))
+            self._member_scores.append(tuple(float(v) for v in r.member_scores))
         if r.domain_shift is not None:
             rec.log(f"{bp.DOMAIN}/shift", rr.Scalars(float(r.domain_shift)))
             rec.log(f"{bp.DOMAIN}/warn", rr.Scalars(DOMAIN_SHIFT_WARN))
@@ -240,9 +251,12 @@ class ExplanationLogger:
 
     def summary(self) -> dict:
         """:func:`summarize_scores` of the steps logged so far, with their mean ``domain_shift`` (None
-        when the run has no domain model)."""
+        when the run has no domain model); for an ensemble also each member's highest score
+        (``member_max_scores``)."""
         out = summarize_scores(self._times, self._scores, self.threshold, self.toa_s)
         out["domain_shift"] = float(np.mean(self._shifts)) if self._shifts else None
+        if self._member_scores:
+            out["member_max_scores"] = [float(v) for v in np.max(self._member_scores, axis=0)]
         return out
 
     def close(self, _exc: BaseException | None = None) -> None:

@@ -59,5 +59,7 @@ class ExplanationRecord:
     domain_shift: float | None = None
     """How unlike the run's training inputs this frame looks to G (1 = the 99th percentile of held-out
     training-like frames; see :mod:`drivex.explain.domain`); None when the run has no domain model."""
+    member_scores: tuple[float, ...] = ()
+    """An ensemble's record: each member's own accident score (``score`` is their mean); empty for one agent."""
     extra: dict[str, float] = field(default_factory=dict)
     """Further per-step numbers worth showing (e.g. critic value)."""

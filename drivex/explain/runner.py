@@ -10,7 +10,8 @@ frame (the letterbox padding removed) before they go into a record.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+import dataclasses
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from drivex.explain.records import ExplanationRecord, GroundTruth
 from drivex.io.prefetch import prefetch
 from drivex.io.video import VideoReader, probe
 from drivex.proc import process_age_s
-from drivex.runs import LoadedRun, load_run
+from drivex.runs import LoadedRun, load_ensemble, load_run
 
 #: The model that ships inside the package (trained on drivex's synthetic benchmark).
 BUNDLED_RUN = Path(drivex.__file__).parent / "assets" / "default_run"
@@ -44,6 +45,19 @@ def resolve_run(run: str | Path | None, precision: str | None = "auto", device: 
     if not (BUNDLED_RUN / "agent_best.pt").exists():
         raise DrivexError("this installation has no bundled model; pass --run RUN (from `drivex train`)")
     return load_run(BUNDLED_RUN, precision=precision, device=device)
+
+
+def resolve_runs(runs: str | Path | Sequence[str | Path] | None, precision: str | None = "auto",
+                 device: str = "cpu") -> list[LoadedRun]:
+    """One run or several (an ensemble, :func:`drivex.runs.load_ensemble`); none: the bundled model."""
+    if runs is None or isinstance(runs, (str, Path)):
+        return [resolve_run(runs, precision, device)]
+    runs = list(runs)
+    if len(runs) <= 1:
+        return [resolve_run(runs[0] if runs else None, precision, device)]
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise DrivexError(f"--device {device}: no CUDA GPU is available here")
+    return load_ensemble(runs, device=device, precision=precision)
 
 
 def default_interval(loaded: LoadedRun, video_fps: float) -> int:
@@ -145,15 +159,77 @@ class VideoExplainer:
                 step += 1
 
 
-def explain_video(video: str | Path, run: str | Path | None = None, interval: int | None = None,
-                  annotations: str | Path | None = None, precision: str | None = "auto",
-                  device: str = "cpu") -> VideoExplainer:
+def merge_records(records: Sequence[ExplanationRecord]) -> ExplanationRecord:
+    """An ensemble's record of one step from its members' records of that step (the same frame).
+
+    Its score, fixation, maps, fusion weight and domain shift are the mean of the members' (as ``drivex
+    eval`` scores an ensemble: the mean of the scores and of the fixations); each member's own score is
+    kept in ``member_scores``. One record is returned as it is."""
+    first = records[0]
+    if len(records) == 1:
+        return first
+    if any(r.frame_index != first.frame_index for r in records):
+        raise ValueError("the ensemble's members stepped through different frames")
+
+    def mean(name: str) -> np.ndarray:
+        return np.mean([np.asarray(getattr(r, name), dtype=np.float64) for r in records], axis=0)
+
+    shifts = [r.domain_shift for r in records if r.domain_shift is not None]
+    maps = {m: mean(m).astype(np.float32) for m in ("bottom_up", "top_down", "fused")}
+    fix_in, fix_video = mean("fixation_input_xy"), mean("fixation_video_xy")
+    return dataclasses.replace(
+        first, **maps, fusion_weight=float(mean("fusion_weight")), score=float(mean("score")),
+        fixation_input_xy=(float(fix_in[0]), float(fix_in[1])), fixation_video_xy=(float(fix_video[0]),
+                                                                                   float(fix_video[1])),
+        domain_shift=float(np.mean(shifts)) if shifts else None, member_scores=tuple(r.score for r in records))
+
+
+class EnsembleExplainer:
+    """:class:`ExplanationRecord`s of ``video`` under several agents played as one ensemble.
+
+    Each member plays the video on its own (its own fixations, top-down maps and LSTM state), as in
+    ``drivex eval RUN RUN2 ...``; each step's record is the mean of the members' (:func:`merge_records`).
+    It takes the time of one agent per member. ``on_step(member, step, context)`` sees every member's step.
+    """
+
+    def __init__(self, agents: Sequence[LoadedRun], video: Path, interval: int | None = None,
+                 annotations: ClipAnnotations | None = None,
+                 on_step: Callable[[int, int, StepContext], None] | None = None, chunk: int = CHUNK):
+        if not agents:
+            raise DrivexError("an ensemble needs at least one run")
+
+        def hook(k: int) -> Callable[[int, StepContext], None] | None:
+            return None if on_step is None else lambda step, ctx: on_step(k, step, ctx)
+
+        first = VideoExplainer(agents[0], video, interval, annotations, hook(0), chunk)
+        self.members = [first] + [VideoExplainer(a, video, first.interval, annotations, hook(k), chunk)
+                                  for k, a in enumerate(agents[1:], start=1)]
+        self.info, self.interval, self.letterbox = first.info, first.interval, first.letterbox
+        self.crop = first.crop
+
+    @property
+    def first_frame_age_s(self) -> float | None:
+        """Age of the process when the first member decoded its first frame."""
+        return self.members[0].first_frame_age_s
+
+    def __iter__(self) -> Iterator[ExplanationRecord]:
+        for records in zip(*self.members, strict=True):
+            yield merge_records(records)
+
+
+def explain_video(video: str | Path, run: str | Path | Sequence[str | Path] | None = None,
+                  interval: int | None = None, annotations: str | Path | None = None,
+                  precision: str | None = "auto", device: str = "cpu") -> VideoExplainer | EnsembleExplainer:
     """Records of every ``interval``-th frame of ``video`` under ``run`` (default: the bundled model).
 
-    The explainer is returned (iterate over it once); after the first record its ``first_frame_age_s``
-    tells how long the process took to get to the first decoded frame."""
+    ``run`` may be several runs or checkpoints: an ensemble (:class:`EnsembleExplainer`). The explainer
+    is returned (iterate over it once); after the first record its ``first_frame_age_s`` tells how long
+    the process took to get to the first decoded frame."""
     ann = load_clip_annotations(annotations) if annotations is not None else None
-    return VideoExplainer(resolve_run(run, precision, device), Path(video), interval, ann)
+    agents = resolve_runs(run, precision, device)
+    if len(agents) == 1:
+        return VideoExplainer(agents[0], Path(video), interval, ann)
+    return EnsembleExplainer(agents, Path(video), interval, ann)
 
 
 def load_ground_truth(video: str | Path, annotations: str | Path) -> GroundTruth:
@@ -176,16 +252,18 @@ class ExplainSession:
 
     ``whatif(step, (x, y))`` replays step ``step + 1`` with the fixation chosen at ``step`` replaced by
     the video pixel (x, y): same frame, same LSTM state, same fusion weight; only where it looked differs.
+    Given several agents (an ensemble, see :class:`EnsembleExplainer`) every member looks there, and the
+    what-if is the mean of theirs.
     """
 
-    def __init__(self, agent: LoadedRun, video: Path, interval: int | None = None,
+    def __init__(self, agent: LoadedRun | Sequence[LoadedRun], video: Path, interval: int | None = None,
                  annotations: ClipAnnotations | None = None, threshold: float = 0.5):
-        self.agent = agent
+        self.agents = [agent] if isinstance(agent, LoadedRun) else list(agent)
         self.threshold = threshold
         self.title = video.name
-        self._contexts: list[StepContext] = []
-        explainer = VideoExplainer(agent, video, interval, annotations,
-                                   on_step=lambda step, ctx: self._contexts.append(ctx))
+        self._contexts: list[list[StepContext]] = [[] for _ in self.agents]
+        explainer = EnsembleExplainer(self.agents, video, interval, annotations,
+                                      on_step=lambda k, step, ctx: self._contexts[k].append(ctx))
         self.letterbox = explainer.letterbox
         self._crop = explainer.crop
         self.records: list[ExplanationRecord] = list(explainer)
@@ -197,10 +275,18 @@ class ExplainSession:
         """None when ``step`` is the last one (there is no next frame to look at)."""
         if not 0 <= step < len(self.records) - 1:
             return None
-        observer, learner = self.agent.observer, self.agent.learner
-        device = next(observer.model.parameters()).device
-        ctx, nxt = self._contexts[step], self._contexts[step + 1]
         point = self.letterbox.to_input(np.asarray(fixation_video_xy, dtype=np.float64))
+        each = [self._member_whatif(agent, contexts[step], contexts[step + 1], point)
+                for agent, contexts in zip(self.agents, self._contexts, strict=True)]
+        if len(each) == 1:
+            return each[0]
+        return WhatIf(np.mean([w.top_down for w in each], axis=0).astype(np.float32),
+                      np.mean([w.fused for w in each], axis=0).astype(np.float32),
+                      float(np.mean([w.score for w in each])), float(np.mean([w.fusion_weight for w in each])))
+
+    def _member_whatif(self, agent: LoadedRun, ctx: StepContext, nxt: StepContext, point: np.ndarray) -> WhatIf:
+        observer, learner = agent.observer, agent.learner
+        device = next(observer.model.parameters()).device
         x = model_input(nxt.frame_input[None], device)
         bu = observer.bottom_up(x)
         fixation = torch.as_tensor(point, dtype=torch.float32, device=device)[None]
@@ -226,14 +312,15 @@ def _example_video(agent: LoadedRun) -> tuple[Path, ClipAnnotations | None]:
     return clip.video.path, load_clip_annotations(split_dir / clip.clip_id)
 
 
-def make_session(video_path: str | Path | None = None, run: str | Path | None = None,
+def make_session(video_path: str | Path | None = None, run: str | Path | Sequence[str | Path] | None = None,
                  annotations: str | Path | None = None, interval: int | None = None,
                  precision: str | None = "auto") -> ExplainSession:
-    """A session for the app: a video under a run (default: bundled), or a run's own example clip."""
-    agent = resolve_run(run, precision)
+    """A session for the app: a video under a run or an ensemble of runs (default: bundled), or the
+    (first) run's own example clip."""
+    agents = resolve_runs(run, precision)
     ann = load_clip_annotations(annotations) if annotations is not None else None
     if video_path is None:
-        video, ann = _example_video(agent)
+        video, ann = _example_video(agents[0])
     else:
         video = Path(video_path)
-    return ExplainSession(agent, video, interval, ann)
+    return ExplainSession(agents, video, interval, ann)
