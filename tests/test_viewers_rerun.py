@@ -132,3 +132,26 @@ def test_training_curves(tmp_path):
     assert len(RrdReader(path).blueprints()) == 1
     assert series_path("critic") == "losses/critic" and series_path("lr") == "charts/lr"
     assert series_path("val/AP") == "val/AP"
+
+
+def test_an_ensembles_members_get_their_own_score_lines(tmp_path):
+    """An ensemble's record keeps each member's score: each becomes a styled series under score/, and the
+    summary gives each member's highest; one agent's records log no member lines."""
+    import dataclasses
+
+    from viewers.app import numbers_markdown
+
+    recs = [dataclasses.replace(r, member_scores=(r.score * 0.5, min(1.0, r.score * 1.5)))
+            for r in make_records(8, video=False)]
+    path = tmp_path / "ens.rrd"
+    s = log_records(recs, path)
+    temporal, static = rows_per_entity(path)
+    for k in (1, 2):
+        assert temporal[f"score/members/{k}"] == 8 and static[f"score/members/{k}"] == 1
+    assert s["member_max_scores"] == pytest.approx([max(r.member_scores[0] for r in recs),
+                                                    max(r.member_scores[1] for r in recs)])
+    assert "members (2)" in numbers_markdown(recs[3], 0.5)
+    single = tmp_path / "one.rrd"
+    assert "member_max_scores" not in log_records(make_records(4, video=False), single)
+    assert not [e for e in rows_per_entity(single)[0] if e.startswith("score/members")]
+    assert "members" not in numbers_markdown(make_records(2, video=False)[1], 0.5)
