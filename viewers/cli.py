@@ -199,7 +199,7 @@ def app(source: Path | None, host: str, port: int, run: tuple[Path, ...], annota
     "what if it had looked here?".
 
     SOURCE is a video (explained with the bundled model, or --run), a run folder (its own model and example
-    video) or a recording written by `drivex explain`.
+    video; any --run joins it in an ensemble) or a recording written by `drivex explain`.
     """
     if source is not None and source.suffix == ".rrd":
         raise DrivexError(f"{source}: opening a recording in the app is not supported yet; "
