@@ -421,11 +421,27 @@ def test_mirror_plays_a_random_half_flipped_and_validates_unflipped(trained, tin
     assert validated and not any(validated)
 
 
-def test_eval_of_several_runs_scores_their_ensemble(trained, tiny_data, tmp_path):
+def _run_with_other_inputs(trained: Path, tiny_data: Path, tmp_path: Path) -> Path:
+    """A copy of ``trained`` whose inputs are clipped to tight state bounds, so that it scores otherwise."""
     other = tmp_path / "other"
     shutil.copytree(trained, other)
-    res = drivex("state-bounds", other, "--data", tiny_data, "--percentile", "30", "--quiet")  # other inputs
+    res = drivex("state-bounds", other, "--data", tiny_data, "--percentile", "30", "--quiet")
     assert res.returncode == 0, res.stderr
+    return other
+
+
+def _run_with_another_interval(trained: Path, tmp_path: Path) -> Path:
+    """A copy of ``trained`` whose steps do not line up with its own (frame interval one more)."""
+    shifted = tmp_path / "shifted"
+    shutil.copytree(trained, shifted)
+    recipe = yaml.safe_load((shifted / "recipe.yaml").read_text())
+    recipe["env"]["interval"] += 1
+    (shifted / "recipe.yaml").write_text(yaml.safe_dump(recipe))
+    return shifted
+
+
+def test_eval_of_several_runs_scores_their_ensemble(trained, tiny_data, tmp_path):
+    other = _run_with_other_inputs(trained, tiny_data, tmp_path)
     alone = {}
     for name, run in (("a", trained), ("b", other)):
         res = drivex("eval", run, "--data", tiny_data, "--out", tmp_path / name, "--json")
@@ -441,11 +457,7 @@ def test_eval_of_several_runs_scores_their_ensemble(trained, tiny_data, tmp_path
         np.testing.assert_allclose(both[key], (alone["a"][key] + alone["b"][key]) / 2, rtol=1e-5, atol=1e-5)
     np.testing.assert_array_equal(both["gt_labels"], alone["a"]["gt_labels"])
     # members whose steps do not line up, and faithfulness (one run's attention), are refused on one line
-    shifted = tmp_path / "shifted"
-    shutil.copytree(trained, shifted)
-    recipe = yaml.safe_load((shifted / "recipe.yaml").read_text())
-    recipe["env"]["interval"] += 1
-    (shifted / "recipe.yaml").write_text(yaml.safe_dump(recipe))
+    shifted = _run_with_another_interval(trained, tmp_path)
     for args in ((shifted,), (other, "--faithfulness", "1")):
         res = drivex("eval", trained, *args, "--data", tiny_data, "--out", tmp_path / "bad")
         assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
@@ -458,10 +470,7 @@ def test_explain_and_app_of_several_runs_play_their_ensemble(trained, tiny_data,
     from drivex.data.datasets import open_dataset
     from drivex.explain.runner import VideoExplainer, make_session
 
-    other = tmp_path / "other"
-    shutil.copytree(trained, other)
-    res = drivex("state-bounds", other, "--data", tiny_data, "--percentile", "30", "--quiet")  # other inputs
-    assert res.returncode == 0, res.stderr
+    other = _run_with_other_inputs(trained, tiny_data, tmp_path)
     clip = next(c for c in open_dataset(tiny_data, "testing") if c.label == 1)
     video = clip.video.path
     alone = [list(VideoExplainer(load_run(r), video)) for r in (trained, other)]
@@ -494,11 +503,7 @@ def test_explain_and_app_of_several_runs_play_their_ensemble(trained, tiny_data,
     summary = json.loads((tmp_path / "bulk" / "summary.json").read_text())
     assert summary["run"] == f"{trained}, {other}" and summary["failed"] == 0
 
-    shifted = tmp_path / "shifted"
-    shutil.copytree(trained, shifted)
-    recipe = yaml.safe_load((shifted / "recipe.yaml").read_text())
-    recipe["env"]["interval"] += 1
-    (shifted / "recipe.yaml").write_text(yaml.safe_dump(recipe))
+    shifted = _run_with_another_interval(trained, tmp_path)
     res = drivex("explain", video, "--run", trained, "--run", shifted, "--rrd", tmp_path / "bad.rrd")
     assert res.returncode == 2 and "cannot join an ensemble" in res.stderr and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "bad.rrd").exists()

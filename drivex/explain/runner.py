@@ -36,10 +36,14 @@ BUNDLED_RUN = Path(drivex.__file__).parent / "assets" / "default_run"
 CHUNK = 16
 
 
-def resolve_run(run: str | Path | None, precision: str | None = "auto", device: str = "cpu") -> LoadedRun:
-    """The given run, or the bundled default model, inference-only, G in ``precision`` (see drivex.precision)."""
+def _require_device(device: str) -> None:
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise DrivexError(f"--device {device}: no CUDA GPU is available here")
+
+
+def resolve_run(run: str | Path | None, precision: str | None = "auto", device: str = "cpu") -> LoadedRun:
+    """The given run, or the bundled default model, inference-only, G in ``precision`` (see drivex.precision)."""
+    _require_device(device)
     if run is not None:
         return load_run(run, precision=precision, device=device)
     if not (BUNDLED_RUN / "agent_best.pt").exists():
@@ -55,8 +59,7 @@ def resolve_runs(runs: str | Path | Sequence[str | Path] | None, precision: str 
     runs = list(runs)
     if len(runs) <= 1:
         return [resolve_run(runs[0] if runs else None, precision, device)]
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise DrivexError(f"--device {device}: no CUDA GPU is available here")
+    _require_device(device)
     return load_ensemble(runs, device=device, precision=precision)
 
 
