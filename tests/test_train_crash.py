@@ -131,3 +131,17 @@ def test_stale_temporaries_of_a_killed_run_are_removed_and_nothing_else(tmp_path
     assert sorted(remove_stale_temporaries(tmp_path)) == sorted(stale)
     assert all(p.exists() for p in kept) and not any(p.exists() for p in stale)
     assert remove_stale_temporaries(tmp_path, also=("train.rrd",)) == [tmp_path / ".train.rrd.z.rrd"]
+
+
+def test_starting_afresh_removes_the_old_runs_agents_and_keeps_the_rest(tmp_path):
+    from drivex.training.agent import clear_run
+
+    old = [tmp_path / n for n in ("state_last.pt", "state_last.rank1.pt", "agent_best.pt", "agent_last.pt",
+                                  "agent_average.pt", "agent_epoch3.pt", "agent_epoch12.pt", "saliency.pt")]
+    kept = [tmp_path / n for n in ("metrics.jsonl", "mine.txt", "agent_mine.pt", "train.rrd")]
+    (tmp_path / "eval_testing").mkdir()
+    for p in old + kept + [tmp_path / "eval_testing" / "agent_epoch1.pt"]:
+        p.write_text("x")
+    assert sorted(clear_run(tmp_path)) == sorted(old)
+    assert all(p.exists() for p in kept) and not any(p.exists() for p in old)
+    assert (tmp_path / "eval_testing" / "agent_epoch1.pt").exists() and clear_run(tmp_path) == []

@@ -53,7 +53,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     """
     from drivex.distributed import env_rank, teardown
     from drivex.training import defaults
-    from drivex.training.agent import AVERAGE, STATE, remove_stale_temporaries, train_agent
+    from drivex.training.agent import STATE, clear_run, remove_stale_temporaries, train_agent
     from drivex.training.preflight import check_training_inputs
     from drivex.training.recipe import load_recipe, resumed_recipe
 
@@ -84,9 +84,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
         raise DrivexError(f"{out}: already holds a run; pass --resume to continue it or --force to start afresh")
     check_training_inputs(recipe, data, out)
     if force and not resume and main:
-        for name in (STATE, "agent_best.pt", "agent_last.pt", AVERAGE, "saliency.pt", *(p.name for p in
-                     out.glob("state_last.rank*.pt"))):
-            (out / name).unlink(missing_ok=True)
+        clear_run(out)
     if out.is_dir() and main:  # what a killed run left half-written; rank 0's alone: another rank cleaning
         # could delete the temporary rank 0's logger already has open (the rename of train.rrd then fails)
         remove_stale_temporaries(out, also=("train.rrd",))

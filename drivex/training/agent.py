@@ -419,6 +419,19 @@ RUN_FILES = (STATE, METRICS, LAST, BEST, AVERAGE, SALIENCY, "recipe.yaml", HELD_
 SALIENCY_RUN_FILES = ("best.pt", "last.pt", "state.pt", "metrics.jsonl", "config.json")
 
 
+def clear_run(out: Path) -> list[Path]:
+    """What ``drivex train --force`` removes before starting afresh in ``out``: the run's agents (best, last,
+    average and every kept epoch's), its resume files (every rank's) and its G, so that nothing of the old
+    run is taken for the new one's. Its evaluations, recordings and anything else in the folder stay.
+    Returns what was removed."""
+    names = (STATE, BEST, LAST, AVERAGE, SALIENCY)
+    gone = [p for p in (*(out / n for n in names), *out.glob("state_last.rank*.pt"), *out.glob("agent_epoch*.pt"))
+            if p.is_file()]
+    for path in gone:
+        path.unlink()
+    return gone
+
+
 _RANK_TEMPORARY = re.compile(r"\.state_last\.rank\d+\.pt\.")  # another rank's resume file, half-written
 
 
