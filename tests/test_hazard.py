@@ -44,6 +44,22 @@ def test_starting_from_g_is_seeded_and_leaves_the_global_generator_alone():
     assert not torch.equal(first.head[0].weight, other.head[0].weight)
 
 
+def test_a_stride_4_detector_marks_a_grid_twice_as_fine_and_its_files_say_so(tmp_path):
+    g = build_saliency_model("lite", (64, 96)).eval()
+    fine = HazardNet.from_saliency(g, stride=4).eval()
+    with torch.no_grad():
+        assert fine(torch.randn(2, 6, 64, 96)).shape == (2, 1, 16, 24) and fine.output_shape == (16, 24)
+        assert torch.equal(fine.stem[0].weight[:, :3], g.stem[0].weight)  # the backbone starts as G's all the same
+    path = tmp_path / "fine.pt"
+    save_saliency_weights(fine, path, {"stride": 4})
+    again = load_hazard_net(path)[0]
+    x = torch.randn(1, 6, 64, 96)
+    with torch.no_grad():
+        assert again.stride == 4 and torch.equal(again(x), fine(x))
+    with pytest.raises(ValueError, match="4 or 8"):
+        HazardNet((64, 96), stride=2)
+
+
 def test_refuses_a_g_other_than_lite():
     with pytest.raises(WeightsError, match="lite G"):
         HazardNet.from_saliency(torch.nn.Conv2d(3, 1, 1))

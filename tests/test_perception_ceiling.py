@@ -148,6 +148,43 @@ def test_detector_trains_on_the_boxes_and_the_ceiling_reads_at_its_peak(bench, w
     assert refused.returncode != 0 and "not a hazard detector" in refused.stderr
 
 
+def test_a_finer_detector_trained_with_negatives_says_whether_there_is_a_hazard(bench, weights, tmp_path):
+    from drivex.attention.hazard import load_hazard_net
+
+    detector = tmp_path / "fine.pt"
+    res = run(bench, "--saliency", weights, "--out", detector, "--epochs", "1", "--threads", "1", "--stride", "4",
+              "--negatives", "0.25", "--target", "centre", script=TRAIN / "hazard_detector.py")
+    assert res.returncode == 0, res.stderr
+    row = json.loads(res.stdout.splitlines()[-1])
+    assert 0.0 <= row["val_peak_in_box"] <= 1.0 and 0.0 <= row["val_confidence_auc"] <= 1.0
+    net, meta = load_hazard_net(detector)
+    assert meta["stride"] == 4 and meta["val_confidence_auc"] == row["val_confidence_auc"]
+    assert net.output_shape == (net.input_shape[0] // 4, net.input_shape[1] // 4)
+    for bad, why in (("1.0", "share of the batch"), ("-0.1", "share of the batch")):
+        refused = run(bench, "--saliency", weights, "--out", tmp_path / "no.pt", "--negatives", bad,
+                      script=TRAIN / "hazard_detector.py")
+        assert refused.returncode == 2 and why in refused.stderr and "Traceback" not in refused.stderr
+    assert not (tmp_path / "no.pt").exists()
+
+
+def test_negatives_are_every_step_without_a_seen_hazard(bench):
+    import numpy as np
+
+    from drivex.data.datasets import open_dataset
+    from drivex.training.hazard import HazardSamples, dangerous_steps, normalised_boxes
+
+    clips = list(open_dataset(bench, "training"))
+    hw, grid = (48, 64), (6, 8)
+    alone = HazardSamples(clips, hw, grid, progress=False)
+    both = HazardSamples(clips, hw, grid, progress=False, negatives=True)
+    seen = sum(int((dangerous_steps(c) & np.isfinite(normalised_boxes(c, hw)).all(1)).sum()) for c in clips)
+    assert len(alone) == len(both) == seen > 0 and not len(alone.negative)
+    assert len(both.negative) == sum(c.num_steps for c in clips) - seen > 0
+    assert np.array_equal(alone.masks, both.masks)  # the hazard steps are the same, whichever is asked
+    assert len(both.frames) == len(clips) >= len(alone.frames)
+    assert both.inputs(np.arange(3), negative=True).shape == (3, 6, *hw)
+
+
 def test_detector_needs_the_synthetic_boxes(tiny_dada, weights, tmp_path):
     res = run(tiny_dada, "--saliency", weights, "--out", tmp_path / "h.pt", script=TRAIN / "hazard_detector.py")
     assert res.returncode != 0 and "hazard boxes" in res.stderr and "Traceback" not in res.stderr

@@ -1,6 +1,7 @@
 """Train the hazard detector (drivex.attention.hazard) on a synthetic benchmark's hazard boxes.
 
     python train/hazard_detector.py BENCH --saliency RUN/saliency.pt --out hazard.pt [--epochs 4]
+        [--target centre] [--stride 4] [--negatives 0.25]
 
 The detector starts from G (a lite G's weights) and is trained on the training split's steps from each
 hazard's onset on (every phase of the frame interval unless --no-phases); the epoch whose validation
@@ -16,6 +17,7 @@ from pathlib import Path
 
 import torch
 
+from drivex.attention.saliency.lite import TAP_STRIDES
 from drivex.errors import DrivexError
 from drivex.training.hazard import HAZARD_TARGETS, HazardTrainConfig, train_hazard
 
@@ -29,6 +31,11 @@ def main() -> None:
     parser.add_argument("--no-phases", action="store_true", help="train on phase 0 of the frame interval only")
     parser.add_argument("--target", choices=HAZARD_TARGETS, default=HazardTrainConfig.target,
                         help="mark every cell inside the hazard's box (box) or a Gaussian at its centre (centre)")
+    parser.add_argument("--stride", type=int, choices=TAP_STRIDES, default=HazardTrainConfig.stride,
+                        help="the detector's grid: 8 (G's) or 4 (twice as fine, for small, far hazards)")
+    parser.add_argument("--negatives", type=float, default=HazardTrainConfig.negatives,
+                        help="share of each batch drawn from steps without a seen hazard, nothing marked "
+                             "(default 0: the hazard's steps alone)")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
@@ -36,7 +43,11 @@ def main() -> None:
         parser.error("--epochs must be >= 1")
     if args.threads:
         torch.set_num_threads(args.threads)
-    config = HazardTrainConfig(epochs=args.epochs, phases=not args.no_phases, target=args.target, seed=args.seed)
+    try:
+        config = HazardTrainConfig(epochs=args.epochs, phases=not args.no_phases, target=args.target,
+                                   stride=args.stride, negatives=args.negatives, seed=args.seed)
+    except ValueError as e:
+        parser.error(str(e))
     try:
         rows = train_hazard(args.bench, args.saliency, args.out, config)
     except DrivexError as e:

@@ -10,7 +10,9 @@ boxes to mark the cells inside the hazard's box from its onset on.
 It is G's lite backbone (:mod:`drivex.attention.saliency.lite`) with a six-channel stem, the standardised
 frame and its difference from the previous step's frame (motion, which tells a cutting-in car from a
 parked one), and a small head on the backbone's multi-level taps: ``forward(x (B, 6, H, W)) -> logits
-(B, 1, H/8, W/8)``, on G's grid. :meth:`HazardNet.from_saliency` starts it from a trained G.
+(B, 1, H/s, W/s)``, on G's grid (``stride`` 8) or on one twice as fine (``stride`` 4: the taps gathered at the
+1/4 level, for the small, far hazards a cell of G's grid is wider than). :meth:`HazardNet.from_saliency`
+starts it from a trained G.
 """
 
 from __future__ import annotations
@@ -21,7 +23,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from drivex.attention.saliency.lite import LiteConfig, LiteSaliency, lite_backbone, lite_taps, taps_channels
+from drivex.attention.saliency.lite import (
+    TAP_STRIDES,
+    LiteConfig,
+    LiteSaliency,
+    lite_backbone,
+    lite_taps,
+    taps_channels,
+)
 from drivex.attention.saliency.prior import output_shape_for
 from drivex.errors import WeightsError
 
@@ -30,33 +39,42 @@ HAZARD_NAME = "hazard"
 
 
 class HazardNet(nn.Module):
-    """Lite backbone on (frame, frame difference), ``forward(x (B, 6, H, W)) -> logits (B, 1, H/8, W/8)``."""
+    """Lite backbone on (frame, frame difference), ``forward(x (B, 6, H, W)) -> logits (B, 1, H/s, W/s)``
+    with ``s`` the ``stride``, 8 or 4."""
 
     name = HAZARD_NAME
-    stride = 8
 
     def __init__(self, input_shape: tuple[int, int] = (240, 320), config: LiteConfig | None = None,
-                 hidden: int = 64):
+                 hidden: int = 64, stride: int = 8):
         super().__init__()
+        if stride not in TAP_STRIDES:
+            raise ValueError(f"the detector's stride is {' or '.join(map(str, TAP_STRIDES))}, not {stride}")
         cfg = config or LiteConfig()
         self.config = cfg
+        self.stride = int(stride)
         self.input_shape = (int(input_shape[0]), int(input_shape[1]))
         self.output_shape = output_shape_for(self.input_shape, self.stride)
         for name, level in lite_backbone(cfg, in_ch=6).items():
             setattr(self, name, level)
-        self.head = nn.Sequential(nn.Conv2d(taps_channels(cfg), hidden, 3, padding=1), nn.ReLU(inplace=True),
-                                  nn.Conv2d(hidden, 1, 1))
+        taps = taps_channels(cfg)
+        if stride == 8:
+            self.head = nn.Sequential(nn.Conv2d(taps, hidden, 3, padding=1), nn.ReLU(inplace=True),
+                                      nn.Conv2d(hidden, 1, 1))
+        else:  # four times the cells: the taps are narrowed first, so the head costs about what stride 8's does
+            self.head = nn.Sequential(nn.Conv2d(taps, hidden, 1), nn.ReLU(inplace=True),
+                                      nn.Conv2d(hidden, hidden, 3, padding=1), nn.ReLU(inplace=True),
+                                      nn.Conv2d(hidden, 1, 1))
         self.to(memory_format=torch.channels_last)
 
     @classmethod
-    def from_saliency(cls, g: LiteSaliency, seed: int = 0) -> HazardNet:
+    def from_saliency(cls, g: LiteSaliency, seed: int = 0, stride: int = 8) -> HazardNet:
         """A detector whose backbone starts as ``g``'s: the stem's frame channels copy G's, its difference
         channels start small and random (seeded), the head fresh."""
         if not isinstance(g, LiteSaliency):
             raise WeightsError(f"the hazard detector starts from a lite G, not {getattr(g, 'name', type(g).__name__)}")
         with torch.random.fork_rng(devices=[]):  # the head's seeded start leaves the caller's generator alone
             torch.manual_seed(seed)
-            net = cls(g.input_shape, g.config)
+            net = cls(g.input_shape, g.config, stride=stride)
         own = net.state_dict()
         for key, value in g.state_dict().items():
             if key.startswith(("stem.", "shallow.", "middle.", "deep.")) and key != "stem.0.weight":
@@ -69,7 +87,7 @@ class HazardNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         assert x.dim() == 4 and x.shape[1] == 6, f"expected (B, 6, H, W), got {tuple(x.shape)}"
-        return self.head(lite_taps(self, x)).contiguous()
+        return self.head(lite_taps(self, x, self.stride)).contiguous()
 
 
 def detector_input(frames: torch.Tensor, previous: torch.Tensor) -> torch.Tensor:
@@ -120,7 +138,7 @@ def load_hazard_net(path: str | Path) -> tuple[HazardNet, dict]:
     meta = read_saliency_meta(path)
     if meta.get("name") != HAZARD_NAME or "input_shape" not in meta:
         raise WeightsError(f"{path.name}: not a hazard detector's weights (a file written by train_hazard)")
-    net = HazardNet(tuple(meta["input_shape"]))
+    net = HazardNet(tuple(meta["input_shape"]), stride=int(meta.get("stride", 8)))  # files before strides: 8
     load_saliency_weights(net, path)
     net.eval()
     return net, meta

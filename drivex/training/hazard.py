@@ -4,8 +4,12 @@ A sample is one step of a clip from the hazard's onset on whose box is seen: the
 previous step's frame, and the cells of G's grid whose centre lies inside the box (or a Gaussian at its
 centre, ``target: centre``). The loss is the
 per-cell binary cross-entropy with the positives weighted up to balance the negatives; frames are
-flipped left-right at random (with their targets). Each epoch is scored on the validation split by the
-share of its samples whose detector peak lies inside the box, and the best epoch's weights are kept.
+flipped left-right at random (with their targets). With ``negatives`` a share of each batch is drawn from
+the steps that show no hazard (before its onset, with the hazard out of view, or in a clip without one),
+with nothing marked, so that the detector's highest probability says *whether* there is a hazard as well
+as where. Each epoch is scored on the validation split by the share of its samples whose detector peak lies
+inside the box (and, with negatives, by how well its highest probability tells the two kinds of step apart),
+and the best epoch's weights are kept.
 Only ``drivex synth`` benchmarks have the boxes; anything else is refused with the reason.
 """
 
@@ -37,6 +41,11 @@ class HazardTrainConfig:
     weight_decay: float = 1e-4
     phases: bool = True
     """Train on every phase of the frame interval (``phase_variants``): up to ``interval`` times the samples."""
+    stride: int = 8
+    """The detector's grid: 8 (G's) or 4 (twice as fine, for the small, far hazards)."""
+    negatives: float = 0.0
+    """Share of each batch drawn from the steps without a seen hazard (nothing marked); 0 trains on the
+    hazard's steps alone. An epoch is one pass over the hazard's steps either way."""
     target: str = "box"
     """What the detector is taught to mark: ``box``, every cell whose centre lies inside the hazard's box;
     ``centre``, a Gaussian at the box's centre (a quarter of the box's size across, 1 at its highest cell),
@@ -46,6 +55,10 @@ class HazardTrainConfig:
     def __post_init__(self) -> None:
         if self.target not in HAZARD_TARGETS:
             raise ValueError(f"target must be one of {', '.join(HAZARD_TARGETS)}, got {self.target!r}")
+        if not 0.0 <= self.negatives < 1.0:
+            raise ValueError(f"negatives is a share of the batch in [0, 1), got {self.negatives}")
+        if round(self.batch_size * self.negatives) >= self.batch_size:
+            raise ValueError(f"negatives={self.negatives} leaves no hazard step in a batch of {self.batch_size}")
 
 
 #: What :attr:`HazardTrainConfig.target` may be.
@@ -83,12 +96,14 @@ def dangerous_steps(clip: Clip) -> np.ndarray:
 
 class HazardSamples:
     """The seen-hazard steps of some clips: per clip its letterboxed frames (T, H, W, 3) uint8, and for every
-    sample its clip, step, target cells (h, w) and box (4,)."""
+    sample its clip, step, target cells (h, w) and box (4,); with ``negatives`` also every other step of
+    every clip (:attr:`negative`, clip and step)."""
 
     def __init__(self, clips: Sequence[Clip], input_hw: tuple[int, int], map_hw: tuple[int, int],
-                 label: str = "loading frames", progress: bool = True, target: str = "box"):
+                 label: str = "loading frames", progress: bool = True, target: str = "box",
+                 negatives: bool = False):
         self.frames: list[np.ndarray] = []
-        where, masks, boxes = [], [], []
+        where, masks, boxes, others = [], [], [], []
         for clip in Progress(list(clips), label, enabled=progress):
             ann = clip.annotation
             if ann is None or "hazard_boxes" not in ann:
@@ -96,24 +111,29 @@ class HazardSamples:
                                 "made by `drivex synth`", clip.video.path)
             b = normalised_boxes(clip, input_hw)
             seen, inside = hazard_cells(b, dangerous_steps(clip), map_hw)
-            if not seen.any():
+            if not (seen.any() or negatives):
                 continue
             self.frames.append(clip.letterboxed_frames(clip.letterbox(input_hw)))
+            k = len(self.frames) - 1
             for t in np.flatnonzero(seen):
-                where.append((len(self.frames) - 1, t))
+                where.append((k, t))
                 masks.append(inside[t] if target == "box" else centre_heat(b[t], map_hw))
                 boxes.append(b[t])
+            if negatives:
+                others.extend((k, t) for t in np.flatnonzero(~seen))
         self.where = np.asarray(where, dtype=np.int64).reshape(-1, 2)
+        self.negative = np.asarray(others, dtype=np.int64).reshape(-1, 2)
         self.masks = torch.from_numpy(np.asarray(masks, dtype=np.float32).reshape(-1, *map_hw))[:, None]
         self.boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
 
     def __len__(self) -> int:
         return len(self.where)
 
-    def inputs(self, index: np.ndarray) -> torch.Tensor:
-        """The detector's input (N, 6, H, W) for the samples ``index``."""
-        cur = np.stack([self.frames[c][t] for c, t in self.where[index]])
-        prev = np.stack([self.frames[c][max(t - 1, 0)] for c, t in self.where[index]])
+    def inputs(self, index: np.ndarray, negative: bool = False) -> torch.Tensor:
+        """The detector's input (N, 6, H, W) for the samples ``index`` (of :attr:`negative` if ``negative``)."""
+        steps = (self.negative if negative else self.where)[index]
+        cur = np.stack([self.frames[c][t] for c, t in steps])
+        prev = np.stack([self.frames[c][max(t - 1, 0)] for c, t in steps])
         return detector_input(model_input(cur), model_input(prev))
 
 
@@ -125,17 +145,35 @@ def detect_clip(net: HazardNet, frames: np.ndarray, chunk: int = 32) -> torch.Te
         return torch.cat([net(detector_input(x[i:i + chunk], prev[i:i + chunk])) for i in range(0, len(x), chunk)])
 
 
+def _batches(n: int, batch: int):
+    return (np.arange(lo, min(lo + batch, n)) for lo in range(0, n, batch))
+
+
 def peak_share(net: HazardNet, samples: HazardSamples, batch: int = 32) -> float:
     """Share of ``samples`` whose detector peak lies inside the hazard's box (NaN without samples)."""
     if not len(samples):
         return float("nan")
     net.eval()
-    hits = []
     with torch.no_grad():
-        for lo in range(0, len(samples), batch):
-            idx = np.arange(lo, min(lo + batch, len(samples)))
-            hits.append(points_in_boxes(map_peaks(net(samples.inputs(idx))), samples.boxes[idx]))
+        hits = [points_in_boxes(map_peaks(net(samples.inputs(idx))), samples.boxes[idx])
+                for idx in _batches(len(samples), batch)]
     return float(np.concatenate(hits).mean())
+
+
+def confidence_auc(net: HazardNet, samples: HazardSamples, batch: int = 32) -> float:
+    """AUROC of the detector's highest logit between ``samples``' hazard steps and its :attr:`negative` ones
+    (NaN without both): whether its confidence tells a step with a hazard from one without."""
+    from sklearn.metrics import roc_auc_score
+
+    if not len(samples) or not len(samples.negative):
+        return float("nan")
+    net.eval()
+    with torch.no_grad():
+        top = [net(samples.inputs(idx, negative)).flatten(1).amax(1)
+               for negative, n in ((False, len(samples)), (True, len(samples.negative)))
+               for idx in _batches(n, batch)]
+    scores = torch.cat(top).numpy()
+    return float(roc_auc_score(np.r_[np.ones(len(samples)), np.zeros(len(samples.negative))], scores))
 
 
 def train_hazard(data: str | Path, saliency: str | Path, out: str | Path, config: HazardTrainConfig | None = None,
@@ -145,20 +183,26 @@ def train_hazard(data: str | Path, saliency: str | Path, out: str | Path, config
     cfg = config or HazardTrainConfig()
     g = build_saliency_model("lite")
     load_saliency_weights(g, saliency)
-    net = HazardNet.from_saliency(g, seed=cfg.seed)
+    net = HazardNet.from_saliency(g, seed=cfg.seed, stride=cfg.stride)
     input_hw, map_hw = net.input_shape, net.output_shape
     train_clips = list(open_dataset(data, "training", interval=interval))
     if cfg.phases:
         train_clips = [c for group in phase_variants(data, "training", train_clips, interval) for c in group]
-    train = HazardSamples(train_clips, input_hw, map_hw, "loading training frames", progress, cfg.target)
+    with_negatives = cfg.negatives > 0
+    train = HazardSamples(train_clips, input_hw, map_hw, "loading training frames", progress, cfg.target,
+                          with_negatives)
     val = HazardSamples(list(open_dataset(data, "validation", interval=interval)), input_hw, map_hw,
-                        "loading validation frames", progress)
-    if len(train) < cfg.batch_size:
+                        "loading validation frames", progress, negatives=with_negatives)
+    n_neg = round(cfg.batch_size * cfg.negatives)
+    n_pos = cfg.batch_size - n_neg
+    if with_negatives and not len(train.negative):
+        raise DataError("the training split has no step without a seen hazard to draw negatives from", data)
+    if len(train) < n_pos:
         raise DataError(f"only {len(train)} training steps show a hazard from its onset on: too few to train "
                         "the detector", data)
     rng = np.random.default_rng(cfg.seed)
     opt = torch.optim.AdamW(net.parameters(), cfg.lr, weight_decay=cfg.weight_decay)
-    batches = len(train) // cfg.batch_size
+    batches = len(train) // n_pos
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * batches)
     positive = float(train.masks.mean())
     loss_fn = nn.BCEWithLogitsLoss(pos_weight=torch.tensor((1.0 - positive) / positive))
@@ -169,8 +213,11 @@ def train_hazard(data: str | Path, saliency: str | Path, out: str | Path, config
         bar = Progress(range(batches), f"hazard detector, epoch {epoch + 1}/{cfg.epochs}", enabled=progress)
         total = 0.0
         for k in bar:
-            idx = order[k * cfg.batch_size:(k + 1) * cfg.batch_size]
+            idx = order[k * n_pos:(k + 1) * n_pos]
             x, y = train.inputs(idx), train.masks[idx]
+            if n_neg:  # steps without a hazard: nothing is marked
+                x = torch.cat([x, train.inputs(rng.integers(0, len(train.negative), n_neg), negative=True)])
+                y = torch.cat([y, y.new_zeros((n_neg, *y.shape[1:]))])
             if rng.random() < 0.5:
                 x, y = x.flip(3), y.flip(3)
             loss = loss_fn(net(x), y)
@@ -182,8 +229,10 @@ def train_hazard(data: str | Path, saliency: str | Path, out: str | Path, config
             bar.set(loss=total / (k + 1))
         share = peak_share(net, val)
         rows.append({"epoch": epoch + 1, "loss": total / batches, "val_peak_in_box": share})
+        if with_negatives:
+            rows[-1]["val_confidence_auc"] = confidence_auc(net, val)
         if not share <= best:  # NaN (no validation hazard) keeps the last epoch
             best = share
-            save_saliency_weights(net, out, {"config": asdict(cfg), "epoch": epoch + 1, "val_peak_in_box": share,
+            save_saliency_weights(net, out, {"config": asdict(cfg), "stride": cfg.stride, **rows[-1],
                                              "trained_on": str(Path(data).resolve()), "saliency": str(saliency)})
     return rows

@@ -80,13 +80,24 @@ def taps_channels(cfg: LiteConfig) -> int:
     return cfg.shallow + cfg.middle + cfg.deep
 
 
-def lite_taps(net: nn.Module, x: torch.Tensor) -> torch.Tensor:
-    """The levels of :func:`lite_backbone` held by ``net`` on ``x`` (B, C, H, W): the 1/4 level pooled to 1/8,
-    the 1/8 level and the 1/16 level brought back to 1/8, concatenated (B, shallow + middle + deep, H/8, W/8)."""
+def lite_taps(net: nn.Module, x: torch.Tensor, stride: int = 8) -> torch.Tensor:
+    """The levels of :func:`lite_backbone` held by ``net`` on ``x`` (B, C, H, W), concatenated at 1/``stride``
+    (B, shallow + middle + deep, H/stride, W/stride). At 1/8 (G's grid): the 1/4 level pooled, the 1/8 level and
+    the 1/16 level brought back to 1/8; at 1/4: the 1/4 level and the coarser two brought up to it."""
+    if stride not in TAP_STRIDES:
+        raise ValueError(f"taps are at a stride of {' or '.join(map(str, TAP_STRIDES))}, not {stride}")
     quarter = net.shallow(net.stem(x.contiguous(memory_format=torch.channels_last)))
     eighth = net.middle(quarter)
-    deep = F.interpolate(net.deep(eighth), size=eighth.shape[2:], mode="bilinear", align_corners=False)
-    return torch.cat([F.avg_pool2d(quarter, 2), eighth, deep], dim=1)
+    if stride == 8:
+        deep = F.interpolate(net.deep(eighth), size=eighth.shape[2:], mode="bilinear", align_corners=False)
+        return torch.cat([F.avg_pool2d(quarter, 2), eighth, deep], dim=1)
+    size = quarter.shape[2:]
+    up = [F.interpolate(level, size=size, mode="bilinear", align_corners=False) for level in (eighth, net.deep(eighth))]
+    return torch.cat([quarter, *up], dim=1)
+
+
+#: The resolutions :func:`lite_taps` can gather the levels at.
+TAP_STRIDES = (4, 8)
 
 
 class LiteSaliency(nn.Module):
