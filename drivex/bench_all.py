@@ -7,6 +7,8 @@ Sections (each a dict in the JSON; the text table lists them with their targets)
   explain_mlnet    `drivex explain` with a DRIVE-format run (MLNet 480x640, SAC), fp32 and bf16:
                    seconds per step, start-up included, and the bf16 speed-up
   explain_memory   peak RSS of `drivex explain` on a short video and on one 10x longer
+  explain_ensemble `drivex explain` of a 3-member ensemble, its members sharing one G (decode, bottom-up pass
+                   and flow shared) and with distinct Gs, each over one run's time
   env              ms per environment step with the bottom-up cache off, cold and warm
   updates          TD3 and SAC update ms on the same networks and batch, interleaved
   replay           replay memory per million transitions (fp32 and fp16 states)
@@ -114,6 +116,47 @@ def bench_explain_lite(tmp: Path, quick: bool) -> dict:
     default = _explain_row(run_explain(video, tmp), seconds)
     every = _explain_row(run_explain(video, tmp, ["--interval", "1"]), seconds)
     return {"video_s": seconds, "default_interval": default, "interval_1": every}
+
+
+def run_with_nudged_g(src: Path, out: Path, seed: int = 0) -> Path:
+    """A copy of the run ``src`` whose G's weights are nudged (seeded): the same work per step, another G."""
+    import shutil
+
+    import torch
+
+    from drivex.attention.saliency.weights import load_saliency_weights, read_saliency_meta, save_saliency_weights
+    from drivex.runs import SALIENCY, load_run
+
+    shutil.copytree(src, out)
+    g = load_run(src).observer.model.float()
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for w in g.parameters():
+            w.add_(torch.randn(w.shape, generator=gen) * 1e-4)
+    meta = read_saliency_meta(src / SALIENCY)
+    save_saliency_weights(g, out / SALIENCY, {k: v for k, v in meta.items() if k not in ("name", "input_shape",
+                                                                                           "fingerprint")})
+    load_saliency_weights(g, out / SALIENCY)  # the copy loads as a G file
+    return out
+
+
+def bench_explain_ensemble(tmp: Path, quick: bool, members: int = 3) -> dict:
+    """`drivex explain` of an ensemble of the bundled run with itself (one G: the decode, G's bottom-up pass
+    and the flow are shared) and of copies with nudged Gs (nothing shared), against the run alone; whole
+    processes on one video, so the ratios are the cost of the members."""
+    from drivex.explain.runner import BUNDLED_RUN
+
+    seconds = 5.0 if quick else 10.0
+    video = moving_video(tmp / f"ensemble_{seconds:g}s.avi", seconds)
+    others = [run_with_nudged_g(BUNDLED_RUN, tmp / f"other_g{k}", seed=k) for k in range(1, members)]
+    alone = _explain_row(run_explain(video, tmp), seconds)
+    same = _explain_row(run_explain(video, tmp, [a for _ in range(members) for a in ("--run", str(BUNDLED_RUN))]),
+                        seconds)
+    distinct = _explain_row(run_explain(video, tmp, ["--run", str(BUNDLED_RUN),
+                                                     *[a for o in others for a in ("--run", str(o))]]), seconds)
+    return {"video_s": seconds, "members": members, "alone": alone, "same_g": same, "distinct_g": distinct,
+            "same_g_over_alone": same["wall_s"] / alone["wall_s"],
+            "distinct_g_over_alone": distinct["wall_s"] / alone["wall_s"]}
 
 
 def drive_format_run(out: Path, seed: int = 0) -> Path:
@@ -264,6 +307,7 @@ SECTIONS: dict[str, Callable[..., dict]] = {
     "explain_lite": lambda tmp, quick: bench_explain_lite(tmp, quick),
     "explain_mlnet": lambda tmp, quick: bench_explain_mlnet(tmp, quick),
     "explain_memory": lambda tmp, quick: bench_explain_memory(tmp, quick),
+    "explain_ensemble": lambda tmp, quick: bench_explain_ensemble(tmp, quick),
     "env": lambda tmp, quick: bench_env_steps(tmp, quick),
     "updates": lambda tmp, quick: bench_updates(quick),
     "replay": lambda tmp, quick: bench_replay(100_000 if quick else 200_000),
@@ -345,6 +389,10 @@ def format_table(r: dict) -> str:
         rows += [(f"explain peak RSS MiB, {mem['short']['video_s']:g} s / {mem['long']['video_s']:g} s video",
                   f"{_f(mem['short']['max_rss_mb'], '.0f')} / {_f(mem['long']['max_rss_mb'], '.0f')}", ""),
                  ("explain peak RSS, 10x longer / short", _f(mem["rss_ratio"]), "<= 1.1")]
+    if "explain_ensemble" in r:
+        e = r["explain_ensemble"]
+        rows += [(f"explain of {e['members']} members, one G / distinct Gs, over one run ({e['video_s']:g} s video, "
+                  "whole process)", f"{_f(e['same_g_over_alone'])}x / {_f(e['distinct_g_over_alone'])}x", "")]
     if "synth" in r:
         s = r["synth"]
         rows.append((f"synth frames/s ({s['size']}), wall / per core", f"{s['fps_wall']} / {s['fps_cpu']}", ""))

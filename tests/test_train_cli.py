@@ -507,3 +507,30 @@ def test_explain_and_app_of_several_runs_play_their_ensemble(trained, tiny_data,
     res = drivex("explain", video, "--run", trained, "--run", shifted, "--rrd", tmp_path / "bad.rrd")
     assert res.returncode == 2 and "cannot join an ensemble" in res.stderr and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "bad.rrd").exists()
+
+
+def test_an_ensemble_shares_the_bottom_up_pass_between_members_with_the_same_g(trained, tiny_data, tmp_path):
+    """Members with one G get one bottom-up pass per chunk between them, a member with another G its own,
+    and every member's steps are what it does alone."""
+    from drivex.bench_all import run_with_nudged_g
+    from drivex.data.datasets import open_dataset
+    from drivex.explain.runner import EnsembleExplainer, VideoExplainer
+
+    video = next(c for c in open_dataset(tiny_data, "testing") if c.label == 1).video.path
+    agents = [load_run(r) for r in (trained, trained, run_with_nudged_g(trained, tmp_path / "nudged"))]
+    alone = [list(VideoExplainer(a, video)) for a in agents]
+    assert not np.allclose(alone[0][3].bottom_up, alone[2][3].bottom_up)  # the nudged G sees otherwise
+    calls = [0, 0, 0]
+    for k, a in enumerate(agents):
+        def counted(x, bottom_up=a.observer.bottom_up, k=k):
+            calls[k] += 1
+            return bottom_up(x)
+        a.observer.bottom_up = counted
+    together = list(EnsembleExplainer(agents, video, chunk=4))
+    chunks = -(-len(together) // 4)
+    assert calls == [chunks, 0, chunks]
+    for step, rec in enumerate(together):
+        assert rec.member_scores == pytest.approx([a[step].score for a in alone], abs=1e-6)
+        np.testing.assert_allclose(rec.bottom_up, np.mean([a[step].bottom_up for a in alone], axis=0), atol=1e-6)
+        np.testing.assert_allclose(rec.fixation_input_xy, np.mean([a[step].fixation_input_xy for a in alone], 0),
+                                   atol=1e-4)

@@ -20,7 +20,7 @@ def bench() -> None:
 @bench.command("all")
 @click.option("--quick", is_flag=True, help="Shorter videos and fewer repeats (under 5 minutes on 2 cores).")
 @click.option("--only", "only", multiple=True, help="Run only these sections (repeatable): explain_lite, "
-              "explain_mlnet, explain_memory, env, updates, replay, synth.")
+              "explain_mlnet, explain_memory, explain_ensemble, env, updates, replay, synth.")
 @click.option("--threads", type=click.IntRange(min=1), default=None,
               help="torch threads here and in each explain process (default: torch's, one per core).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the Markdown table.")

@@ -123,43 +123,101 @@ class VideoExplainer:
         """The decoded chunks, produced one ahead in a background thread (decode overlaps G)."""
         return prefetch(self._decoded_chunks(), depth=1)
 
-    @torch.no_grad()
     def __iter__(self) -> Iterator[ExplanationRecord]:
-        observer, learner, lb = self.agent.observer, self.agent.learner, self.letterbox
-        device = next(observer.model.parameters()).device
-        lstm = zero_lstm_state(1, learner.config.network.hidden, device)
-        prev_fix, prev_score, prev_frame, history, step = None, None, None, None, 0
-        for chunk, padded in self._chunks():
-            x = model_input(padded, device)  # one host-to-device copy per chunk, of uint8
+        for records in _play([self], self._chunks()):
+            yield records[0]
+
+    def shifts(self, bu: BottomUp, padded: np.ndarray) -> np.ndarray | None:
+        """(n,) the domain shift of a chunk's steps from its bottom-up pass (None if the run has no domain)."""
+        domain = self.agent.domain
+        return None if domain is None else domain.score(
+            domain_features(bu.volume, padded, self.letterbox.image_region(padded.shape[1:3]), domain.features))
+
+
+class _Walk:
+    """One agent's walk through a video's steps: its LSTM state, last fixation and score and what its state
+    carries. :meth:`step` is given what depends on the frames alone (G's bottom-up pass, the flow, the domain
+    shift), so that several agents with the same G can share them."""
+
+    def __init__(self, explainer: VideoExplainer):
+        self.explainer = explainer
+        learner, observer = explainer.agent.learner, explainer.agent.observer
+        self.device = next(observer.model.parameters()).device
+        self.lstm = zero_lstm_state(1, learner.config.network.hidden, self.device)
+        self.prev_fix: torch.Tensor | None = None
+        self.prev_score: torch.Tensor | None = None
+        self.history: torch.Tensor | None = None
+        self.count = 0
+
+    def step(self, x: torch.Tensor, padded: np.ndarray, frame, bu: BottomUp, flow: torch.Tensor | None,
+             shift: float | None) -> ExplanationRecord:
+        """One step on ``frame``: ``x`` (1, 3, H, W) its model input, ``padded`` (H, W, 3) its letterboxed frame."""
+        ex = self.explainer
+        observer, learner, lb = ex.agent.observer, ex.agent.learner, ex.letterbox
+        td = None if self.prev_fix is None else observer.top_down(x, self.prev_fix)
+        obs = observer.observe(bu, td, self.prev_score, fixation_xy=self.prev_fix, flow=flow, history=self.history)
+        self.history = obs.history
+        action, self.lstm = learner.act(obs.state, self.lstm, explore=False)
+        score = float(((action[0, 0] + 1) / 2).clamp(0, 1))
+        fix_in = lb.action_to_point(action[0, 1:].cpu().numpy())
+        fix_video = lb.to_source(fix_in)
+        maps = ex.crop(torch.cat([obs.bottom_up, obs.top_down, obs.fused]))
+        ann = ex.annotations
+        record = ExplanationRecord(
+            step=self.count, frame_index=frame.index, time_s=frame.time_s, frame=frame.rgb,
+            bottom_up=maps[0], top_down=maps[1], fused=maps[2], fusion_weight=float(obs.fusion_weight[0]),
+            fixation_input_xy=(float(fix_in[0]), float(fix_in[1])),
+            fixation_video_xy=(float(fix_video[0]), float(fix_video[1])), score=score,
+            gt_fixation_video_xy=None if ann is None else ann.fixation_at(frame.index),
+            hazard_box=None if ann is None else ann.box_at(frame.index), domain_shift=shift)
+        if ex.on_step is not None:
+            ex.on_step(self.count, StepContext(padded, self.lstm, score, obs.history))
+        self.prev_fix = torch.as_tensor(fix_in, dtype=torch.float32, device=self.device)[None]
+        self.prev_score = torch.tensor([score], device=self.device)
+        self.count += 1
+        return record
+
+
+def _g_key(observer) -> tuple:
+    """What decides whether two observers' bottom-up passes are the same: G's weights, precision and device."""
+    from drivex.attention.saliency.weights import weights_fingerprint
+
+    return weights_fingerprint(observer.model), observer.precision, str(observer.device)
+
+
+@torch.no_grad()
+def _play(members: Sequence[VideoExplainer], chunks: Iterator[tuple[list, np.ndarray]]) -> Iterator[list]:
+    """Every member's record of each step of ``chunks`` (the first member's decoded frames), in lockstep.
+
+    What depends on the frames alone is computed once for the members that agree on it: G's bottom-up pass
+    once per distinct G (its weights, precision and device), each step's flow once per kind of flow; each
+    member then takes its own top-down pass, state and action."""
+    walks = [_Walk(m) for m in members]
+    groups: dict[tuple, list[int]] = {}
+    for k, m in enumerate(members):
+        groups.setdefault(_g_key(m.agent.observer) if len(members) > 1 else (), []).append(k)
+    prev_frame = None
+    for chunk, padded in chunks:
+        passes: list = [None] * len(members)
+        for ks in groups.values():
+            observer = members[ks[0]].agent.observer
+            x = model_input(padded, observer.device)  # one host-to-device copy per chunk and G, of uint8
             bu = observer.bottom_up(x)
-            domain = self.agent.domain
-            shifts = None if domain is None else domain.score(
-                domain_features(bu.volume, padded, lb.image_region(padded.shape[1:3]), domain.features))
-            for j, frame in enumerate(chunk):
-                bu_j = BottomUp(bu.saliency[j:j + 1], bu.volume[j:j + 1])
-                td = None if prev_fix is None else observer.top_down(x[j:j + 1], prev_fix)
-                flow = observer.motion(prev_frame, padded[j:j + 1])
-                obs = observer.observe(bu_j, td, prev_score, fixation_xy=prev_fix, flow=flow, history=history)
-                prev_frame, history = padded[j:j + 1], obs.history
-                action, lstm = learner.act(obs.state, lstm, explore=False)
-                score = float(((action[0, 0] + 1) / 2).clamp(0, 1))
-                fix_in = lb.action_to_point(action[0, 1:].cpu().numpy())
-                fix_video = lb.to_source(fix_in)
-                maps = self.crop(torch.cat([obs.bottom_up, obs.top_down, obs.fused]))
-                ann = self.annotations
-                yield ExplanationRecord(
-                    step=step, frame_index=frame.index, time_s=frame.time_s, frame=frame.rgb,
-                    bottom_up=maps[0], top_down=maps[1], fused=maps[2], fusion_weight=float(obs.fusion_weight[0]),
-                    fixation_input_xy=(float(fix_in[0]), float(fix_in[1])),
-                    fixation_video_xy=(float(fix_video[0]), float(fix_video[1])), score=score,
-                    gt_fixation_video_xy=None if ann is None else ann.fixation_at(frame.index),
-                    hazard_box=None if ann is None else ann.box_at(frame.index),
-                    domain_shift=None if shifts is None else float(shifts[j]))
-                if self.on_step is not None:
-                    self.on_step(step, StepContext(padded[j], lstm, score, obs.history))
-                prev_fix = torch.as_tensor(fix_in, dtype=torch.float32, device=device)[None]
-                prev_score = torch.tensor([score], device=device)
-                step += 1
+            for k in ks:
+                passes[k] = (x, bu, members[k].shifts(bu, padded))
+        for j, frame in enumerate(chunk):
+            flows: dict[tuple, torch.Tensor | None] = {}
+            records = []
+            for walk, m, (x, bu, shifts) in zip(walks, members, passes, strict=True):
+                observer = m.agent.observer
+                flow_key = (observer.needs_motion, observer.flow, observer.map_hw(), str(observer.device))
+                if flow_key not in flows:
+                    flows[flow_key] = observer.motion(prev_frame, padded[j:j + 1])
+                records.append(walk.step(x[j:j + 1], padded[j], frame, BottomUp(bu.saliency[j:j + 1],
+                                                                                bu.volume[j:j + 1]),
+                                         flows[flow_key], None if shifts is None else float(shifts[j])))
+            prev_frame = padded[j:j + 1]
+            yield records
 
 
 def merge_records(records: Sequence[ExplanationRecord]) -> ExplanationRecord:
@@ -192,7 +250,9 @@ class EnsembleExplainer:
 
     Each member plays the video on its own (its own fixations, top-down maps and LSTM state), as in
     ``drivex eval RUN RUN2 ...``; each step's record is the mean of the members' (:func:`merge_records`).
-    It takes the time of one agent per member. ``on_step(member, step, context)`` sees every member's step.
+    The video is decoded once, and members with the same G (a run's epochs, runs that share a G) share its
+    bottom-up pass and the flow, so each member beyond the first adds a top-down pass and its policy per
+    step. ``on_step(member, step, context)`` sees every member's step.
     """
 
     def __init__(self, agents: Sequence[LoadedRun], video: Path, interval: int | None = None,
@@ -216,7 +276,7 @@ class EnsembleExplainer:
         return self.members[0].first_frame_age_s
 
     def __iter__(self) -> Iterator[ExplanationRecord]:
-        for records in zip(*self.members, strict=True):
+        for records in _play(self.members, self.members[0]._chunks()):
             yield merge_records(records)
 
 
