@@ -7,8 +7,8 @@ Sections (each a dict in the JSON; the text table lists them with their targets)
   explain_mlnet    `drivex explain` with a DRIVE-format run (MLNet 480x640, SAC), fp32 and bf16:
                    seconds per step, start-up included, and the bf16 speed-up
   explain_memory   peak RSS of `drivex explain` on a short video and on one 10x longer
-  explain_ensemble `drivex explain` of a 3-member ensemble, its members sharing one G (decode, bottom-up pass
-                   and flow shared) and with distinct Gs, each over one run's time
+  explain_ensemble `drivex explain` of a 3-member ensemble, its members sharing one G (its bottom-up pass
+                   shared) and with distinct Gs, each over one run's time (decode and flow shared in both)
   env              ms per environment step with the bottom-up cache off, cold and warm
   updates          TD3 and SAC update ms on the same networks and batch, interleaved
   replay           replay memory per million transitions (fp32 and fp16 states)
@@ -141,9 +141,9 @@ def run_with_nudged_g(src: Path, out: Path, seed: int = 0) -> Path:
 
 
 def bench_explain_ensemble(tmp: Path, quick: bool, members: int = 3) -> dict:
-    """`drivex explain` of an ensemble of the bundled run with itself (one G: the decode, G's bottom-up pass
-    and the flow are shared) and of copies with nudged Gs (nothing shared), against the run alone; whole
-    processes on one video, so the ratios are the cost of the members."""
+    """`drivex explain` of an ensemble of the bundled run with itself (one G: its bottom-up pass is shared,
+    as are the decode and the flow) and of copies with nudged Gs (a bottom-up pass each), against the run
+    alone; whole processes on one video, so the ratios are the cost of the members."""
     from drivex.explain.runner import BUNDLED_RUN
 
     seconds = 5.0 if quick else 10.0

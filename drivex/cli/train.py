@@ -35,7 +35,8 @@ def _curve_logger(path: Path):
 @click.option("--resume", is_flag=True,
               help="Continue the run in --out from its last finished epoch, with the run's own recipe.yaml "
                    "(--set may change train.epochs, train.threads and where it trains, nothing it learns).")
-@click.option("--force", is_flag=True, help="Start afresh even if --out already holds a run.")
+@click.option("--force", is_flag=True, help="Start afresh even if --out already holds a run: its agents (kept "
+              "epochs included), resume files and saliency.pt are removed; its evaluations and other files stay.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def train(config: Path | None, data: Path | None, out: Path | None, overrides: tuple[str, ...], resume: bool,
           force: bool, quiet: bool) -> None:

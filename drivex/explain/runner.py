@@ -250,9 +250,9 @@ class EnsembleExplainer:
 
     Each member plays the video on its own (its own fixations, top-down maps and LSTM state), as in
     ``drivex eval RUN RUN2 ...``; each step's record is the mean of the members' (:func:`merge_records`).
-    The video is decoded once, and members with the same G (a run's epochs, runs that share a G) share its
-    bottom-up pass and the flow, so each member beyond the first adds a top-down pass and its policy per
-    step. ``on_step(member, step, context)`` sees every member's step.
+    The video is decoded once and its flow computed once (per kind of flow), and members with the same G (a
+    run's epochs, runs that share a G) share its bottom-up pass, so each such member beyond the first adds
+    a top-down pass and its policy per step. ``on_step(member, step, context)`` sees every member's step.
     """
 
     def __init__(self, agents: Sequence[LoadedRun], video: Path, interval: int | None = None,
