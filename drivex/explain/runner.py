@@ -142,7 +142,7 @@ class _Walk:
     def __init__(self, explainer: VideoExplainer):
         self.explainer = explainer
         learner, observer = explainer.agent.learner, explainer.agent.observer
-        self.device = next(observer.model.parameters()).device
+        self.device = observer.device
         self.lstm = zero_lstm_state(1, learner.config.network.hidden, self.device)
         self.prev_fix: torch.Tensor | None = None
         self.prev_score: torch.Tensor | None = None

@@ -149,31 +149,26 @@ def _batches(n: int, batch: int):
     return (np.arange(lo, min(lo + batch, n)) for lo in range(0, n, batch))
 
 
-def peak_share(net: HazardNet, samples: HazardSamples, batch: int = 32) -> float:
-    """Share of ``samples`` whose detector peak lies inside the hazard's box (NaN without samples)."""
-    if not len(samples):
-        return float("nan")
-    net.eval()
-    with torch.no_grad():
-        hits = [points_in_boxes(map_peaks(net(samples.inputs(idx))), samples.boxes[idx])
-                for idx in _batches(len(samples), batch)]
-    return float(np.concatenate(hits).mean())
-
-
-def confidence_auc(net: HazardNet, samples: HazardSamples, batch: int = 32) -> float:
-    """AUROC of the detector's highest logit between ``samples``' hazard steps and its :attr:`negative` ones
-    (NaN without both): whether its confidence tells a step with a hazard from one without."""
+def validation_row(net: HazardNet, samples: HazardSamples, negatives: bool, batch: int = 32) -> dict:
+    """An epoch's validation figures, from one pass over ``samples``: ``val_peak_in_box``, the share of its
+    hazard steps whose detector peak lies inside the box, and with ``negatives`` ``val_confidence_auc``, the
+    AUROC of the highest logit between those steps and the :attr:`~HazardSamples.negative` ones, i.e.
+    whether the detector's confidence tells a step with a hazard from one without (NaN without steps)."""
     from sklearn.metrics import roc_auc_score
 
-    if not len(samples) or not len(samples.negative):
-        return float("nan")
     net.eval()
     with torch.no_grad():
-        top = [net(samples.inputs(idx, negative)).flatten(1).amax(1)
-               for negative, n in ((False, len(samples)), (True, len(samples.negative)))
-               for idx in _batches(n, batch)]
-    scores = torch.cat(top).numpy()
-    return float(roc_auc_score(np.r_[np.ones(len(samples)), np.zeros(len(samples.negative))], scores))
+        hazard = [net(samples.inputs(idx)) for idx in _batches(len(samples), batch)]
+        others = [net(samples.inputs(idx, negative=True)).flatten(1).amax(1)
+                  for idx in _batches(len(samples.negative) if negatives else 0, batch)]
+    maps = torch.cat(hazard) if hazard else None
+    row = {"val_peak_in_box": float("nan") if maps is None else
+           float(points_in_boxes(map_peaks(maps), samples.boxes).mean())}
+    if negatives:
+        row["val_confidence_auc"] = float("nan") if maps is None or not others else float(roc_auc_score(
+            np.r_[np.ones(len(maps)), np.zeros(len(samples.negative))],
+            torch.cat([maps.flatten(1).amax(1), *others]).numpy()))
+    return row
 
 
 def train_hazard(data: str | Path, saliency: str | Path, out: str | Path, config: HazardTrainConfig | None = None,
@@ -227,10 +222,8 @@ def train_hazard(data: str | Path, saliency: str | Path, out: str | Path, config
             sched.step()
             total += loss.item()
             bar.set(loss=total / (k + 1))
-        share = peak_share(net, val)
-        rows.append({"epoch": epoch + 1, "loss": total / batches, "val_peak_in_box": share})
-        if with_negatives:
-            rows[-1]["val_confidence_auc"] = confidence_auc(net, val)
+        rows.append({"epoch": epoch + 1, "loss": total / batches, **validation_row(net, val, with_negatives)})
+        share = rows[-1]["val_peak_in_box"]
         if not share <= best:  # NaN (no validation hazard) keeps the last epoch
             best = share
             save_saliency_weights(net, out, {"config": asdict(cfg), "stride": cfg.stride, **rows[-1],
