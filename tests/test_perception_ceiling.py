@@ -143,7 +143,7 @@ def test_detector_trains_on_the_boxes_and_the_ceiling_reads_at_its_peak(bench, w
     looks = result["fixation_distance_480x640"]
     assert "the image detector's peak from the hazard's onset on, the median before" in looks
     assert all(0.0 < px < 800.0 for px in looks.values())
-    assert 0.05 <= result["detector_threshold"] <= 0.95 and any("fitted on the training split" in k for k in looks)
+    assert 0.0 < result["detector_threshold"] < 1.0 and any("fitted on the training split" in k for k in looks)
     refused = run(bench, "--saliency", weights, "--detector", weights)
     assert refused.returncode != 0 and "not a hazard detector" in refused.stderr
 
@@ -189,3 +189,36 @@ def test_detector_needs_the_synthetic_boxes(tiny_dada, weights, tmp_path):
     res = run(tiny_dada, "--saliency", weights, "--out", tmp_path / "h.pt", script=TRAIN / "hazard_detector.py")
     assert res.returncode != 0 and "hazard boxes" in res.stderr and "Traceback" not in res.stderr
     assert not (tmp_path / "h.pt").exists()
+
+
+def test_the_confidence_gate_works_on_the_detectors_own_scale():
+    """A detector whose probabilities all lie above 0.95, higher while the hazard is there, is still gated
+    where it is sure: looking at its peak then and at the median point otherwise beats the median point."""
+    import numpy as np
+    import torch
+
+    sys.path.insert(0, str(TRAIN))
+    from perception_ceiling import DETECTOR, ClipView, fixations, looked_at
+
+    steps, h, w, onset = 20, 6, 8, 14
+    box = np.array([0.7, 0.7, 0.9, 0.9])
+    boxes = np.where(np.arange(steps)[:, None] >= onset, box, np.nan)
+    gaze = np.where(np.isfinite(boxes[:, :1]), [0.8, 0.8], [0.5, 0.5])
+    peak = np.where(np.isfinite(boxes[:, :1]), [0.8, 0.8], [0.1, 0.1])  # somewhere else before the hazard
+    logits = torch.full((steps, 1, h, w), -5.0)
+    for t, (x, y) in enumerate(peak):
+        logits[t, 0, int(y * h), int(x * w)] = 4.6 if t >= onset else 3.5  # sigmoid 0.990 and 0.971
+
+    def view() -> ClipView:
+        return ClipView(1, 1.9, 10.0, np.zeros(steps, int), np.arange(steps) >= onset, boxes, gaze,
+                        torch.zeros(steps, 2, h, w), torch.zeros(steps, 1, h, w), torch.zeros(steps, 1, h, w),
+                        np.zeros((steps, 1)), logits)
+
+    views = [view(), view()]
+    ats = [{"G's peak": peak, **{name: locate(v) for name, locate in DETECTOR.items()}} for v in views]
+    looks, tau = fixations(views, views, ats, ats)
+    gated = next(px for name, px in looks.items() if "fitted on the training split" in name)
+    assert 0.971 < tau <= 0.990
+    assert gated < 0.5 * looks["the training split's median gaze"]
+    always = looked_at(views, [a["the image detector's peak"] for a in ats])
+    assert gated < 0.5 * always  # the earlier grid of probabilities (0.05-0.95) left the gate always open

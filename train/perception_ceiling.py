@@ -38,7 +38,8 @@ agent: the numbers say what the features make available when a perfect learner r
 It also prints each locator's share of the steps from the hazard's onset on whose peak lies inside the
 hazard's box, and the fixation distance at 480x640 (the ``drive`` protocol's) of looking where the
 locators point: from the hazard's onset on (told by the annotations) or, for the detector, where its own
-confidence passes a threshold fitted on the training split; the training split's median gaze elsewhere.
+confidence passes a threshold fitted on the training split (searched among the quantiles of its
+confidence there); the training split's median gaze elsewhere.
 """
 
 from __future__ import annotations
@@ -317,7 +318,8 @@ def fixations(train: list[ClipView], test: list[ClipView], train_at: list[dict],
     """Fixation distances (480x640) on ``test`` of predictors built on the locators: the training split's
     median gaze; G's peak at every step; each locator's peak from the hazard's onset on while its box is
     seen, the median otherwise (when to look told by the annotations); and, with a detector, its peak where
-    its confidence passes a threshold fitted on the training split (when to look told by itself). Returns
+    its confidence passes a threshold fitted on the training split among the quantiles of its confidence there,
+    :data:`GATE_QUANTILES` (when to look told by itself). Returns
     the distances by predictor, and that threshold (None without a detector)."""
     median = np.nanmedian(np.concatenate([v.gaze for v in train]), axis=0)
     out = {"the training split's median gaze": looked_at(test, [np.broadcast_to(median, v.gaze.shape)
@@ -333,10 +335,17 @@ def fixations(train: list[ClipView], test: list[ClipView], train_at: list[dict],
             return looked_at(views, [gated(v, at["the image detector's peak"], detector_confidence(v) >= tau, median)
                                      for v, at in zip(views, ats, strict=True)])
 
-        tau = float(min(np.linspace(0.05, 0.95, 19), key=lambda t: at_threshold(train, train_at, t)))
+        seen = np.concatenate([detector_confidence(v) for v in train])
+        taus = np.unique(np.quantile(seen, GATE_QUANTILES))  # the detector's own scale: its probabilities bunch up
+        tau = float(min(taus, key=lambda t: at_threshold(train, train_at, t)))
         out[CONFIDENT] = at_threshold(test, test_at, tau)
         return out, tau
     return out, None
+
+
+#: Quantiles of the detector's confidence over the training split's steps that the gate's threshold is
+#: searched among (the share of steps it leaves at the median gaze).
+GATE_QUANTILES = (*np.linspace(0.05, 0.95, 19), 0.975, 0.99)
 
 
 #: The fixation row of the detector gated on its own confidence (its threshold is ``detector threshold``).
