@@ -137,7 +137,9 @@ def test_detector_trains_on_the_boxes_and_the_ceiling_reads_at_its_peak(bench, w
     result = json.loads(out.stdout)
     assert 0.0 <= result["peak_in_hazard_box"]["the image detector's peak"] <= 1.0
     names = [r["read-out"] for r in result["readouts"]]
-    assert names[-3:] == ["glance at the peak of a learnt head on G's features", "drivex state",
+    assert names[-5:] == ["glance at the peak of a learnt head on G's features", "drivex state",
+                          "drivex state and the detector's confidence",
+                          "drivex state and glance at the detector's peak",
                           "drivex state, the detector's confidence and glance at its peak"]
     assert "glance at the image detector's peak" in names
     looks = result["fixation_distance_480x640"]

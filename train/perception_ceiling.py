@@ -29,7 +29,8 @@ read-out sees one set of per-step features together with the same features of th
 - ``glance at the image detector's peak`` (with ``--detector``): the same at the maximum of the hazard
   detector of ``train/hazard_detector.py`` (a CNN on the frame and its change, trained on the boxes);
 - ``drivex state``: the whole ``state: drivex`` vector, observed as ``state_probe.py`` does (looking at
-  the centre, previous score 0).
+  the centre, previous score 0); with ``--detector``, also beside the detector's highest probability, beside
+  ``glance`` at its peak, and beside both (what a ``hazard`` state part would add).
 
 They are scored on the testing split with the drive protocol (AP, f-AUC) and the strict protocol
 (recall and mTTA at the threshold where at most 10 % of the harmless clips alarm). A read-out is not the
@@ -287,8 +288,11 @@ def readouts(v: ClipView, rng: np.random.Generator, located: dict[str, np.ndarra
         out[f"glance at {name}"] = glance_features(v, points)
     out["drivex state"] = v.state
     if v.detector is not None and "the image detector's peak" in located:  # what a `hazard` state part would add
+        confidence, glance = detector_confidence(v)[:, None], out["glance at the image detector's peak"]
+        out["drivex state and the detector's confidence"] = np.concatenate([v.state, confidence], 1)
+        out["drivex state and glance at the detector's peak"] = np.concatenate([v.state, glance], 1)
         out["drivex state, the detector's confidence and glance at its peak"] = np.concatenate(
-            [v.state, detector_confidence(v)[:, None], out["glance at the image detector's peak"]], 1)
+            [v.state, confidence, glance], 1)
     return {k: _with_lags(x) for k, x in out.items()}
 
 
