@@ -335,11 +335,13 @@ def fixations(train: list[ClipView], test: list[ClipView], train_at: list[dict],
         out[f"{name} from the hazard's onset on, the median before"] = looked_at(
             test, [gated(v, at[name], box_cells(v)[0], median) for v, at in zip(test, test_at, strict=True)])
     if "the image detector's peak" in test_at[0]:
+        sure = {id(v): detector_confidence(v) for v in (*train, *test)}  # once per view, not per threshold
+
         def at_threshold(views: list[ClipView], ats: list[dict], tau: float) -> float:
-            return looked_at(views, [gated(v, at["the image detector's peak"], detector_confidence(v) >= tau, median)
+            return looked_at(views, [gated(v, at["the image detector's peak"], sure[id(v)] >= tau, median)
                                      for v, at in zip(views, ats, strict=True)])
 
-        seen = np.concatenate([detector_confidence(v) for v in train])
+        seen = np.concatenate([sure[id(v)] for v in train])
         taus = np.unique(np.quantile(seen, GATE_QUANTILES))  # the detector's own scale: its probabilities bunch up
         tau = float(min(taus, key=lambda t: at_threshold(train, train_at, t)))
         out[CONFIDENT] = at_threshold(test, test_at, tau)
