@@ -2,6 +2,7 @@
 
     RUN/recipe.yaml        the resolved recipe (every field, overrides applied)
     RUN/saliency.pt        the saliency model G the agent looks through
+    RUN/hazard.pt          the image hazard detector, for a state with the ``hazard`` part
     RUN/agent_best.pt      the learner at its best validation AP ("best"), RUN/agent_last.pt the latest
     RUN/agent_average.pt   with train.average_from: the mean of the epochs' weights (train.select: average
                            makes it agent_best.pt)
@@ -38,6 +39,7 @@ from drivex.training.recipe import Recipe, load_recipe
 from drivex.weights_check import require_finite
 
 RECIPE, SALIENCY, BEST, LAST = "recipe.yaml", "saliency.pt", "agent_best.pt", "agent_last.pt"
+HAZARD = "hazard.pt"
 #: Channels of G's feature volume V (MLNet and lite alike).
 VOLUME_CHANNELS = 64
 
@@ -59,11 +61,24 @@ def fusion_config(recipe: Recipe) -> FusionConfig:
     return FusionConfig(mode=recipe.env.fusion, rho=recipe.env.rho, margin=recipe.env.margin)
 
 
-def make_observer(recipe: Recipe, model: torch.nn.Module, precision: str = "fp32") -> AttentionObserver:
+def make_observer(recipe: Recipe, model: torch.nn.Module, precision: str = "fp32",
+                  hazard_net: torch.nn.Module | None = None) -> AttentionObserver:
     """G inside the observer the recipe asks for: its fusion rule and its state (``drive`` or ``drivex``),
-    run at ``precision`` (a resolved one: fp32, bf16 or fp16)."""
+    run at ``precision`` (a resolved one: fp32, bf16 or fp16), with the hazard detector its state reads if any."""
     return AttentionObserver(model, model.input_shape, fusion_config(recipe), precision=precision, state=recipe.state,
-                             flow=recipe.flow)
+                             flow=recipe.flow, hazard_net=hazard_net)
+
+
+def load_run_hazard(folder: Path, recipe: Recipe) -> torch.nn.Module | None:
+    """The run's hazard detector (RUN/hazard.pt) when its state reads one, else None."""
+    from drivex.attention.hazard import load_hazard_net
+
+    if not StateSpec(recipe.state).needs_hazard:
+        return None
+    if not (folder / HAZARD).exists():
+        raise DrivexError(f"{folder}: the run's state {recipe.state!r} reads the hazard detector, and it has no "
+                          f"{HAZARD}")
+    return load_hazard_net(folder / HAZARD)[0]
 
 
 @dataclass
@@ -132,7 +147,11 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
         raise DrivexError(f"{folder}: the run has no saliency model ({SALIENCY}); for an imported DRIVE run, "
                           "import it again with --mlnet mlnet_25.pth")
     load_saliency_weights(model, folder / SALIENCY)
-    observer = make_observer(recipe, model, precision=resolved).to(device)
+    try:
+        observer = make_observer(recipe, model, precision=resolved, hazard_net=load_run_hazard(folder, recipe))
+    except ValueError as e:
+        raise WeightsError(f"{folder / HAZARD}: {e}") from None
+    observer = observer.to(device)
     try:
         state = torch.load(ckpt, map_location=device, weights_only=True)
     except Exception as e:

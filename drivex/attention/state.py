@@ -17,8 +17,8 @@ naming the parts: ``pooled+where+gaze``):
 - ``gaze``    (4) the fixation the top-down pass used (x, y in [-1, 1]), whether there was one, and the
   previous accident score (the fusion weight's source).
 
-Four more parts are not in ``drivex`` (runs made with it keep their state size); add them by name, e.g.
-``drivex+glance``, ``drivex+course`` or ``drivex+change``:
+Five more parts are not in ``drivex`` (runs made with it keep their state size); add them by name, e.g.
+``drivex+glance``, ``drivex+course``, ``drivex+change`` or ``drivex+hazard``:
 
 - ``glance``  (6) motion *where the agent looks*: the mean divergence in a small and a large window round
   the fixation (the centre before the first one), the small window's divergence and flow (x, y) less the
@@ -44,6 +44,12 @@ Four more parts are not in ``drivex`` (runs made with it keep their state size);
   ``change``'s mean. DRIVE's policy sees one step; whether the looming grows or levels off (a crash against
   a near miss) is a change over steps, which a read-out of the state with its previous three steps finds
   (the README's perception ceiling) and a one-step MLP can only learn from ``change``'s clip-long mean.
+- ``hazard``  (8) where the image hazard detector (:mod:`drivex.attention.hazard`) is surest there is a hazard,
+  and how it moves there: its map's peak (x, y) and ``glance``'s six numbers in windows round that peak
+  instead of the fixation (:attr:`StateInputs.hazard`, the detector's probabilities on G's grid). G marks
+  where drivers look, which before a hazard's onset is no more the hazard than any other road user; the
+  detector is trained on the hazard's boxes. Read out beside the ``drivex`` state, the glance at its peak
+  is what raised strict recall on four fresh seeds (the README's perception-ceiling section).
 
 Positions are in [-1, 1] over the whole model input (x right, y down).
 """
@@ -63,7 +69,7 @@ _CELLS = GRID[0] * GRID[1]
 #: What ``state: drivex`` is made of.
 DRIVEX_PARTS = ("pooled", "where", "motion", "gaze")
 #: Every part, in the order they are concatenated.
-ALL_PARTS = (*DRIVEX_PARTS, "glance", "course", "change", "past")
+ALL_PARTS = (*DRIVEX_PARTS, "glance", "course", "change", "past", "hazard")
 #: The parts ``change`` centres on the clip's running mean and ``past`` compares with the previous steps.
 CHANGE_OF = ("where", "motion")
 #: How many previous steps ``past`` compares this step with (at 6 steps/s, the last half second).
@@ -107,6 +113,9 @@ class StateInputs:
     """(B, :attr:`StateSpec.history_dim`) what ``change`` and ``past`` keep of the clip's earlier steps
     (``change``'s running sum of their :data:`CHANGE_OF` parts and count, then ``past``'s last steps' parts);
     None at the first step."""
+    hazard: torch.Tensor | None = None
+    """(B, 1, h, w) the hazard detector's probability per cell of G's grid (its own grid max-pooled to G's),
+    for the ``hazard`` part; None for the states without it."""
 
 
 def _grid_coords(h: int, w: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
@@ -178,12 +187,13 @@ def _windows(fixation: torch.Tensor | None, b: int, h: int, w: int, device: torc
             for r in GLANCE_RADII]
 
 
-def _glance(inp: StateInputs) -> torch.Tensor:
+def _glance_at(inp: StateInputs, point: torch.Tensor | None) -> torch.Tensor:
+    """``glance``'s six numbers in the windows round ``point`` (B, 2) in [0, 1] (None: the map centre)."""
     s = inp.saliency
     b, _, h, w = s.shape
     flow = _flow_of(inp)
     div = divergence(flow)
-    small, large = _windows(inp.fixation, b, h, w, s.device)
+    small, large = _windows(point, b, h, w, s.device)
 
     def mean_in(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         return (x * mask).sum(dim=(2, 3)) / mask.sum(dim=(2, 3)).clamp(min=1.0)  # (B, channels)
@@ -193,6 +203,24 @@ def _glance(inp: StateInputs) -> torch.Tensor:
     salient = torch.log((mean_in(s.clamp(min=0), small) + 1e-3) / (s.clamp(min=0).mean(dim=(2, 3)) + 1e-3))
     return torch.cat([div_small, mean_in(div, large), div_small - frame_div,
                       (mean_in(flow, small) - frame_flow) * _FLOW_SCALE, salient], dim=1)
+
+
+def _glance(inp: StateInputs) -> torch.Tensor:
+    return _glance_at(inp, inp.fixation)
+
+
+def hazard_peak(hazard: torch.Tensor) -> torch.Tensor:
+    """(B, 1, h, w) the detector's map -> (B, 2) the (x, y) of its highest cell's centre in [0, 1]."""
+    b, _, h, w = hazard.shape
+    k = hazard.reshape(b, -1).argmax(dim=1)
+    return torch.stack([((k % w).float() + 0.5) / w, ((k // w).float() + 0.5) / h], dim=1)
+
+
+def _hazard(inp: StateInputs) -> torch.Tensor:
+    if inp.hazard is None:
+        raise ValueError("the hazard part reads the hazard detector's map (StateInputs.hazard), and none was given")
+    peak = hazard_peak(inp.hazard.to(inp.saliency.device))
+    return torch.cat([peak * 2.0 - 1.0, _glance_at(inp, peak)], dim=1)
 
 
 def window_mean(x: torch.Tensor) -> torch.Tensor:
@@ -265,11 +293,11 @@ def _gaze(inp: StateInputs) -> torch.Tensor:
 
 _PART_FNS: dict[str, Callable[[StateInputs], torch.Tensor]] = {
     "pooled": _pooled, "where": _where, "motion": _motion, "gaze": _gaze, "glance": _glance,
-    "course": _course}  # change and past: _CARRIED, through StateSpec.step
+    "course": _course, "hazard": _hazard}  # change and past: _CARRIED, through StateSpec.step
 _PART_DIMS: dict[str, Callable[[int], int]] = {
     "pooled": lambda c: 2 * c, "where": lambda c: 4 + _CELLS, "motion": lambda c: 2 * _CELLS + 4 + 3,
     "gaze": lambda c: 4, "glance": lambda c: 6,
-    "course": lambda c: _CELLS + 5}
+    "course": lambda c: _CELLS + 5, "hazard": lambda c: 8}
 _PART_DIMS["change"] = lambda c: sum(_PART_DIMS[p](c) for p in CHANGE_OF)
 _PART_DIMS["past"] = lambda c: PAST_LAGS * _PART_DIMS["change"](c)
 #: The parts that carry a history from step to step, in the order their histories are concatenated: each
@@ -302,7 +330,12 @@ class StateSpec:
 
     @property
     def needs_motion(self) -> bool:
-        return bool({"motion", "glance", "course", "change", "past"} & set(self.parts))
+        return bool({"motion", "glance", "course", "change", "past", "hazard"} & set(self.parts))
+
+    @property
+    def needs_hazard(self) -> bool:
+        """Whether the state reads the hazard detector's map (the ``hazard`` part)."""
+        return "hazard" in self.parts
 
     def _carried_dims(self) -> dict[str, int]:
         step = _PART_DIMS["change"](0) + 1  # where + motion, and a count (change) or a flag (past)

@@ -57,7 +57,8 @@ class EpisodeData(NamedTuple):
     fixations: torch.Tensor
     """(B, T, 2) ground-truth fixations in input space normalised by (W, H); (0, 0) = none."""
     flow: torch.Tensor | None = None
-    """(B, T, 2, h, w) optical flow into each step (zeros at step 0), when the state uses motion."""
+    """(B, T, 2, h, w) optical flow into each step (zeros at step 0), when the state uses motion; (B, T, 3, h, w)
+    with the hazard detector's map as the third channel when the state reads it."""
 
 
 class StepInfo(dict):
@@ -165,7 +166,8 @@ class DashcamEnv:
         t_max, (h, w) = max(lengths), self.input_shape
         frames = torch.zeros((len(clips), t_max, h, w, 3), dtype=torch.uint8)
         sal, vol, fix = None, None, torch.zeros((len(clips), t_max, 2))
-        flow = torch.zeros((len(clips), t_max, 2, *self.observer.map_hw())) if self.observer.needs_motion else None
+        flow = (torch.zeros((len(clips), t_max, self.observer.motion_channels, *self.observer.map_hw()))
+                if self.observer.needs_motion else None)
         for b, clip in enumerate(clips):
             f = torch.from_numpy(self._load_frames(clip))
             frames[b, : len(f)] = f

@@ -6,7 +6,8 @@
 ``history``, goes out with each :class:`Observation` and comes back in with the next step). The feature
 volume V always comes from the bottom-up pass, so a bottom-up result can be cached and each step then
 costs one foveation and one forward pass of G. Optical flow, when the state uses it, depends on the
-frames only, like the bottom-up pass.
+frames only, like the bottom-up pass; so does the hazard detector's map (the ``hazard`` part), which
+travels with the flow as a third channel of the same maps (:meth:`AttentionObserver.motion`).
 """
 
 from __future__ import annotations
@@ -15,10 +16,12 @@ from typing import NamedTuple
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from drivex.attention.fovea import Fovea, FoveaConfig
 from drivex.attention.fusion import FusionConfig, fuse, fusion_weight, minmax_normalise
+from drivex.attention.hazard import HazardNet, detector_input, previous_steps
 from drivex.attention.motion import FLOW_MODES, flow_maps, sequence_flow
 from drivex.attention.state import StateInputs, StateSpec
 from drivex.data.preprocess import DRIVE_MEAN, DRIVE_STD
@@ -68,7 +71,7 @@ class AttentionObserver(nn.Module):
 
     def __init__(self, saliency_model: nn.Module, input_shape: tuple[int, int],
                  fusion: FusionConfig | None = None, fovea: FoveaConfig | None = None, precision: str = "fp32",
-                 state: StateSpec | str = "drive", flow: str = "frame"):
+                 state: StateSpec | str = "drive", flow: str = "frame", hazard_net: HazardNet | None = None):
         super().__init__()
         self.precision = precision
         self.model = prepare_model(saliency_model.eval().requires_grad_(False), precision)
@@ -81,11 +84,26 @@ class AttentionObserver(nn.Module):
         self.flow = flow
         """What optical flow tracks: the whole letterboxed ``frame``, or the ``picture`` inside the bars
         (:mod:`drivex.attention.motion`)."""
+        if self.state_spec.needs_hazard and hazard_net is None:
+            raise ValueError(f"state {self.state_spec.name!r} reads the hazard detector's map: give its weights "
+                             "(hazard.weights, or a run's hazard.pt)")
+        if hazard_net is not None and tuple(hazard_net.input_shape) != self.input_shape:
+            raise ValueError(f"the hazard detector takes {hazard_net.input_shape[0]}x{hazard_net.input_shape[1]} "
+                             f"frames and G {self.input_shape[0]}x{self.input_shape[1]}: they must see the same input")
+        self.hazard_net = (hazard_net.eval().requires_grad_(False)
+                           if hazard_net is not None and self.state_spec.needs_hazard else None)
+        """The image hazard detector whose map the ``hazard`` part reads (None for the states without it)."""
 
     @property
     def needs_motion(self) -> bool:
         """Whether the state reads optical flow (callers then pass ``flow`` to :meth:`observe`)."""
         return self.state_spec.needs_motion
+
+    @property
+    def motion_channels(self) -> int:
+        """Channels of :meth:`motion`'s maps: the flow's two, and the hazard detector's probability third when
+        the state reads it."""
+        return 3 if self.hazard_net is not None else 2
 
     def map_hw(self) -> tuple[int, int]:
         """(h, w) of G's maps for this input shape (1/8 of it)."""
@@ -95,6 +113,8 @@ class AttentionObserver(nn.Module):
         # G stays in eval mode (dropout off, batch-norm statistics fixed) whatever the agent does.
         super().train(mode)
         self.model.eval()
+        if self.hazard_net is not None:
+            self.hazard_net.eval()
         return self
 
     @torch.no_grad()
@@ -111,15 +131,38 @@ class AttentionObserver(nn.Module):
 
     def motion(self, prev_frames: np.ndarray | None, frames: np.ndarray) -> torch.Tensor | None:
         """Optical flow (B, 2, h, w) on G's map grid from ``prev_frames`` to ``frames``, letterboxed (B, H, W, 3)
-        uint8; zeros when there is no previous frame, None when the state does not use motion."""
+        uint8; zeros when there is no previous frame, None when the state does not use motion. With a hazard
+        detector (:attr:`motion_channels` 3) the detector's map of ``frames`` is the third channel."""
         if not self.needs_motion:
             return None
-        return flow_maps(prev_frames, frames, self.map_hw(), self.flow == "picture").to(self.device)
+        flow = flow_maps(prev_frames, frames, self.map_hw(), self.flow == "picture").to(self.device)
+        if self.hazard_net is None:
+            return flow
+        x = model_input(frames, self.device)
+        prev = x if prev_frames is None else model_input(prev_frames, self.device)
+        return torch.cat([flow, self._detect(x, prev)], dim=1)
 
-    def sequence_motion(self, frames_uint8: np.ndarray) -> torch.Tensor | None:
-        """Flow into every step of one clip's letterboxed frames (T, H, W, 3) uint8 -> (T, 2, h, w) on the
-        CPU; None when the state does not use motion."""
-        return sequence_flow(frames_uint8, self.map_hw(), self.flow == "picture") if self.needs_motion else None
+    def sequence_motion(self, frames_uint8: np.ndarray, chunk: int = 32) -> torch.Tensor | None:
+        """:meth:`motion` into every step of one clip's letterboxed frames (T, H, W, 3) uint8 -> (T, 2 or 3, h, w)
+        on the CPU; None when the state does not use motion."""
+        if not self.needs_motion:
+            return None
+        flow = sequence_flow(frames_uint8, self.map_hw(), self.flow == "picture")
+        if self.hazard_net is None:
+            return flow
+        maps = []
+        for lo in range(0, len(frames_uint8), chunk):  # each chunk with the step before it, for the difference
+            x = model_input(frames_uint8[max(lo - 1, 0):lo + chunk], self.device)
+            prev = previous_steps(x)
+            maps.append(self._detect(x, prev)[1 if lo else 0:].cpu())
+        return torch.cat([flow, torch.cat(maps)], dim=1)
+
+    @torch.no_grad()
+    def _detect(self, frames: torch.Tensor, previous: torch.Tensor) -> torch.Tensor:
+        """The hazard detector's probabilities (B, 1, h, w) on G's grid (its own grid max-pooled to it) for
+        standardised ``frames`` and the ``previous`` step's (B, 3, H, W)."""
+        prob = torch.sigmoid(self.hazard_net(detector_input(frames, previous)).float())
+        return F.adaptive_max_pool2d(prob, self.map_hw()) if prob.shape[2:] != self.map_hw() else prob
 
     @property
     def device(self) -> torch.device:
@@ -133,7 +176,8 @@ class AttentionObserver(nn.Module):
 
         ``fixation_xy`` (B, 2) input pixels is where the top-down pass looked, ``flow`` (B, 2, h, w) the
         motion into this step and ``history`` the previous step's :attr:`Observation.history` (None at a
-        clip's first step); DRIVE's state reads none of them.
+        clip's first step); DRIVE's state reads none of them. With a hazard detector ``flow`` carries its map
+        as a third channel (:meth:`motion`).
         """
         s_bu = bottom_up.saliency
         if top_down is None or prev_score is None:
@@ -148,6 +192,9 @@ class AttentionObserver(nn.Module):
             fixation = fixation_xy.to(s_bu.device).float() / torch.tensor([w, h], device=s_bu.device)
         if history is not None and history.shape[1] == 0:
             history = None
-        inputs = StateInputs(fused, bottom_up.volume, flow, fixation, prev_score, history)
+        hazard = None
+        if flow is not None and flow.shape[1] > 2:
+            flow, hazard = flow[:, :2], flow[:, 2:3]
+        inputs = StateInputs(fused, bottom_up.volume, flow, fixation, prev_score, history, hazard)
         state, history = self.state_spec.step(inputs)
         return Observation(state, s_bu, top_down, fused, weight, history)

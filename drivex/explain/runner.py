@@ -185,12 +185,18 @@ def _g_key(observer) -> tuple:
     return weights_fingerprint(observer.model), observer.precision, str(observer.device)
 
 
+def _hazard_key(observer) -> int | None:
+    """Which hazard detector's map travels with an observer's flow (None: none), for sharing the flow."""
+    return None if observer.hazard_net is None else id(observer.hazard_net)
+
+
 @torch.no_grad()
 def _play(members: Sequence[VideoExplainer], chunks: Iterator[tuple[list, np.ndarray]]) -> Iterator[list]:
     """Every member's record of each step of ``chunks`` (the first member's decoded frames), in lockstep.
 
     What depends on the frames alone is computed once for the members that agree on it: G's bottom-up pass
-    once per distinct G (its weights, precision and device), each step's flow once per kind of flow; each
+    once per distinct G (its weights, precision and device), each step's flow once per kind of flow (and of
+    hazard detector); each
     member then takes its own top-down pass, state and action."""
     walks = [_Walk(m) for m in members]
     groups: dict[tuple, list[int]] = {}
@@ -210,7 +216,8 @@ def _play(members: Sequence[VideoExplainer], chunks: Iterator[tuple[list, np.nda
             records = []
             for walk, m, (x, bu, shifts) in zip(walks, members, passes, strict=True):
                 observer = m.agent.observer
-                flow_key = (observer.needs_motion, observer.flow, observer.map_hw(), str(observer.device))
+                flow_key = (observer.needs_motion, observer.flow, observer.map_hw(), str(observer.device),
+                            _hazard_key(observer))
                 if flow_key not in flows:
                     flows[flow_key] = observer.motion(prev_frame, padded[j:j + 1])
                 records.append(walk.step(x[j:j + 1], padded[j], frame, BottomUp(bu.saliency[j:j + 1],

@@ -47,10 +47,12 @@ from drivex.metrics.evaluation import score
 from drivex.precision import resolve_precision
 from drivex.runs import (
     BEST,
+    HAZARD,
     LAST,
     SALIENCY,
     epoch_checkpoint,
     learner_config_for,
+    load_run_hazard,
     make_observer,
     save_agent,
     save_recipe,
@@ -172,6 +174,30 @@ def _saliency_model(recipe: Recipe, data: Path, out: Path, progress: bool):
     return model
 
 
+def _hazard_detector(recipe: Recipe, data: Path, out: Path, progress: bool) -> None:
+    """RUN/hazard.pt, for a state with the ``hazard`` part: the recipe's detector weights, or a detector trained
+    from G (RUN/saliency.pt) on the dataset's hazard boxes (in RUN/hazard/, then copied); a resumed run keeps
+    the one it has."""
+    from drivex.attention.hazard import load_hazard_net
+    from drivex.attention.state import StateSpec
+
+    h = recipe.hazard
+    if not StateSpec(recipe.state).needs_hazard or (out / HAZARD).exists():
+        return
+    if h.weights:
+        load_hazard_net(h.weights)  # refuses anything but a detector's weights, with the reason
+        _copy_atomic(Path(h.weights), out / HAZARD)
+        return
+    from drivex.training.hazard import HazardTrainConfig, train_hazard
+
+    if recipe.saliency.model != "lite":
+        raise DrivexError("the hazard detector starts from a lite G: set saliency.model: lite")
+    config = HazardTrainConfig(epochs=h.epochs, stride=h.stride, negatives=h.negatives, seed=recipe.seed)
+    (out / "hazard").mkdir(exist_ok=True)
+    train_hazard(data, out / SALIENCY, out / "hazard" / "best.pt", config, recipe.env.interval, progress)
+    _copy_atomic(out / "hazard" / "best.pt", out / HAZARD)
+
+
 def make_env(recipe: Recipe, clips: Sequence[Clip], observer: AttentionObserver, out: Path | None,
              has_fixations: bool, device: str | None = None) -> DashcamEnv:
     budget = int(recipe.env.cache_gb * (1 << 30))
@@ -235,10 +261,12 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     if ctx.is_main:
         save_recipe(out / "recipe.yaml", recipe)
         model = _saliency_model(recipe, data, out, progress)
-    ctx.barrier()  # G is trained (or loaded) once, by rank 0; the others read it
+        _hazard_detector(recipe, data, out, progress)
+    ctx.barrier()  # G (and the hazard detector) are trained or loaded once, by rank 0; the others read them
     if not ctx.is_main:
         model = build_saliency_model(recipe.saliency.model, recipe.saliency.input_shape)
         load_saliency_weights(model, out / SALIENCY)
+    hazard_net = load_run_hazard(out, recipe)
     # Reseed after G: pretraining it draws from torch's generator and loading it (a run resumed before its
     # first finished epoch) does not, and the agent's initialisation must not depend on which happened.
     torch.manual_seed(recipe.seed)
@@ -249,7 +277,10 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     phases = phase_variants(data, "training", train, interval) if recipe.train.phase_jitter else None
     progress = progress and ctx.is_main
     precision = resolve_precision(recipe.train.precision, device)
-    observer = make_observer(recipe, model, precision).to(device)
+    try:
+        observer = make_observer(recipe, model, precision, hazard_net).to(device)
+    except ValueError as e:
+        raise DrivexError(f"hazard detector: {e}") from None
     has_fix = kind == "dada" and any(c.fixations is not None for c in train)
     env = make_env(recipe, train, observer, out, has_fix, device)
     val_env = make_env(recipe, val, observer, out, has_fix, device)
@@ -415,16 +446,17 @@ def write_domain_model(out: Path, env: DashcamEnv, train: Sequence[Clip], held_e
 
 
 #: Files of a run folder (and of its G pretraining in RUN/saliency) that are written through a temporary file.
-RUN_FILES = (STATE, METRICS, LAST, BEST, AVERAGE, SALIENCY, "recipe.yaml", HELD_OUT)
+RUN_FILES = (STATE, METRICS, LAST, BEST, AVERAGE, SALIENCY, HAZARD, "recipe.yaml", HELD_OUT)
 SALIENCY_RUN_FILES = ("best.pt", "last.pt", "state.pt", "metrics.jsonl", "config.json")
 
 
 def clear_run(out: Path) -> list[Path]:
     """What ``drivex train --force`` removes before starting afresh in ``out``: the run's agents (best, last,
-    average and every kept epoch's), its resume files (every rank's) and its G, so that nothing of the old
-    run is taken for the new one's. Its evaluations, recordings and anything else in the folder stay.
+    average and every kept epoch's), its resume files (every rank's), its G and its hazard detector, so that
+    nothing of the old run is taken for the new one's. Its evaluations, recordings and anything else in the
+    folder stay.
     Returns what was removed."""
-    names = (STATE, BEST, LAST, AVERAGE, SALIENCY)
+    names = (STATE, BEST, LAST, AVERAGE, SALIENCY, HAZARD)
     gone = [p for p in (*(out / n for n in names), *out.glob("state_last.rank*.pt"), *out.glob("agent_epoch*.pt"))
             if p.is_file()]
     for path in gone:

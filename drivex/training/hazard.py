@@ -176,7 +176,10 @@ def train_hazard(data: str | Path, saliency: str | Path, out: str | Path, config
     """Train a detector from G (``saliency``, a lite G's weights) on ``data``'s training split; keep the epoch
     whose validation peaks lie inside the box most often at ``out``; return each epoch's row."""
     cfg = config or HazardTrainConfig()
-    g = build_saliency_model("lite")
+    from drivex.attention.saliency.weights import read_saliency_meta
+
+    shape = read_saliency_meta(saliency).get("input_shape")
+    g = build_saliency_model("lite", tuple(shape) if shape else None)  # the detector sees what G sees
     load_saliency_weights(g, saliency)
     net = HazardNet.from_saliency(g, seed=cfg.seed, stride=cfg.stride)
     input_hw, map_hw = net.input_shape, net.output_shape

@@ -4,6 +4,7 @@
     seed: 0
     state: drivex           # drive (SPEC §3, 128-d) | drivex (position, motion) | parts a+b (drivex+change)
     saliency: {model: lite, weights: null, pretrain_epochs: 6}
+    hazard: {weights: null, epochs: 2}  # the image hazard detector, for a state with the hazard part
     env: {batch_size: 5, interval: 5, fusion: dynamic}
     reward: {lambda_fn: 1.0}
     replay: {batch_size: 64, updates_per_step: 4}
@@ -19,6 +20,7 @@ from typing import Any
 
 from drivex.agents.config import ReplayConfig, SACConfig, SLConfig, TD3Config
 from drivex.attention.motion import FLOW_MODES
+from drivex.attention.saliency.lite import TAP_STRIDES
 from drivex.attention.state import StateSpec
 from drivex.config_io import ConfigError, apply_overrides, from_dict, load_yaml, to_dict
 from drivex.rewards import RewardConfig
@@ -50,6 +52,31 @@ class SaliencySection:
     pretrain_augment: bool = False
     """Randomise the appearance of G's training frames (exposure, white balance, contrast, saturation,
     tone, blur, noise, JPEG), for a G meant to transfer to real cameras."""
+
+
+@dataclass(frozen=True)
+class HazardSection:
+    """The image hazard detector (:mod:`drivex.attention.hazard`) whose map the ``hazard`` state part reads;
+    unused by the states without it."""
+
+    weights: str | None = None
+    """A detector's weights (``train/hazard_detector.py``'s file, or a run's ``hazard.pt``) for the same G input.
+    When null, the detector is trained after G on the dataset's hazard boxes (a ``drivex synth`` benchmark's;
+    real datasets have none, so give a detector trained on one)."""
+    epochs: int = 2
+    """Epochs of that training (each a pass over every step that shows the hazard, at every phase)."""
+    stride: int = 8
+    """The detector's grid: 8 (G's) or 4 (twice as fine; max-pooled to G's grid for the state)."""
+    negatives: float = 0.25
+    """Share of each training batch drawn from steps without a seen hazard, nothing marked."""
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1:
+            raise ValueError(f"hazard.epochs must be >= 1, got {self.epochs}")
+        if self.stride not in TAP_STRIDES:
+            raise ValueError(f"hazard.stride must be {' or '.join(map(str, TAP_STRIDES))}, got {self.stride}")
+        if not 0.0 <= self.negatives < 1.0:
+            raise ValueError(f"hazard.negatives is a share of the batch in [0, 1), got {self.negatives}")
 
 
 @dataclass(frozen=True)
@@ -159,13 +186,15 @@ class Recipe:
     the thesis), ``drivex`` (DRIVE's plus where the saliency is, optical-flow motion and looming, and the
     gaze; see :mod:`drivex.attention.state`) or parts joined by ``+`` (``pooled+where+motion+gaze``, or
     ``drivex+glance`` for drivex's state and the motion round the fixation, ``drivex+change`` for it and
-    what changed since the clip began)."""
+    what changed since the clip began, ``drivex+hazard`` for it and the image hazard detector's peak and the
+    motion there, see the ``hazard`` section)."""
     flow: str = "frame"
     """What optical flow tracks, for the states that read motion: ``frame`` (the whole letterboxed frame, as
     drivex always has; Farneback diverges at the bars' edge on about a quarter of synthetic steps, and the
     agents trained on it score higher on synthetic clips than with the clean flow) or ``picture`` (inside
     the letterbox bars only, which get zero flow; see :mod:`drivex.attention.motion`)."""
     saliency: SaliencySection = field(default_factory=SaliencySection)
+    hazard: HazardSection = field(default_factory=HazardSection)
     env: EnvSection = field(default_factory=EnvSection)
     reward: RewardConfig = field(default_factory=RewardConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
@@ -177,7 +206,10 @@ class Recipe:
     def __post_init__(self) -> None:
         if self.learner not in LEARNER_SECTIONS:
             raise ValueError(f"learner must be one of {', '.join(LEARNER_SECTIONS)}, got {self.learner!r}")
-        StateSpec(self.state)  # an unknown state name is an error here, naming it
+        spec = StateSpec(self.state)  # an unknown state name is an error here, naming it
+        if spec.needs_hazard and self.saliency.model != "lite":
+            raise ValueError(f"state {self.state!r} reads the hazard detector, which is built on the lite G: "
+                             f"saliency.model must be lite, not {self.saliency.model!r}")
         if self.flow not in FLOW_MODES:
             raise ValueError(f"flow must be one of {', '.join(FLOW_MODES)}, got {self.flow!r}")
 
