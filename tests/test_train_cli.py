@@ -477,14 +477,16 @@ def test_explain_and_app_of_several_runs_play_their_ensemble(trained, tiny_data,
     scores = np.array([[r.score for r in recs] for recs in alone])
     assert not np.allclose(scores[0], scores[1])
 
-    res = drivex("explain", video, "--run", trained, "--run", other, "--rrd", tmp_path / "e.rrd", "--json")
+    # fp32 throughout, as the members alone (``auto`` is bf16 on a CPU with AVX512-BF16 or AMX)
+    res = drivex("explain", video, "--run", trained, "--run", other, "--rrd", tmp_path / "e.rrd", "--json",
+                 "--precision", "fp32")
     assert res.returncode == 0, res.stderr
     s = json.loads(res.stdout)
     assert s["steps"] == scores.shape[1] and (tmp_path / "e.rrd").stat().st_size > 0
     np.testing.assert_allclose(s["max_score"], scores.mean(axis=0).max(), atol=1e-6)
     np.testing.assert_allclose(s["member_max_scores"], scores.max(axis=1), atol=1e-6)
 
-    session = make_session(video, run=[trained, other])
+    session = make_session(video, run=[trained, other], precision="fp32")
     rec = session.records[2]
     assert rec.member_scores == pytest.approx(tuple(scores[:, 2]), abs=1e-6)
     assert rec.score == pytest.approx(scores[:, 2].mean(), abs=1e-6)
@@ -493,7 +495,7 @@ def test_explain_and_app_of_several_runs_play_their_ensemble(trained, tiny_data,
                                    atol=1e-4)
     np.testing.assert_allclose(rec.fused, (alone[0][2].fused + alone[1][2].fused) / 2, atol=1e-6)
     point = (20.0, 30.0)
-    single = [make_session(video, run=r).whatif(2, point) for r in (trained, other)]
+    single = [make_session(video, run=r, precision="fp32").whatif(2, point) for r in (trained, other)]
     both = session.whatif(2, point)
     assert both.score == pytest.approx((single[0].score + single[1].score) / 2, abs=1e-6)
     np.testing.assert_allclose(both.fused, (single[0].fused + single[1].fused) / 2, atol=1e-6)
