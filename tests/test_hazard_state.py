@@ -112,6 +112,9 @@ def test_train_makes_the_detector_and_the_run_reads_it(synth_bench, tmp_path):
                  "--set", "train.epochs=1", "--set", "hazard.epochs=1", "--set", "train.phase_jitter=false", "--quiet")
     assert res.returncode == 0, res.stderr[-2000:]
     assert (run / "hazard.pt").exists() and (run / "hazard" / "best.pt").exists()
+    rows = [json.loads(line) for line in (run / "hazard" / "metrics.jsonl").read_text().splitlines()]
+    share = rows[0]["val_peak_in_box"]  # None when no validation clip shows its hazard
+    assert [r["epoch"] for r in rows] == [1] and (share is None or 0.0 <= share <= 1.0)
     from drivex.runs import load_run
 
     loaded = load_run(run)

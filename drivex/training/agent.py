@@ -176,8 +176,8 @@ def _saliency_model(recipe: Recipe, data: Path, out: Path, progress: bool):
 
 def _hazard_detector(recipe: Recipe, data: Path, out: Path, progress: bool) -> None:
     """RUN/hazard.pt, for a state with the ``hazard`` part: the recipe's detector weights, or a detector trained
-    from G (RUN/saliency.pt) on the dataset's hazard boxes (in RUN/hazard/, then copied); a resumed run keeps
-    the one it has."""
+    from G (RUN/saliency.pt) on the dataset's hazard boxes (in RUN/hazard/, each epoch's validation in its
+    metrics.jsonl, then copied); a resumed run keeps the one it has."""
     from drivex.attention.hazard import load_hazard_net
     from drivex.attention.state import StateSpec
 
@@ -194,7 +194,10 @@ def _hazard_detector(recipe: Recipe, data: Path, out: Path, progress: bool) -> N
         raise DrivexError("the hazard detector starts from a lite G: set saliency.model: lite")
     config = HazardTrainConfig(epochs=h.epochs, stride=h.stride, negatives=h.negatives, seed=recipe.seed)
     (out / "hazard").mkdir(exist_ok=True)
-    train_hazard(data, out / SALIENCY, out / "hazard" / "best.pt", config, recipe.env.interval, progress)
+    rows = train_hazard(data, out / SALIENCY, out / "hazard" / "best.pt", config, recipe.env.interval, progress)
+    with atomic_path(out / "hazard" / "metrics.jsonl") as tmp:  # each epoch's loss and validation
+        tmp.write_text("".join(json.dumps({k: None if isinstance(v, float) and math.isnan(v) else v
+                                           for k, v in row.items()}) + "\n" for row in rows))
     _copy_atomic(out / "hazard" / "best.pt", out / HAZARD)
 
 
