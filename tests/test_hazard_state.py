@@ -123,6 +123,10 @@ def test_train_makes_the_detector_and_the_run_reads_it(synth_bench, tmp_path):
     res = drivex("explain", video, "--run", run, "--rrd", tmp_path / "x.rrd", "--json")
     assert res.returncode == 0, res.stderr[-2000:]
     assert 0.0 <= json.loads(res.stdout)["max_score"] <= 1.0
+    from rerun.chunk import RrdReader
+
+    entities = {str(ch.entity_path).lstrip("/") for ch in RrdReader(tmp_path / "x.rrd").stream()}
+    assert "video/attention/detector" in entities  # the detector's map beside G's
     # a second run given the first's detector copies it rather than training one
     again = tmp_path / "again"
     res = drivex("train", "--config", RECIPE, "--data", synth_bench, "--out", again, *TINY,

@@ -59,6 +59,21 @@ def app():
     server.stop()
 
 
+def test_hazard_detector_layer_offered_when_the_records_have_its_map():
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    session = FakeSession(make_records(6, video=False, detector=True))
+    h = build_app(server, session)
+    try:
+        assert "hazard detector" in h.gui_layer.options
+        rec = session.records[-1]
+        shown = compose_frame(rec, LAYERS["hazard detector"], 0.6, False, False)
+        assert not np.array_equal(shown, compose_frame(rec, None, 0.6, False, False))
+        assert not np.array_equal(shown, compose_frame(rec, "fused", 0.6, False, False))
+    finally:
+        h.close()
+        server.stop()
+
+
 def test_ray_to_pixel_centre_corners_and_misses():
     render, size = (4.0, 2.0), (100, 200)  # frame 200 wide, 100 high
     assert ray_to_pixel((0, 0, -5), (0, 0, 1), render, size) == (100.0, 50.0)
@@ -89,7 +104,7 @@ def test_build_app_handles_and_callbacks(app):
     h, session = app
     assert isinstance(session, Session)
     assert h.gui_frame.max == len(session.records) - 1 and h.gui_layer.value == "fused"
-    assert set(h.gui_layer.options) == set(LAYERS)
+    assert set(h.gui_layer.options) == set(LAYERS) - {"hazard detector"}  # these records have no detector map
     assert h.gui_whatif_fused is not None and h.last_image.shape == session.records[0].frame.shape
     first = h.last_image.copy()
     h.gui_frame.value = 20  # fires on_update

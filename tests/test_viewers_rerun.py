@@ -62,6 +62,20 @@ def test_recording_rows_blueprint_and_verify(tmp_path):
     assert s["first_alarm_s"] is not None and s["tta_s"] == pytest.approx(max(0.7 - s["first_alarm_s"], 0))
 
 
+def test_hazard_detector_map_logged_with_its_view_only_for_runs_that_have_one(tmp_path):
+    with_detector, without = tmp_path / "d.rrd", tmp_path / "n.rrd"
+    log_records(make_records(8, video=False, detector=True), with_detector, detector=True)
+    log_records(make_records(8, video=False), without)
+    verify(with_detector)
+    temporal, static = rows_per_entity(with_detector)
+    assert temporal[bp.map_path(bp.DETECTOR)] == 8 and static[bp.map_path(bp.DETECTOR)] == 1
+    temporal, static = rows_per_entity(without)
+    assert bp.map_path(bp.DETECTOR) not in temporal and bp.map_path(bp.DETECTOR) not in static
+    titles = [v.name for v in bp.explanation_blueprint(detector=True).root_container.contents[1].contents]
+    assert titles == ["Bottom-up", "Top-down", "Fused", "Hazard detector"]
+    assert len(bp.explanation_blueprint().root_container.contents[1].contents) == 3
+
+
 def test_ground_truth_fixation_logged_only_when_present(tmp_path):
     recs = make_records(6, gt=True, video=False)
     path = tmp_path / "gt.rrd"

@@ -44,10 +44,11 @@ def blob(hw: tuple[int, int], cx: float, cy: float, sigma: float) -> np.ndarray:
 
 
 def make_records(n: int = 30, *, fps: float = 30.0, gt: bool = False, hazard: bool = False,
-                 video: bool = True) -> list[ExplanationRecord]:
+                 video: bool = True, detector: bool = False) -> list[ExplanationRecord]:
     """``n`` records: frames of the bundled clip (looped) or drawn frames, a score rising through 0.5.
 
-    Bottom-up looks at the road ahead, top-down follows the fixation, which drifts left to right.
+    Bottom-up looks at the road ahead, top-down follows the fixation, which drifts left to right; with
+    ``detector`` a hazard detector's map peaks at the right of the road.
     """
     frames = video_frames() if video else None
     out = []
@@ -71,7 +72,7 @@ def make_records(n: int = 30, *, fps: float = 30.0, gt: bool = False, hazard: bo
             fixation_video_xy=(fx * fw, fy * fh), score=score,
             gt_fixation_video_xy=((fx + 0.05) * fw, 0.55 * fh) if gt else None,
             hazard_box=(0.6 * fw, 0.5 * fh, 0.75 * fw, 0.7 * fh) if hazard and i >= n // 3 else None,
-            extra={"critic_q": float(u)},
+            extra={"critic_q": float(u)}, detector=blob(MAP_HW, 0.7, 0.6, 0.05) * u if detector else None,
         ))
     return out
 

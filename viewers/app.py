@@ -32,8 +32,9 @@ from viewers.colormap import (
     overlay,
 )
 
-LAYERS = {"fused": "fused", "bottom-up": "bottom_up", "top-down": "top_down", "none": None}
-"""Dropdown label -> ExplanationRecord field."""
+LAYERS = {"fused": "fused", "bottom-up": "bottom_up", "top-down": "top_down", "none": None,
+          "hazard detector": "detector"}
+"""Dropdown label -> ExplanationRecord field (the hazard detector is offered only when the records have it)."""
 SCENE_HEIGHT = 3.0
 """Height of the frame in scene units; the width follows the aspect ratio."""
 CAMERA_DISTANCE = 0.8
@@ -289,7 +290,8 @@ def build_app(server: viser.ViserServer, session: Any, *, fps: float | None = No
         gui_play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
         gui_frame = gui.add_slider("Frame", min=0, max=n - 1, step=1, initial_value=0)
     with gui.add_folder("Layers"):
-        gui_layer = gui.add_dropdown("Attention", tuple(LAYERS), initial_value="fused")
+        layers = tuple(k for k, v in LAYERS.items() if v != "detector" or first.detector is not None)
+        gui_layer = gui.add_dropdown("Attention", layers, initial_value="fused")
         gui_opacity = gui.add_slider("Opacity", min=0.0, max=1.0, step=0.05, initial_value=0.5)
         gui_show_predicted = gui.add_checkbox("Agent fixation", True)
         gui_show_true = gui.add_checkbox("Human fixation", True, disabled=all(

@@ -13,7 +13,9 @@ import rerun.blueprint as rrb
 # Entity paths of an explanation recording (see viewers.rerun_log).
 FRAME = "video/frame"
 MAPS = ("bottom_up", "top_down", "fused")
-MAP_TITLES = {"bottom_up": "Bottom-up", "top_down": "Top-down", "fused": "Fused"}
+DETECTOR = "detector"
+"""The hazard detector's map, a fourth map for runs whose state has the ``hazard`` part."""
+MAP_TITLES = {"bottom_up": "Bottom-up", "top_down": "Top-down", "fused": "Fused", DETECTOR: "Hazard detector"}
 ATTENTION = "video/attention"
 PREDICTED = "video/fixation/predicted"
 GROUND_TRUTH = "video/fixation/ground_truth"
@@ -24,13 +26,13 @@ EVENTS = "events"
 
 
 def map_path(name: str) -> str:
-    """Entity path of one attention map (``name`` in :data:`MAPS`)."""
+    """Entity path of one attention map (``name`` in :data:`MAPS`, or :data:`DETECTOR`)."""
     return f"{ATTENTION}/{name}"
 
 
-def explanation_blueprint() -> rrb.Blueprint:
-    """Frame with the fused overlay and fixations on top, the three maps in a row, the score below with
-    the domain shift beside it.
+def explanation_blueprint(detector: bool = False) -> rrb.Blueprint:
+    """Frame with the fused overlay and fixations on top, the three maps in a row (with ``detector`` the
+    hazard detector's map fourth), the score below with the domain shift beside it.
 
     The single-map views show their map opaque (a per-view override of the logged opacity 0.5) with the
     fixations on it, so each map is readable alone.
@@ -47,7 +49,7 @@ def explanation_blueprint() -> rrb.Blueprint:
             contents=[f"/{map_path(m)}", "/video/fixation/**"],
             overrides={f"/{map_path(m)}": rr.EncodedImage.from_fields(opacity=1.0).visualizer()},
         )
-        for m in MAPS
+        for m in (*MAPS, DETECTOR) if detector or m != DETECTOR
     ]
     score = rrb.TimeSeriesView(
         name="Accident score",

@@ -51,7 +51,8 @@ def explain_clip(agents, video: Path, name: str, out: Path, options: BulkOptions
     row = ClipSummary(clip=name, video=str(video), duration_s=float(explainer.info.duration_s))
     rrd = out / CLIPS / f"{name}.rrd"
     tracker = PeakTracker()
-    with ExplanationLogger(rrd, threshold=options.threshold, recording_name=name) as logger:
+    with ExplanationLogger(rrd, threshold=options.threshold, recording_name=name,
+                           detector=explainer.has_detector) as logger:
         for rec in explainer:
             logger.log_record(rec)
             tracker.update(rec)

@@ -7,6 +7,7 @@ step. Entity layout (see :mod:`viewers.blueprint`)::
     video/attention/{bottom_up,top_down,fused}
                                          colourised low-res maps (JPEG), stretched over the frame by a
                                          static Transform3D scale, opacity 0.5, draw order 1
+    video/attention/detector             the hazard detector's map, likewise (runs whose state has the hazard part)
     video/fixation/predicted             the agent's fixation (Points2D)
     video/fixation/ground_truth          the human fixation, only for steps that have one
     video/hazard                         box of the accident's cause, when known
@@ -107,13 +108,15 @@ class ExplanationLogger:
         threshold: alarm threshold drawn on the score timeline and used by :meth:`summary`.
         jpeg_quality: JPEG quality of the frames (maps are tiny and use 90).
         recording_name: shown in the viewer's recording list (default: the file name).
+        detector: the records carry the hazard detector's map (a run whose state has the ``hazard`` part):
+            the layout gets a fourth map view for it.
 
     Uses its own :class:`rerun.RecordingStream`, so several loggers can live in one process.
     """
 
     def __init__(self, rrd_path: str | Path | None = None, *, spawn: bool = False, connect: str | None = None,
                  ground_truth: GroundTruth | None = None, threshold: float = DEFAULT_THRESHOLD,
-                 jpeg_quality: int = 80, recording_name: str | None = None):
+                 jpeg_quality: int = 80, recording_name: str | None = None, detector: bool = False):
         if rrd_path is None and not spawn and connect is None:
             raise ValueError("ExplanationLogger needs an rrd_path, spawn=True or connect=ADDR")
         if spawn and connect is not None:
@@ -121,6 +124,7 @@ class ExplanationLogger:
         self.threshold = float(threshold)
         self.toa_s = None if ground_truth is None else ground_truth.toa_s
         self.jpeg_quality = int(jpeg_quality)
+        self.detector = bool(detector)
         self.path = None if rrd_path is None else Path(rrd_path)
         self._times: list[float] = []
         self._scores: list[float] = []
@@ -144,7 +148,7 @@ class ExplanationLogger:
             sinks.append(rr.GrpcSink())
         elif connect is not None:
             sinks.append(rr.GrpcSink(grpc_url(connect)))
-        self.rec.set_sinks(*sinks, default_blueprint=bp.explanation_blueprint())
+        self.rec.set_sinks(*sinks, default_blueprint=bp.explanation_blueprint(detector))
         name = recording_name or (self.path.stem if self.path is not None else None)
         if name:
             self.rec.send_recording_name(name)
@@ -169,7 +173,7 @@ class ExplanationLogger:
     def _log_geometry(self, frame_hw: tuple[int, int], map_hw: tuple[int, int]) -> None:
         """Static scale that stretches each (h, w) map over the (H, W) frame, logged on the first step."""
         (fh, fw), (mh, mw) = frame_hw, map_hw
-        for m in bp.MAPS:
+        for m in (*bp.MAPS, bp.DETECTOR) if self.detector else bp.MAPS:
             self.rec.log(bp.map_path(m), rr.Transform3D(scale=[fw / mw, fh / mh, 1.0]), static=True)
         self._frame_size, self._map_size = frame_hw, map_hw
 
@@ -192,10 +196,11 @@ class ExplanationLogger:
 
         rec.log(bp.FRAME, rr.EncodedImage(contents=encode_jpeg(r.frame, self.jpeg_quality),
                                           media_type="image/jpeg", draw_order=0.0))
-        for m in bp.MAPS:
-            rec.log(bp.map_path(m), rr.EncodedImage(contents=encode_jpeg(colorize(getattr(r, m)), 90),
-                                                    media_type="image/jpeg", opacity=MAP_OPACITY, draw_order=1.0,
-                                                    magnification_filter="Linear"))
+        for m in (*bp.MAPS, bp.DETECTOR) if self.detector else bp.MAPS:
+            if getattr(r, m) is not None:
+                rec.log(bp.map_path(m), rr.EncodedImage(contents=encode_jpeg(colorize(getattr(r, m)), 90),
+                                                        media_type="image/jpeg", opacity=MAP_OPACITY,
+                                                        draw_order=1.0, magnification_filter="Linear"))
         radius = max(4.0, min(frame_hw) / 45.0)
         rec.log(bp.PREDICTED, rr.Points2D([r.fixation_video_xy], colors=PREDICTED_COLOR, radii=radius,
                                           labels="agent", show_labels=True, draw_order=10.0))

@@ -63,3 +63,6 @@ class ExplanationRecord:
     """An ensemble's record: each member's own accident score (``score`` is their mean); empty for one agent."""
     extra: dict[str, float] = field(default_factory=dict)
     """Further per-step numbers worth showing (e.g. critic value)."""
+    detector: np.ndarray | None = None
+    """(h, w) float32 in [0, 1]: the image hazard detector's probability per cell, on the maps' grid, for a
+    run whose state has the ``hazard`` part (its peak is where that part reads motion); None otherwise."""

@@ -100,6 +100,11 @@ class VideoExplainer:
         self.interval = self.interval or default_interval(self.agent, self.info.fps)
         self.letterbox = Letterbox(self.info.height, self.info.width, *self.agent.input_shape)
 
+    @property
+    def has_detector(self) -> bool:
+        """Whether the records carry the hazard detector's map (:attr:`ExplanationRecord.detector`)."""
+        return self.agent.observer.hazard_net is not None
+
     def crop(self, maps: torch.Tensor) -> np.ndarray:
         """(B, 1, h, w) maps over the model input -> (B, h', w') over the video frame, float32."""
         y0, y1, x0, x1 = self.letterbox.image_region(tuple(maps.shape[-2:]))
@@ -162,6 +167,7 @@ class _Walk:
         fix_in = lb.action_to_point(action[0, 1:].cpu().numpy())
         fix_video = lb.to_source(fix_in)
         maps = ex.crop(torch.cat([obs.bottom_up, obs.top_down, obs.fused]))
+        detector = None if flow is None or flow.shape[1] < 3 else ex.crop(flow[:, 2:3])[0]  # hazard part's map
         ann = ex.annotations
         record = ExplanationRecord(
             step=self.count, frame_index=frame.index, time_s=frame.time_s, frame=frame.rgb,
@@ -169,7 +175,8 @@ class _Walk:
             fixation_input_xy=(float(fix_in[0]), float(fix_in[1])),
             fixation_video_xy=(float(fix_video[0]), float(fix_video[1])), score=score,
             gt_fixation_video_xy=None if ann is None else ann.fixation_at(frame.index),
-            hazard_box=None if ann is None else ann.box_at(frame.index), domain_shift=shift)
+            hazard_box=None if ann is None else ann.box_at(frame.index), domain_shift=shift,
+            detector=detector)
         if ex.on_step is not None:
             ex.on_step(self.count, StepContext(padded, self.lstm, score, obs.history))
         self.prev_fix = torch.as_tensor(fix_in, dtype=torch.float32, device=self.device)[None]
@@ -243,13 +250,15 @@ def merge_records(records: Sequence[ExplanationRecord]) -> ExplanationRecord:
         return np.mean([np.asarray(getattr(r, name), dtype=np.float64) for r in records], axis=0)
 
     shifts = [r.domain_shift for r in records if r.domain_shift is not None]
+    detectors = [r.detector for r in records if r.detector is not None]  # the members with a hazard detector
     maps = {m: mean(m).astype(np.float32) for m in ("bottom_up", "top_down", "fused")}
     fix_in, fix_video = mean("fixation_input_xy"), mean("fixation_video_xy")
     return dataclasses.replace(
         first, **maps, fusion_weight=float(mean("fusion_weight")), score=float(mean("score")),
         fixation_input_xy=(float(fix_in[0]), float(fix_in[1])), fixation_video_xy=(float(fix_video[0]),
                                                                                    float(fix_video[1])),
-        domain_shift=float(np.mean(shifts)) if shifts else None, member_scores=tuple(r.score for r in records))
+        domain_shift=float(np.mean(shifts)) if shifts else None, member_scores=tuple(r.score for r in records),
+        detector=np.mean(detectors, axis=0).astype(np.float32) if detectors else None)
 
 
 class EnsembleExplainer:
@@ -276,6 +285,11 @@ class EnsembleExplainer:
                                   for k, a in enumerate(agents[1:], start=1)]
         self.info, self.interval, self.letterbox = first.info, first.interval, first.letterbox
         self.crop = first.crop
+
+    @property
+    def has_detector(self) -> bool:
+        """Whether the records carry a hazard detector's map (the mean of the members that have one)."""
+        return any(m.has_detector for m in self.members)
 
     @property
     def first_frame_age_s(self) -> float | None:
