@@ -3,15 +3,13 @@ recipe, `drivex train` (which trains the detector after G) and the run's files."
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
-from train_fixture import TINY, drivex
+from train_fixture import TINY, drivex, small_synth
 
 from drivex.attention.hazard import HazardNet, detector_input
 from drivex.attention.saliency import build_saliency_model, save_saliency_weights
@@ -97,12 +95,7 @@ def test_the_recipe_checks_the_hazard_section(tmp_path):
 
 @pytest.fixture(scope="module")
 def synth_bench(tmp_path_factory):
-    path = tmp_path_factory.mktemp("synth") / "bench"
-    res = subprocess.run([sys.executable, "-m", "drivex.cli.main", "synth", str(path), "--clips", "12", "--seconds",
-                          "3", "--size", "160x68", "--fps", "10", "--splits", "0.5,0.25,0.25", "--quiet"],
-                         capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
-    return path
+    return small_synth(tmp_path_factory.mktemp("synth") / "bench", 12, "0.5,0.25,0.25")
 
 
 @pytest.mark.slow

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from train_fixture import small_synth
 
 from drivex.attention.saliency import build_saliency_model, save_saliency_weights
 
@@ -27,12 +28,7 @@ def weights(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def bench(tmp_path_factory):
-    path = tmp_path_factory.mktemp("synth") / "bench"
-    res = subprocess.run([sys.executable, "-m", "drivex.cli.main", "synth", str(path), "--clips", "16", "--seconds",
-                          "3", "--size", "160x68", "--fps", "10", "--splits", "0.5,0.1,0.4", "--quiet"],
-                         capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
-    return path
+    return small_synth(tmp_path_factory.mktemp("synth") / "bench", 16, "0.5,0.1,0.4")
 
 
 def test_reads_out_every_feature_set(bench, weights):

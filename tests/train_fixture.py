@@ -20,6 +20,15 @@ def drivex(*args, **kw) -> subprocess.CompletedProcess:
                           env=env, **kw)
 
 
+def small_synth(path: Path, clips: int, splits: str) -> Path:
+    """A ``drivex synth`` benchmark at ``path``: ``clips`` clips of 3 s, 160x68 at 10 fps (hazard boxes
+    included), split by ``splits`` ("training,validation,testing" shares)."""
+    res = drivex("synth", path, "--clips", clips, "--seconds", 3, "--size", "160x68", "--fps", 10, "--splits",
+                 splits, "--quiet")
+    assert res.returncode == 0, res.stderr
+    return path
+
+
 def tiny_bench(root: Path) -> Path:
     """The six-clip DADA-layout benchmark under ``root`` (training: all six; validation, testing: four)."""
     lines = [f"{1 + i % 2}/{i:03d} {i % 2} 0 29 {20 if i % 2 else -1}" for i in range(6)]

@@ -62,8 +62,9 @@ from drivex.metrics.accident import DRIVE_INPUT_HW, drive_protocol, fixation_dis
 from drivex.rewards import check_horizon, step_labels
 
 VARIANTS = ("pooled", "pooled+where", "pooled+motion", "pooled+where+motion", "drivex")
-#: What the probe observes: every part that is a function of the step's inputs (``change`` is ``--centre``).
-OBSERVED = StateSpec("+".join(p for p in ALL_PARTS if p != "change"))
+#: What the probe observes: every part that is a function of the step's inputs (``change`` is ``--centre``;
+#: ``hazard`` needs a detector, which perception_ceiling.py's ``--detector`` reads out).
+OBSERVED = StateSpec("+".join(p for p in ALL_PARTS if p not in ("change", "hazard")))
 
 
 def probe_env(bench: Path, split: str, saliency: Path, threads: int, state: str = OBSERVED.name,
