@@ -84,7 +84,9 @@ def test_callbacks_survive_wild_values_and_the_server_keeps_serving(served):
 
     # Every what-if asked was on the frame and at a real step.
     assert all(0 <= s < len(session.records) - 1 and 0 <= u <= fw and 0 <= v <= fh for s, (u, v) in session.calls)
-    # A click at the last step asks nothing and breaks nothing.
+    # A click at the last step asks nothing and breaks nothing (playback paused: it would wrap to step 0).
+    h.playing = False
+    time.sleep(0.2)  # a player step already under way lands first
     h.gui_frame.value = len(session.records) - 1
     h.on_pixel_click((fw / 2, fh / 2))
     assert "last one" in h.gui_whatif_text.content
