@@ -141,5 +141,9 @@ def test_train_refuses_a_detector_for_another_input(synth_bench, tmp_path):
     res = drivex("train", "--data", synth_bench, "--out", tmp_path / "r", *TINY, "--set", "state=drivex+hazard",
                  "--set", f"hazard.weights={path}", "--set", "train.epochs=1", "--quiet")
     assert res.returncode != 0 and "same input" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "r").exists()  # refused before G is trained or anything is written
+    res = drivex("train", "--data", synth_bench, "--out", tmp_path / "r", *TINY, "--set", "state=drivex+hazard",
+                 "--set", f"hazard.weights={tmp_path / 'missing.pt'}", "--quiet")
+    assert res.returncode != 0 and "no such weight file" in res.stderr and not (tmp_path / "r").exists()
 
 

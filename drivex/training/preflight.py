@@ -8,17 +8,28 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from drivex.errors import DrivexError
 from drivex.io.writable import require_writable
 from drivex.training.recipe import Recipe
 
 
 def check_training_inputs(recipe: Recipe, data: Path, out: Path) -> None:
     """Raise a :class:`~drivex.errors.DrivexError` naming the file if the run cannot start."""
+    from drivex.attention.hazard import load_hazard_net
     from drivex.attention.saliency import build_saliency_model, load_saliency_weights
+    from drivex.attention.state import StateSpec
+    from drivex.runs import HAZARD
     from drivex.training.agent import training_and_validation
 
     training_and_validation(data, recipe, recipe.env.interval)  # every phase line and video of both splits
-    if recipe.saliency.weights:
-        s = recipe.saliency
-        load_saliency_weights(build_saliency_model(s.model, s.input_shape), s.weights)
+    s, h = recipe.saliency, recipe.hazard
+    g = build_saliency_model(s.model, s.input_shape)
+    if s.weights:
+        load_saliency_weights(g, s.weights)
+    # the detector's file is read only where the run will copy it (a resumed run keeps the one it has)
+    if h.weights and StateSpec(recipe.state).needs_hazard and not (out / HAZARD).exists():
+        net, _ = load_hazard_net(h.weights)
+        if tuple(net.input_shape) != tuple(g.input_shape):
+            raise DrivexError(f"hazard.weights: {Path(h.weights).name} is a detector for {tuple(net.input_shape)} "
+                              f"input and G reads {tuple(g.input_shape)}: they must read the same input")
     require_writable(out)
