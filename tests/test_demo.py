@@ -37,7 +37,6 @@ def test_bundled_model_explains_the_real_clip(tmp_path):
     assert "/video/fixation/ground_truth" not in rows
 
 
-@pytest.mark.slow
 def _explain_quietly(video, out):
     env = {k: v for k, v in os.environ.items() if not k.startswith("OPENCV_")}
     return subprocess.run([sys.executable, "-m", "drivex.cli.main", "explain", str(video), "--rrd", str(out),
@@ -67,6 +66,7 @@ def test_explain_on_a_chopped_clip_keeps_ffmpeg_quiet(tmp_path):
         res.stderr
 
 
+@pytest.mark.slow
 def test_demo_runs_end_to_end(tmp_path):
     res = drivex("demo", tmp_path / "demo", "--clips", "12")
     assert res.returncode == 0, res.stderr
