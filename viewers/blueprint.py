@@ -30,6 +30,11 @@ def map_path(name: str) -> str:
     return f"{ATTENTION}/{name}"
 
 
+def map_names(detector: bool = False) -> tuple[str, ...]:
+    """The maps of an explanation recording: :data:`MAPS`, and :data:`DETECTOR` fourth with ``detector``."""
+    return (*MAPS, DETECTOR) if detector else MAPS
+
+
 def explanation_blueprint(detector: bool = False) -> rrb.Blueprint:
     """Frame with the fused overlay and fixations on top, the three maps in a row (with ``detector`` the
     hazard detector's map fourth), the score below with the domain shift beside it.
@@ -49,7 +54,7 @@ def explanation_blueprint(detector: bool = False) -> rrb.Blueprint:
             contents=[f"/{map_path(m)}", "/video/fixation/**"],
             overrides={f"/{map_path(m)}": rr.EncodedImage.from_fields(opacity=1.0).visualizer()},
         )
-        for m in (*MAPS, DETECTOR) if detector or m != DETECTOR
+        for m in map_names(detector)
     ]
     score = rrb.TimeSeriesView(
         name="Accident score",

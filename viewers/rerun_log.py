@@ -173,7 +173,7 @@ class ExplanationLogger:
     def _log_geometry(self, frame_hw: tuple[int, int], map_hw: tuple[int, int]) -> None:
         """Static scale that stretches each (h, w) map over the (H, W) frame, logged on the first step."""
         (fh, fw), (mh, mw) = frame_hw, map_hw
-        for m in (*bp.MAPS, bp.DETECTOR) if self.detector else bp.MAPS:
+        for m in bp.map_names(self.detector):
             self.rec.log(bp.map_path(m), rr.Transform3D(scale=[fw / mw, fh / mh, 1.0]), static=True)
         self._frame_size, self._map_size = frame_hw, map_hw
 
@@ -196,7 +196,7 @@ class ExplanationLogger:
 
         rec.log(bp.FRAME, rr.EncodedImage(contents=encode_jpeg(r.frame, self.jpeg_quality),
                                           media_type="image/jpeg", draw_order=0.0))
-        for m in (*bp.MAPS, bp.DETECTOR) if self.detector else bp.MAPS:
+        for m in bp.map_names(self.detector):
             if getattr(r, m) is not None:
                 rec.log(bp.map_path(m), rr.EncodedImage(contents=encode_jpeg(colorize(getattr(r, m)), 90),
                                                         media_type="image/jpeg", opacity=MAP_OPACITY,

@@ -44,6 +44,14 @@ class BottomUp(NamedTuple):
     volume: torch.Tensor
 
 
+def split_motion(motion: torch.Tensor | None) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    """:meth:`AttentionObserver.motion`'s maps (B, 2 or 3, h, w) -> the flow (B, 2, h, w) and the hazard detector's
+    map (B, 1, h, w), None where there is none."""
+    if motion is None or motion.shape[1] <= 2:
+        return motion, None
+    return motion[:, :2], motion[:, 2:3]
+
+
 class Observation(NamedTuple):
     """One observation of B clips."""
 
@@ -192,9 +200,7 @@ class AttentionObserver(nn.Module):
             fixation = fixation_xy.to(s_bu.device).float() / torch.tensor([w, h], device=s_bu.device)
         if history is not None and history.shape[1] == 0:
             history = None
-        hazard = None
-        if flow is not None and flow.shape[1] > 2:
-            flow, hazard = flow[:, :2], flow[:, 2:3]
+        flow, hazard = split_motion(flow)
         inputs = StateInputs(fused, bottom_up.volume, flow, fixation, prev_score, history, hazard)
         state, history = self.state_spec.step(inputs)
         return Observation(state, s_bu, top_down, fused, weight, history)

@@ -21,7 +21,7 @@ import torch
 import drivex
 from drivex.agents import LSTMState, zero_lstm_state
 from drivex.data.preprocess import Letterbox
-from drivex.env.observer import BottomUp, model_input
+from drivex.env.observer import BottomUp, model_input, split_motion
 from drivex.errors import DrivexError
 from drivex.explain.domain import domain_features
 from drivex.explain.ground_truth import ClipAnnotations, load_clip_annotations
@@ -167,7 +167,8 @@ class _Walk:
         fix_in = lb.action_to_point(action[0, 1:].cpu().numpy())
         fix_video = lb.to_source(fix_in)
         maps = ex.crop(torch.cat([obs.bottom_up, obs.top_down, obs.fused]))
-        detector = None if flow is None or flow.shape[1] < 3 else ex.crop(flow[:, 2:3])[0]  # hazard part's map
+        hazard = split_motion(flow)[1]  # the hazard part's map, for the record
+        detector = None if hazard is None else ex.crop(hazard)[0]
         ann = ex.annotations
         record = ExplanationRecord(
             step=self.count, frame_index=frame.index, time_s=frame.time_s, frame=frame.rgb,

@@ -18,7 +18,7 @@ def check_training_inputs(recipe: Recipe, data: Path, out: Path) -> None:
     from drivex.attention.hazard import load_hazard_net
     from drivex.attention.saliency import build_saliency_model, load_saliency_weights
     from drivex.attention.state import StateSpec
-    from drivex.runs import HAZARD
+    from drivex.runs import HAZARD, make_observer
     from drivex.training.agent import training_and_validation
 
     training_and_validation(data, recipe, recipe.env.interval)  # every phase line and video of both splits
@@ -28,8 +28,8 @@ def check_training_inputs(recipe: Recipe, data: Path, out: Path) -> None:
         load_saliency_weights(g, s.weights)
     # the detector's file is read only where the run will copy it (a resumed run keeps the one it has)
     if h.weights and StateSpec(recipe.state).needs_hazard and not (out / HAZARD).exists():
-        net, _ = load_hazard_net(h.weights)
-        if tuple(net.input_shape) != tuple(g.input_shape):
-            raise DrivexError(f"hazard.weights: {Path(h.weights).name} is a detector for {tuple(net.input_shape)} "
-                              f"input and G reads {tuple(g.input_shape)}: they must read the same input")
+        try:
+            make_observer(recipe, g, hazard_net=load_hazard_net(h.weights)[0])
+        except ValueError as e:  # the detector reads another input than G
+            raise DrivexError(f"hazard.weights: {Path(h.weights).name}: {e}") from None
     require_writable(out)
