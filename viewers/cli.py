@@ -125,8 +125,9 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
 
     records = runner.explain_video(video, run=run or None, interval=interval, annotations=annotations,
                                    precision=precision, device=device)
+    # any iterable of records will do (the tests stand one in); only the explainers say they carry a detector map
     with ExplanationLogger(rrd, spawn=spawn, connect=connect, ground_truth=ground_truth, threshold=threshold,
-                           recording_name=video.stem, detector=records.has_detector) as logger:
+                           recording_name=video.stem, detector=getattr(records, "has_detector", False)) as logger:
         for rec in records:
             logger.log_record(rec)
     s = logger.summary()
