@@ -1,5 +1,5 @@
 """How far perception limits anticipation: read-outs of what is seen at the hazard, at the driver's gaze
-and at G's peak, scored like an agent (the README's perception-ceiling table).
+and at G's peak, scored like an agent (the perception-ceiling table in docs/experiments.md).
 
     python train/perception_ceiling.py BENCH --saliency RUN/saliency.pt [--test-bench OTHER] [--detector HAZARD.pt]
                                        [--cache FILE] [--json]

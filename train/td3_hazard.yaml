@@ -39,7 +39,7 @@ td3:
   actor_q_normalise: false # the thesis' -Q1 (true: -Q1 / mean|Q1|, TD3+BC, the previous default)
   explore_noise_std: 0.2   # constant exploration noise (previous default 0.1 annealed to 0). Fresh seeds 7 / 8,
   explore_noise_std_final: 0.2  # three training seeds, 6 epochs: drive AP 0.80 / 0.83 -> 0.86 / 0.848, mTTA
-  explore_noise_clip: 0.3       # 0.88 / 0.77 -> 0.96 / 0.76 s (README, "Regularising TD3's heads")
+  explore_noise_clip: 0.3       # 0.88 / 0.77 -> 0.96 / 0.76 s (docs/experiments.md, "Regularising TD3's heads")
   target_noise_std: 0.2
   target_noise_clip: 0.5
   aux:

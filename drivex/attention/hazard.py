@@ -3,7 +3,7 @@
 G is trained to predict where drivers look, and before a hazard's onset the simulated driver looks at the
 hazard no more than at any other road user, so G's maps do not single it out (its peak lies inside the
 hazard's box on 54-58 % of the steps from its onset on, and heads learnt on its features or on the state's
-motion maps reach 59-63 %: the README's perception-ceiling table). :class:`HazardNet` sees the image
+motion maps reach 59-63 %: the perception-ceiling table in docs/experiments.md). :class:`HazardNet` sees the image
 itself and how it changed since the previous step, and is trained on the synthetic benchmark's hazard
 boxes to mark the cells inside the hazard's box from its onset on.
 

@@ -15,7 +15,7 @@ vectors beyond 24 px at 96 px wide (up to about 200 px), real highway clips up t
 ``picture=True`` (``flow: picture``) the black bars are trimmed first and get zero flow, and the picture
 alone gives at most 55 px (synthetic) and 26 px (real). Agents trained on the clean flow score lower on
 synthetic clips (the divergence carries signal there) and alarm on real highway clips as often (the
-README's results), so the whole-frame flow stays the default.
+docs/experiments.md), so the whole-frame flow stays the default.
 """
 
 from __future__ import annotations

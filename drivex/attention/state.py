@@ -43,13 +43,13 @@ Five more parts are not in ``drivex`` (runs made with it keep their state size);
   each of the previous :data:`PAST_LAGS` steps' (zeros for a step the clip has not had yet), carried like
   ``change``'s mean. DRIVE's policy sees one step; whether the looming grows or levels off (a crash against
   a near miss) is a change over steps, which a read-out of the state with its previous three steps finds
-  (the README's perception ceiling) and a one-step MLP can only learn from ``change``'s clip-long mean.
+  (the perception ceiling in docs/experiments.md) and a one-step MLP can only learn from ``change``'s clip-long mean.
 - ``hazard``  (8) where the image hazard detector (:mod:`drivex.attention.hazard`) is surest there is a hazard,
   and how it moves there: its map's peak (x, y) and ``glance``'s six numbers in windows round that peak
   instead of the fixation (:attr:`StateInputs.hazard`, the detector's probabilities on G's grid). G marks
   where drivers look, which before a hazard's onset is no more the hazard than any other road user; the
   detector is trained on the hazard's boxes. Read out beside the ``drivex`` state, the glance at its peak
-  is what raised strict recall on four fresh seeds (the README's perception-ceiling section).
+  is what raised strict recall on four fresh seeds (the perception-ceiling section of docs/experiments.md).
 
 Positions are in [-1, 1] over the whole model input (x right, y down).
 """

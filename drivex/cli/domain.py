@@ -64,7 +64,7 @@ def state_bounds(run: Path, data: Path, percentile: float, remove: bool, quiet: 
     most extreme one training had. `eval`, `explain`, the app and `faithfulness` apply the file when the run
     has it; the networks are not changed, and without the file a run acts exactly as before. The file is
     replaced atomically. On the agents measured so far it lowers the peaks on benign real footage but
-    quiets few clips (README, results).
+    quiets few clips (docs/experiments.md, "Transfer to real footage").
     """
     from drivex.agents.bounds import STATE_BOUNDS, fit_state_bounds
     from drivex.runs import load_run

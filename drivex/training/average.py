@@ -4,7 +4,7 @@
 epochs K, K+1, ...; `drivex train` validates it every epoch (``val_average/*``) and writes it as
 ``agent_average.pt``, and ``train.select: average`` makes it the run's ``agent_best.pt``. One averaged
 agent instead of one epoch picked by a dozen validation clips: on the synthetic benchmark neighbouring
-epochs differ as much as training seeds do (README, "Averaging the epochs").
+epochs differ as much as training seeds do (docs/experiments.md, "Averaging the epochs").
 """
 
 from __future__ import annotations
