@@ -45,7 +45,7 @@ def faithfulness(run: Path, data: Path, split: str, n_clips: int, fractions: str
     """Is the fused attention faithful? Mask the pixels it ranks highest and watch the accident score.
 
     \b
-    drivex faithfulness RUN --data ROOT [--split testing] [--clips 8] [--out DIR]
+    drivex faithfulness RUN --data ROOT [--split testing] [--clips 4] [--out DIR]
 
     Deletion replaces the top-f share of image pixels (by the unmasked run's fused map) with the mean
     colour; insertion restores only them on a fully masked frame. The agent re-runs on the masked clip

@@ -47,9 +47,10 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     ./runs/td3_lite-N), and prints the commands to evaluate and explain the run.
 
     If the recipe gives no saliency weights, G is first trained on the dataset's attention maps. Each
-    epoch ends with validation by the `drive` protocol; OUT holds agent_best.pt (best validation AP, or
-    with train.select=average the mean of the weights of the epochs from train.average_from on, also kept
-    as agent_average.pt), agent_last.pt, state_last.pt (for --resume), metrics.jsonl, recipe.yaml,
+    epoch ends with validation by the `drive` protocol; OUT holds agent_best.pt (best validation AP; with
+    train.select=accident_loss the lowest validation accident loss; with train.select=average the mean
+    of the weights of the epochs from train.average_from on, also kept as agent_average.pt),
+    agent_last.pt, state_last.pt (for --resume), metrics.jsonl, recipe.yaml,
     saliency.pt and train.rrd; a state with the hazard part (train/td3_hazard.yaml) also hazard.pt, the
     image hazard detector, trained after G (in hazard/) unless the recipe's hazard.weights gives one.
     """
