@@ -31,7 +31,13 @@ class VideoError(DrivexError):
 
 
 class TruncatedVideoWarning(UserWarning):
-    """A video stops decoding before the frame count its header promises; the frames before are used."""
+    """A video stops decoding before the frame count its header promises; the frames before are used.
+
+    ``decoded`` is how many frames do decode (None when not known)."""
+
+    def __init__(self, message: str, decoded: int | None = None):
+        super().__init__(message)
+        self.decoded = decoded
 
 
 class WeightsError(DrivexError):

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -28,6 +29,23 @@ if TYPE_CHECKING:
 # choices, and `drivex CMD --help` should not pay for torch.
 
 PRECISIONS = ("auto", "fp32", "bf16", "fp16")
+#: What a --device or train.device may say (``cuda:N`` picks a GPU).
+DEVICE_PATTERN = re.compile(r"cpu|cuda(:\d+)?|mps")
+
+
+def check_device(device: str) -> str:
+    """``device`` itself if this machine can run on it, else :class:`DrivexError` in one line (torch's own
+    error for a misspelt or absent device is a RuntimeError deep inside the first tensor move)."""
+    if not DEVICE_PATTERN.fullmatch(device):
+        raise DrivexError(f"device must be cpu, cuda, cuda:N or mps, got {device!r}")
+    if device.startswith("cuda"):
+        import torch
+
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        index = int(device.partition(":")[2] or 0)
+        if index >= count:
+            raise DrivexError(f"device {device}: this machine has {count or 'no'} CUDA device{'s' * (count != 1)}")
+    return device
 """Names accepted by ``--precision`` and ``train.precision``."""
 
 

@@ -114,6 +114,8 @@ def resolve_checkpoint(run: str | Path, which: str = "best") -> tuple[Path, Path
     """(run folder, agent checkpoint) for a run folder or an agent checkpoint file."""
     run = Path(run)
     if run.is_file():
+        if run.suffix not in (".pt", ".pth"):
+            raise DrivexError(f"{run}: not a run folder or an agent checkpoint (agent_*.pt)")
         return run.parent, run
     if not run.is_dir():
         raise DrivexError(f"{run}: no such run folder or checkpoint")

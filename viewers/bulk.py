@@ -10,11 +10,12 @@ that fails gets a row saying why; the others still run.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from drivex.errors import DrivexError
+from drivex.errors import DrivexError, TruncatedVideoWarning
 from drivex.explain.bulk import CLIPS, ClipSummary, PeakTracker, clip_names, fill_scores, write_summaries
 from drivex.training.progress import Progress
 
@@ -35,9 +36,10 @@ def prepare_out(out: Path, force: bool) -> None:
     """Create OUT (and OUT/clips) before any work; refuse to mix with earlier files unless ``force``."""
     if out.exists() and not out.is_dir():
         raise DrivexError(f"{out}: exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise DrivexError(f"{out}: exists and is not empty; pass --force to replace the files of the clips "
-                          "explained again (others are kept)")
+    if out.is_dir() and any(p.is_file() for p in out.rglob("*")) and not force:  # empty folders (a run
+        # interrupted before its first clip) do not count
+        raise DrivexError(f"{out}: exists and is not empty; pass --force to write into it (the clips explained "
+                          "again are replaced, other recordings stay; the summaries and index list this run's clips)")
     (out / CLIPS).mkdir(parents=True, exist_ok=True)
 
 
@@ -52,12 +54,17 @@ def explain_clip(agents, video: Path, name: str, out: Path, options: BulkOptions
     rrd = out / CLIPS / f"{name}.rrd"
     tracker = PeakTracker()
     with ExplanationLogger(rrd, threshold=options.threshold, recording_name=name,
-                           detector=explainer.has_detector) as logger:
+                           detector=explainer.has_detector) as logger, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         for rec in explainer:
             logger.log_record(rec)
             tracker.update(rec)
         if not tracker.scores:
             raise DrivexError(f"{video}: no frames were explained")
+    for w in caught:  # said as they would have been; a damaged end also shortens the clip's duration
+        if isinstance(w.message, TruncatedVideoWarning) and w.message.decoded is not None:
+            row.duration_s = min(row.duration_s, w.message.decoded / explainer.info.fps)
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     fill_scores(row, logger.summary())
     times, scores = tracker.arrays
     timeline = out / CLIPS / f"{name}.timeline.png"

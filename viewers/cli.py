@@ -15,9 +15,10 @@ from types import ModuleType
 
 import click
 
+from drivex.cli.types import FiniteFloat
 from drivex.errors import DrivexError
 from drivex.explain.records import DOMAIN_SHIFT_WARN
-from drivex.precision import PRECISIONS
+from drivex.precision import PRECISIONS, check_device
 from drivex.proc import process_age_s
 
 RUNNER = "drivex.explain.runner"
@@ -51,15 +52,22 @@ def format_summary(s: dict) -> str:
             f"time to accident: {tta}{domain}")
 
 
+#: How a Rerun recording file begins (``RRF`` and a format version): an existing file that does not is not one
+#: of ours, and --rrd replaces it only with --force.
+RRD_MAGIC = b"RRF"
+
+
 @click.command("explain")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path),
                 metavar="VIDEO | DIR_OR_FILES...")
 @click.option("--rrd", "rrd", type=click.Path(dir_okay=False, path_type=Path), metavar="OUT.rrd",
-              help="One VIDEO: write the recording here (atomically). Needed unless --spawn, --connect or --out.")
+              help="One VIDEO: write the recording here (atomically; an existing recording is replaced, any other "
+                   "file only with --force). Needed unless --spawn, --connect or --out.")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), metavar="DIR", default=None,
               help="Bulk: explain every video given or found in the folders (recursively) into DIR: one recording "
                    "per clip, summary.csv, summary.json and index.html sorted by max score.")
-@click.option("--force", is_flag=True, help="With --out: write into a DIR that is not empty.")
+@click.option("--force", is_flag=True, help="With --out: write into a DIR that is not empty; with --rrd: replace a "
+              "file that is not a Rerun recording.")
 @click.option("--quiet", is_flag=True, help="With --out: no progress bar.")
 @click.option("--run", "run", type=click.Path(exists=True, path_type=Path), multiple=True,
               help="Trained run folder, or one of its agent_*.pt checkpoints (default: the bundled model, trained "
@@ -75,7 +83,7 @@ def format_summary(s: dict) -> str:
 @click.option("--spawn", is_flag=True, help="Also stream to a newly started native Rerun viewer.")
 @click.option("--connect", "connect", metavar="ADDR", default=None,
               help="Also stream to a running Rerun viewer at HOST:PORT or rerun+http://HOST:PORT/proxy.")
-@click.option("--threshold", type=click.FloatRange(0.0, 1.0), default=0.5, show_default=True,
+@click.option("--threshold", type=FiniteFloat(0.0, 1.0), default=0.5, show_default=True,
               help="Alarm threshold drawn on the score timeline and used for the first alarm.")
 @click.option("--precision", type=click.Choice(PRECISIONS), default="auto", show_default=True,
               help="What the saliency model runs in: auto = bf16 where the CPU (AMX / AVX512-BF16) or GPU has it, "
@@ -106,15 +114,16 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     if spawn and connect is not None:
         raise click.UsageError("--spawn and --connect are exclusive")
     if rrd is None and not spawn and connect is None:
-        raise click.UsageError("give --rrd OUT.rrd, --spawn or --connect ADDR")
+        raise click.UsageError("give --rrd OUT.rrd, --spawn or --connect ADDR (--out DIR for a folder of recordings)")
     os.environ.setdefault("RERUN_ANALYTICS", "0")
     from drivex.io.video import probe
 
     probe(video)  # a bad video or an unwritable output fails before the model is loaded
+    check_device(device)
     if rrd is not None:
-        from drivex.io.writable import require_writable
+        from drivex.io.writable import require_output_file
 
-        require_writable(rrd)
+        require_output_file(rrd, inputs=(video,), magic=RRD_MAGIC, force=force)
     runner = _runner()
     ground_truth = None
     load_gt = getattr(runner, "load_ground_truth", None)
@@ -178,6 +187,26 @@ def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet
         raise DrivexError(f"{len(failed)} of {len(rows)} clips failed, listed in {out / SUMMARY_CSV}: {names}")
 
 
+def _require_bindable(host: str, port: int) -> None:
+    """:class:`DrivexError` unless the app can listen on ``host`` (an address of this machine); a ``port``
+    that is taken is only said, since the server then takes the next free one."""
+    import errno
+    import socket
+
+    try:
+        family, kind, _, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+    except (socket.gaierror, UnicodeError) as e:
+        raise DrivexError(f"--host {host}: not a host name or address ({getattr(e, 'strerror', None) or e})") from None
+    with socket.socket(family, kind) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(address)
+        except OSError as e:
+            if e.errno != errno.EADDRINUSE:
+                raise DrivexError(f"--host {host}: cannot serve there ({e.strerror or e})") from None
+            click.echo(f"drivex: warning: port {port} is taken; the app takes the next free one", err=True)
+
+
 @click.command("app")
 @click.argument("source", required=False, type=click.Path(exists=True, path_type=Path),
                 metavar="[VIDEO | RUN | OUT.rrd]")
@@ -202,6 +231,7 @@ def app(source: Path | None, host: str, port: int, run: tuple[Path, ...], annota
     SOURCE is a video (explained with the bundled model, or --run), a run folder (its own model and example
     video; any --run joins it in an ensemble) or a recording written by `drivex explain`.
     """
+    _require_bindable(host, port)  # before the model is loaded: an address that is not this machine's fails now
     if source is not None and source.suffix == ".rrd":
         raise DrivexError(f"{source}: opening a recording in the app is not supported yet; "
                           f"use `rerun {source}` or `drivex app VIDEO`")

@@ -8,6 +8,9 @@ from pathlib import Path
 
 import click
 
+from drivex.cli.types import FiniteFloat
+from drivex.errors import DrivexError
+
 
 @click.group()
 def bench() -> None:
@@ -28,7 +31,6 @@ def bench_all_cmd(quick: bool, only: tuple[str, ...], threads: int | None, as_js
     """Every figure in one run: explain speed (lite, mlnet fp32 vs bf16), start-up, memory, env steps,
     TD3 vs SAC updates, replay memory, synth frames/s, with the hardware, threads and versions."""
     from drivex.bench_all import SECTIONS, bench_all, format_table
-    from drivex.errors import DrivexError
 
     unknown = [s for s in only if s not in SECTIONS]
     if unknown:
@@ -39,13 +41,14 @@ def bench_all_cmd(quick: bool, only: tuple[str, ...], threads: int | None, as_js
 
 
 @bench.command("synth")
-@click.option("--seconds", type=float, default=10.0, show_default=True, help="Seconds of video to generate.")
+@click.option("--seconds", type=FiniteFloat(min=0, min_open=True), default=10.0, show_default=True,
+              help="Seconds of wall time to generate for (at least one clip).")
 @click.option("--json", "as_json", is_flag=True)
 def bench_synth_cmd(seconds: float, as_json: bool) -> None:
     """Frames per second per core of `drivex synth` at 792x330 (render + encode + write)."""
     from drivex.synth.bench import bench_synth
 
-    r = bench_synth(seconds=seconds)
+    r = bench_synth(seconds=seconds, verbose=False)
     click.echo(json.dumps(r) if as_json else "\n".join(f"{k}: {v}" for k, v in r.items()))
 
 
@@ -100,7 +103,8 @@ def _moving_video(path: Path, seconds: float, fps: int = 30, size: tuple[int, in
 
 @bench.command("explain-memory")
 @click.option("--run", type=click.Path(path_type=Path), default=None, help="Run to explain with (default: bundled).")
-@click.option("--seconds", "lengths", multiple=True, type=float, help="Video lengths (default: 10 and 100).")
+@click.option("--seconds", "lengths", multiple=True, type=FiniteFloat(min=1, max=3600),
+              help="Video lengths, 1 to 3600 s (default: 10 and 100).")
 @click.option("--json", "as_json", is_flag=True)
 def bench_explain_memory(run: Path | None, lengths: tuple[float, ...], as_json: bool) -> None:
     """Peak memory (max RSS) of `drivex explain` on videos of different lengths; it should stay flat."""
@@ -108,6 +112,8 @@ def bench_explain_memory(run: Path | None, lengths: tuple[float, ...], as_json: 
     import subprocess
     import sys
 
+    if run is not None and not run.exists():
+        raise DrivexError(f"{run}: no such run folder or checkpoint")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for seconds in lengths or (10.0, 100.0):
@@ -120,7 +126,8 @@ def bench_explain_memory(run: Path | None, lengths: tuple[float, ...], as_json: 
             _, status, usage = os.wait4(proc.pid, 0)
             err = proc.stderr.read().decode()
             if os.waitstatus_to_exitcode(status) != 0:
-                raise click.ClickException(f"explain failed on the {seconds:g} s video: {err.strip()[-300:]}")
+                last = (err.strip().splitlines() or ["no message"])[-1].removeprefix("drivex: error: ")
+                raise DrivexError(f"explain failed on the {seconds:g} s video: {last}")
             summary = json.loads(proc.stdout.read())
             rows.append({"seconds": seconds, "steps": summary["steps"], "max_rss_mb": usage.ru_maxrss / 1024,
                          "rrd_mb": (Path(tmp) / "x.rrd").stat().st_size / 1e6})

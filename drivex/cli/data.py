@@ -61,6 +61,9 @@ def _summary(split: str, clips: list[Clip]) -> list[str]:
                      f"{sum(c.salmap_path is not None for c in clips)}/{len(clips)} clips")
     else:
         lines.append("  no fixations (fixation rewards and metrics are off)")
+    annotated = sum(c.annotation is not None for c in clips)  # reads each one: a corrupt file fails here
+    if annotated:
+        lines.append(f"  synthetic annotations (scenario, hazard boxes) for {annotated}/{len(clips)} clips")
     return lines
 
 
@@ -89,6 +92,6 @@ def info(root: Path, splits: tuple[str, ...], interval: int | None, all_lines: b
         if not clips:
             text.append(f"{split}: no clips")
             continue
-        records.extend(clip_record(c) for c in clips)
         text.extend(_summary(split, clips))
+        records.extend(clip_record(c) for c in clips)
     click.echo(json.dumps(records) if as_json else "\n".join(text))

@@ -19,8 +19,9 @@ def _step(message: str) -> float:
 
 @click.command()
 @click.argument("out", type=click.Path(path_type=Path), default=Path("drivex-demo"), required=False)
-@click.option("--clips", type=click.IntRange(min=6), default=24, show_default=True,
-              help="Clips in the generated benchmark.")
+@click.option("--clips", type=click.IntRange(min=8), default=24, show_default=True,
+              help="Clips in the generated benchmark (at least 8, so that its testing split holds an accident and a "
+                   "harmless clip; 20 with --train, for a validation clip of each).")
 @click.option("--seed", type=int, default=7, show_default=True, help="Seed of the generated benchmark.")
 @click.option("--train", "train_fresh", is_flag=True,
               help="Also train a fresh TD3 agent on the benchmark (train/td3_lite.yaml, short budget) and use it "
@@ -41,6 +42,9 @@ def demo(out: Path, clips: int, seed: int, train_fresh: bool, epochs: int, force
     from drivex.synth import SynthConfig, generate
 
     os.environ.setdefault("RERUN_ANALYTICS", "0")
+    if train_fresh and clips < 20:
+        raise DrivexError(f"--train needs --clips 20 or more (got {clips}): its validation split must hold an "
+                          "accident and a harmless clip")
     if out.exists() and any(out.iterdir()) and not force:
         raise DrivexError(f"{out}: exists and is not empty; pass --force to replace its contents")
     from drivex.io.writable import require_writable

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from drivex.cli.types import FiniteFloat
 from drivex.errors import DrivexError
 
 
@@ -46,16 +47,17 @@ def domain_fit(run: Path, data: Path, as_json: bool) -> None:
 
 @click.command("state-bounds")
 @click.argument("run", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--data", type=click.Path(exists=True, file_okay=False, path_type=Path), required=True,
-              help="The data the run was trained on (the states of its training clips are fitted).")
-@click.option("--percentile", type=click.FloatRange(0.0, 50.0, max_open=True), default=5.0, show_default=True,
+@click.option("--data", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+              help="The data the run was trained on (the states of its training clips are fitted); needed "
+                   "unless --remove.")
+@click.option("--percentile", type=FiniteFloat(0.0, 50.0, max_open=True), default=5.0, show_default=True,
               help="Clip each state dimension to this percentile and 100 less it (0: the training minimum and "
                    "maximum).")
 @click.option("--remove", is_flag=True, help="Delete RUN/state_bounds.npz instead: the run acts on its inputs as "
                                              "they are.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option("--json", "as_json", is_flag=True, help="Print what was written as one JSON object.")
-def state_bounds(run: Path, data: Path, percentile: float, remove: bool, quiet: bool, as_json: bool) -> None:
+def state_bounds(run: Path, data: Path | None, percentile: float, remove: bool, quiet: bool, as_json: bool) -> None:
     """Fit RUN/state_bounds.npz: each dimension of the agent's state clipped, at inference, to the range it
     took on the training clips (its PERCENTILE-th to (100 - PERCENTILE)-th percentile over every step of the
     run's own rollouts).
@@ -77,6 +79,8 @@ def state_bounds(run: Path, data: Path, percentile: float, remove: bool, quiet: 
         target.unlink(missing_ok=True)
         click.echo(json.dumps({"state_bounds": None}) if as_json else f"removed {target}")
         return
+    if data is None:
+        raise click.UsageError("give --data ROOT, the data the run was trained on (or --remove)")
     train, _, _ = training_and_validation(data, agent.recipe, agent.recipe.env.interval)
     if not train:
         raise DrivexError(f"{data}: has no training clips to fit state bounds on")

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import click
 import numpy as np
 
+from drivex.cli.types import FiniteFloat
 from drivex.errors import DataError, DrivexError
 from drivex.precision import PRECISIONS
 
@@ -30,7 +31,7 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
 @click.option("--split", default="testing", show_default=True, help="With RUN: the split to evaluate.")
 @click.option("--results", "results_path", type=click.Path(path_type=Path), default=None,
               help="Saved predictions in DRIVE's results.npz layout (pred_scores, gt_labels, toas, ...).")
-@click.option("--fps", type=float, default=None,
+@click.option("--fps", type=FiniteFloat(min=0, min_open=True), default=None,
               help="With --results: agent steps per second of the saved scores (DRIVE on DADA: 30 / 5 = 6).")
 @click.option("--protocol", type=click.Choice(PROTOCOL_CHOICES), default="all", show_default=True,
               help="Which evaluation protocol(s) of SPEC §7 to compute.")
@@ -65,12 +66,12 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
     must share the frame interval and model input; the report goes to the first run's
     eval_<split>_ensemble<N> unless --out says).
     """
-    from drivex.io.writable import require_writable
+    from drivex.io.writable import require_output_folder
     from drivex.metrics.evaluation import evaluate, resolve_protocols
     from drivex.metrics.results import load_results
 
     if out_dir is not None:
-        require_writable(out_dir)
+        require_output_folder(out_dir)
     if runs:
         if results_path is not None:
             raise DrivexError("give either RUN (with --data) or --results, not both")
@@ -215,7 +216,8 @@ def _load_fixations(path: Path, n_maps: int) -> np.ndarray:
               help="Column names, comma-separated or repeated (default: each run's or file's folder name); "
                    "runs given one name are grouped into one column (mean and min-max).")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
-              help="Write compare.md and compare.json into this folder.")
+              help="Write compare.md and compare.json into this folder (with --data, also each run's evaluation, "
+                   "as <name>_<split>/; without --out each goes to RUN/eval_<split>, as `drivex eval` writes it).")
 @click.option("--json", "as_json", is_flag=True, help="Print the JSON table instead of Markdown.")
 def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_paths: tuple[Path, ...],
             names: tuple[str, ...], out_dir: Path | None, as_json: bool) -> None:
@@ -240,19 +242,23 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
 
     given = [n.strip() for item in names for n in item.split(",") if n.strip()]
     if out_dir is not None:
-        from drivex.io.writable import require_writable
+        from drivex.io.writable import require_output_folder
 
-        require_writable(out_dir)
+        require_output_folder(out_dir)
     if data is not None:
         if metrics_paths or not paths:
             raise DrivexError("with --data give run folders as arguments (and no --metrics)")
         from drivex.run_eval import evaluate_run
 
+        if given and len(given) != len(paths):
+            raise DataError(f"--names gives {len(given)} names for {len(paths)} runs")
+        labels = given or unique_names([Path(run).resolve().name for run in paths])
+        folders = unique_names([f"{label}_{split}" for label in labels])  # grouped runs share a label, not a folder
         files = []
-        for run in paths:
-            done = evaluate_run(run, data, split, None, progress=not as_json)
+        for run, folder in zip(paths, folders, strict=True):  # with --out each run's evaluation goes there too
+            done = evaluate_run(run, data, split, None if out_dir is None else out_dir / folder,
+                                progress=not as_json)
             files.append(done.report.metrics_json)
-        labels = run_names(files, given) if given else unique_names([Path(run).resolve().name for run in paths])
     else:
         if not metrics_paths:
             raise DrivexError("give run folders with --data ROOT, or --metrics FILE...")

@@ -55,13 +55,13 @@ def faithfulness(run: Path, data: Path, split: str, n_clips: int, fractions: str
     from drivex.data.datasets import open_dataset
     from drivex.explain.faithfulness import check_fractions, faithfulness_curves, select_clips
     from drivex.io.atomic import write_json
-    from drivex.io.writable import require_writable
+    from drivex.io.writable import require_output_folder
     from drivex.report.plots import plot_faithfulness
     from drivex.runs import load_run
 
     values = check_fractions(parse_fractions(fractions))
     if out_dir is not None:
-        require_writable(out_dir)
+        require_output_folder(out_dir)
     agent = load_run(run, precision=precision)
     clips = select_clips(open_dataset(data, split, interval=agent.recipe.env.interval), n_clips)
     if not clips:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import signal
 import sys
 import traceback
 import warnings
@@ -110,6 +111,15 @@ def _fail(line: str, code: int, debug: bool) -> NoReturn:
     sys.exit(code)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill``, ``timeout``, a scheduler ending a job): raised like Ctrl-C, so that every command
+    cleans up as it does for Ctrl-C (temporary outputs removed, nothing half-written left)."""
+
+
+def _terminate(signum: int, frame: object) -> NoReturn:
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> None:
     """Run the CLI; every failure is one line on stderr.
 
@@ -120,19 +130,28 @@ def main(argv: list[str] | None = None) -> None:
     args = list(sys.argv[1:] if argv is None else argv)
     debug = DEBUG_FLAG in args or os.environ.get("DRIVEX_DEBUG", "") not in ("", "0")
     args = [a for a in args if a != DEBUG_FLAG]
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:  # not when a host program has its own handler
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
             rv = cli.main(args=args, prog_name="drivex", standalone_mode=False)
-    except click.exceptions.Abort:
+    except click.exceptions.Abort as e:  # click turns Ctrl-C (and so SIGTERM) inside a command into Abort
+        if isinstance(e.__context__, Terminated):
+            _fail("drivex: terminated", 143, debug)
         _fail("drivex: aborted", 130, debug)
     except click.exceptions.Exit as e:  # --help, --version
         sys.exit(e.exit_code)
+    except click.exceptions.NoArgsIsHelpError as e:  # `drivex`, `drivex data`: the help, as --help gives it
+        click.echo(e.ctx.get_help())
+        sys.exit(0)
     except click.ClickException as e:
         line = _usage_line(e) if isinstance(e, click.UsageError) else f"drivex: error: {_one_line(e.format_message())}"
         _fail(line, e.exit_code, debug)
     except DrivexError as e:
         _fail(f"drivex: error: {_one_line(e)}", 2, debug)
+    except Terminated:
+        _fail("drivex: terminated", 143, debug)
     except KeyboardInterrupt:
         _fail("drivex: interrupted", 130, debug)
     except BrokenPipeError:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from drivex.cli.types import FiniteFloat
 from drivex.errors import DrivexError
 
 DEFAULT_FIXATION_TARGET_PX = 60.0
@@ -24,7 +25,7 @@ DEFAULT_FIXATION_TARGET_PX = 60.0
                    "strict.recall=0.6).")
 @click.option("--input-shape", nargs=2, type=click.IntRange(min=8), default=(480, 640), show_default=True,
               metavar="H W", help="Model input the fixation distances are measured in (DRIVE's is 480 640).")
-@click.option("--fixation-target", type=click.FloatRange(min=0), default=None,
+@click.option("--fixation-target", type=FiniteFloat(min=0), default=None,
               help="Fixation distance to compare with, in pixels at --input-shape (0: none; default: the "
                    "training issue's 60 px at 480x640, scaled to the --input-shape width).")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object.")
@@ -50,13 +51,13 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
     """
     from drivex.data.datasets import open_dataset
     from drivex.io.atomic import atomic_open
-    from drivex.io.writable import require_writable
+    from drivex.io.writable import require_output_file
     from drivex.metrics.fixation_bounds import fixation_bounds, format_bounds
     from drivex.metrics.oracle import DEFAULT_TARGETS, clip_search, format_report, parse_target
     from drivex.training.progress import Progress
 
-    if out is not None:
-        require_writable(out)
+    if out is not None:  # an earlier oracle report is replaced, any other file kept
+        require_output_file(out, inputs=(data,), magic=b"# Phase oracle: ")
 
     try:
         chosen = tuple(parse_target(t) for t in targets) or DEFAULT_TARGETS

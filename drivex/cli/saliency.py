@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from drivex.cli.types import FiniteFloat
 from drivex.errors import DrivexError
 
 
@@ -42,7 +43,7 @@ def _table(rows: dict[str, dict]) -> str:
                    "weighted by 1/(1 - y + 0.1), plus the prior regulariser).")
 @click.option("--epochs", type=click.IntRange(min=1), default=6, show_default=True)
 @click.option("--batch-size", type=click.IntRange(min=1), default=8, show_default=True)
-@click.option("--lr", type=float, default=1e-3, show_default=True)
+@click.option("--lr", type=FiniteFloat(min=0, min_open=True), default=1e-3, show_default=True)
 @click.option("--interval", type=click.IntRange(min=1), default=10, show_default=True,
               help="Train on every K-th frame of each clip (neighbouring frames are near duplicates).")
 @click.option("--max-clips", type=click.IntRange(min=1), default=None, help="Use at most N clips per split.")
@@ -64,11 +65,12 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
     other commands), OUT/metrics.jsonl, OUT/config.json and OUT/state.pt for --resume.
     """
     from drivex.distributed import setup, teardown
-    from drivex.io.writable import require_writable
+    from drivex.io.writable import require_output_folder, require_own_folder
     from drivex.training.saliency import SaliencyTrainConfig
     from drivex.training.saliency import train_saliency as run
 
-    require_writable(out)
+    require_output_folder(out)
+    require_own_folder(out, "config.json", "drivex saliency run", allowed=resume or force)
     if (out / "state.pt").exists() and not (resume or force):
         raise DrivexError(f"{out}: already holds a saliency run; pass --resume to continue or --force to restart")
     config = SaliencyTrainConfig(model=model, input_shape=tuple(input_shape) if input_shape else None, loss=loss,

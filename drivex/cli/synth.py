@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from drivex.cli.types import FiniteFloat
 from drivex.errors import DrivexError
 
 
@@ -30,7 +31,7 @@ def _shares(text: str) -> tuple[float, float, float]:
 @click.command("synth")
 @click.argument("out", type=click.Path(path_type=Path))
 @click.option("--clips", default=60, show_default=True, help="Number of clips over all splits.")
-@click.option("--seconds", default=5.0, show_default=True, help="Clip length in seconds (>= 3).")
+@click.option("--seconds", type=FiniteFloat(), default=5.0, show_default=True, help="Clip length in seconds (>= 3).")
 @click.option("--fps", default=30, show_default=True, help="Frame rate.")
 @click.option("--size", "size", default="792x330", show_default=True, help="Frame size WxH (DADA-2000-small: 792x330).")
 @click.option("--splits", default="0.7,0.1,0.2", show_default=True,

@@ -55,10 +55,11 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     image hazard detector, trained after G (in hazard/) unless the recipe's hazard.weights gives one.
     """
     from drivex.distributed import env_rank, teardown
+    from drivex.io.writable import require_own_folder
     from drivex.training import defaults
     from drivex.training.agent import STATE, clear_run, remove_stale_temporaries, train_agent
     from drivex.training.preflight import check_training_inputs
-    from drivex.training.recipe import load_recipe, resumed_recipe
+    from drivex.training.recipe import check_values, load_recipe, resumed_recipe
 
     main = env_rank() == 0  # under torchrun only rank 0 writes the run (and prints)
     defaulted = out is None or data is None
@@ -72,6 +73,9 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
         recipe = resumed_recipe(stored, list(overrides), config)
     else:
         recipe = load_recipe(config or defaults.DEFAULT_RECIPE, list(overrides))
+    check_values(recipe)
+    if int(os.environ.get("WORLD_SIZE", "1")) <= 1:  # under torchrun rank 0 may already be writing it
+        require_own_folder(out, "recipe.yaml", "drivex run", allowed=resume or force)
     if defaulted:
         click.echo(f"run:  {out} (recipe {config or defaults.run_name(None) + ', the default'})", err=True)
     if data is None:

@@ -268,12 +268,13 @@ def select_clips(clips: Iterable[Clip], n: int) -> list[Clip]:
 def check_fractions(fractions: Sequence[float]) -> np.ndarray:
     """(K,) float64; at least two strictly increasing values in [0, 1], else a DrivexError."""
     values = np.asarray(list(fractions), dtype=np.float64)
+    given = ", ".join(f"{v:g}" for v in values.ravel())
     if values.ndim != 1 or len(values) < 2:
-        raise DrivexError(f"need at least two fractions for a curve, got {list(values)}")
+        raise DrivexError(f"need at least two fractions for a curve, got {given}")
     if not np.isfinite(values).all() or values.min() < 0 or values.max() > 1:
-        raise DrivexError(f"fractions must lie in [0, 1], got {list(values)}")
+        raise DrivexError(f"fractions must lie in [0, 1], got {given}")
     if np.any(np.diff(values) <= 0):
-        raise DrivexError(f"fractions must be strictly increasing, got {list(values)}")
+        raise DrivexError(f"fractions must be strictly increasing, got {given}")
     return values
 
 

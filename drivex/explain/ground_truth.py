@@ -49,6 +49,22 @@ class ClipAnnotations:
 _CLIP_FOLDERS = ("rgb_videos", "salmap_videos", "focus_videos", "coordinate", "annotations")
 
 
+def _require_same_video(folder: Path, vid: str, video: Path, clip_id: str) -> None:
+    from drivex.io.video import probe
+
+    own = sorted(folder.glob(f"{vid}.*")) if folder.is_dir() else []
+    if not own or own[0].resolve() == video.resolve():
+        return
+    mine, theirs = probe(own[0]), probe(video)
+    same = (mine.frame_count == theirs.frame_count and (mine.width, mine.height) == (theirs.width, theirs.height)
+            and abs(mine.fps - theirs.fps) < 0.01)
+    if not same:
+        def what(i):
+            return f"{i.frame_count} frames of {i.width}x{i.height} at {i.fps:g} fps"
+        raise DataError(f"the annotations are clip {clip_id}'s ({what(mine)}), not this video's ({what(theirs)})",
+                        video)
+
+
 def _locate(path: Path) -> tuple[Path, str, str]:
     """(split folder, acc, vid) of a clip named by ``ROOT/split/acc/vid`` or by one of its files."""
     parts = path.parts
@@ -66,10 +82,15 @@ def _locate(path: Path) -> tuple[Path, str, str]:
                     "files (rgb_videos/<acc>/<vid>.avi, coordinate/<acc>/<vid>_coordinate.txt, ...)", path)
 
 
-def load_clip_annotations(path: str | Path) -> ClipAnnotations:
-    """Read whatever ground truth the DADA layout holds for the clip named by ``path``."""
+def load_clip_annotations(path: str | Path, video: str | Path | None = None) -> ClipAnnotations:
+    """Read whatever ground truth the DADA layout holds for the clip named by ``path``.
+
+    Given the ``video`` it is to annotate, the clip's own video (when the layout has it) must have the same
+    frame count, frame rate and size: the annotations of another clip would put every time and point wrong."""
     split_dir, acc, vid = _locate(Path(path))
     clip_id = f"{acc}/{vid}"
+    if video is not None:
+        _require_same_video(split_dir / "rgb_videos" / acc, vid, Path(video), clip_id)
     label, toa = None, None
     phase = split_dir / f"{split_dir.name}.txt"
     if phase.exists():

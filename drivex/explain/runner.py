@@ -310,7 +310,7 @@ def explain_video(video: str | Path, run: str | Path | Sequence[str | Path] | No
     ``run`` may be several runs or checkpoints: an ensemble (:class:`EnsembleExplainer`). The explainer
     is returned (iterate over it once); after the first record its ``first_frame_age_s`` tells how long
     the process took to get to the first decoded frame."""
-    ann = load_clip_annotations(annotations) if annotations is not None else None
+    ann = load_clip_annotations(annotations, video) if annotations is not None else None
     agents = resolve_runs(run, precision, device)
     if len(agents) == 1:
         return VideoExplainer(agents[0], Path(video), interval, ann)
@@ -319,7 +319,7 @@ def explain_video(video: str | Path, run: str | Path | Sequence[str | Path] | No
 
 def load_ground_truth(video: str | Path, annotations: str | Path) -> GroundTruth:
     """Time of accident and label of the clip named by ``annotations`` (times in ``video``'s seconds)."""
-    return load_clip_annotations(annotations).ground_truth(probe(video).fps)
+    return load_clip_annotations(annotations, video).ground_truth(probe(video).fps)
 
 
 @dataclass
@@ -403,7 +403,7 @@ def make_session(video_path: str | Path | None = None, run: str | Path | Sequenc
     """A session for the app: a video under a run or an ensemble of runs (default: bundled), or the
     (first) run's own example clip."""
     agents = resolve_runs(run, precision)
-    ann = load_clip_annotations(annotations) if annotations is not None else None
+    ann = load_clip_annotations(annotations, video_path) if annotations is not None and video_path else None
     if video_path is None:
         video, ann = _example_video(agents[0])
     else:

@@ -164,7 +164,7 @@ def _until_truncated(info: VideoInfo, frames: Iterator[Frame]) -> Iterator[Frame
             raise
         warnings.warn(TruncatedVideoWarning(
             f"{info.path}: only {e.index} of the {info.frame_count} frames its header promises decode "
-            f"(the end of the file is damaged); using frames up to {e.index - 1}"), stacklevel=2)
+            f"(the end of the file is damaged); using frames up to {e.index - 1}", decoded=e.index), stacklevel=2)
 
 
 class _Truncated(VideoError):

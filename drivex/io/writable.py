@@ -29,3 +29,49 @@ def require_writable(path: str | Path) -> None:
     except OSError as e:
         raise DrivexError(f"{path}: cannot be written ({where}: {e.strerror or e})") from None
     os.rmdir(probe)
+
+
+def require_output_folder(path: str | Path) -> None:
+    """:func:`require_writable`, and ``path`` is not an existing file (a folder is to be written there)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise DrivexError(f"{path}: is a file; give a folder to write into")
+    require_writable(path)
+
+
+def require_output_file(path: str | Path, inputs: tuple[str | Path, ...] = (), magic: bytes | None = None,
+                        force: bool | None = None) -> None:
+    """:func:`require_writable` for a file to be written at ``path``, checked before any work starts.
+
+    Refused: an empty name, an existing folder, one of ``inputs`` itself (a recording written over the video
+    it explains), and, when ``magic`` is given, an existing file that does not start with it (a file of
+    another kind would be lost) unless ``force`` (None: the command has no --force). An existing file of the
+    right kind is replaced.
+    """
+    if not str(path).strip():
+        raise DrivexError("the output file name is empty")
+    path = Path(path)
+    if path.is_dir():
+        raise DrivexError(f"{path}: is a folder; give a file name to write")
+    if path.exists():
+        for given in inputs:
+            if Path(given).exists() and os.path.samefile(path, given):
+                raise DrivexError(f"{path}: is also an input; give another output file")
+        if magic is not None and not force:
+            with open(path, "rb") as f:
+                head = f.read(len(magic))
+            if head != magic:
+                how = "give another name" if force is None else "pass --force to replace it, or give another name"
+                raise DrivexError(f"{path}: exists and is not what this command writes; {how}")
+    require_writable(path)
+
+
+def require_own_folder(path: str | Path, marker: str, kind: str, allowed: bool) -> None:
+    """Refuse to write into an existing folder that holds files but is not a ``kind`` (no ``marker`` file in
+    it), unless ``allowed`` (``--force``, ``--resume``): its files could have the names the command writes."""
+    path = Path(path)
+    if allowed or not path.is_dir() or (path / marker).exists():
+        return
+    if any(path.iterdir()):
+        raise DrivexError(f"{path}: holds files but no {kind}; pass --force to write into it anyway "
+                          "(files of the names it writes are replaced), or give an empty or new folder")

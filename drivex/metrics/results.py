@@ -8,6 +8,7 @@ so results made by either code are scored by one implementation.
 
 from __future__ import annotations
 
+import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -75,6 +76,10 @@ def validate(results: EvalResults, source: str | Path | None = None) -> EvalResu
     _check(bool(np.isfinite(scores).all()), f"pred_scores has {int((~np.isfinite(scores)).sum())} NaN or "
            "infinite values", source)
     _check(bool(np.isfinite(toa).all()), "toas has NaN or infinite values", source)
+    outside = int(((scores < 0) | (scores > 1)).sum())
+    if outside:  # the ranking metrics still hold, the 0.5-threshold ones (R@0.5, mTTA@0.5) assume a probability
+        warnings.warn(f"{source or 'pred_scores'}: {outside} scores lie outside [0, 1] (range {scores.min():.3g} to "
+                      f"{scores.max():.3g}); the @0.5 metrics assume probabilities", stacklevel=2)
     _check(bool(np.isin(labels, (0, 1)).all()), "gt_labels must be 0 or 1", source)
     _check(bool(labels.any()), "no accident clip (every gt_labels is 0): AP and recall are undefined", source)
     for name, arr in (("pred_fixations", results.pred_fixations), ("gt_fixations", results.gt_fixations)):

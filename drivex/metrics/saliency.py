@@ -86,7 +86,8 @@ def nss(pred: np.ndarray, fixations_xy: np.ndarray) -> float:
     h, w = smap.shape
     outside = (fix[:, 0] >= w) | (fix[:, 1] >= h)
     if outside.any():
-        raise ValueError(f"fixation {tuple(fix[outside][0])} lies outside the {w}x{h} map")
+        x, y = (float(v) for v in fix[outside][0])
+        raise ValueError(f"fixation ({x:g}, {y:g}) lies outside the {w}x{h} map")
     z = smap - smap.mean()
     std = smap.std()
     if std > 0:

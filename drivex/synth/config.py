@@ -96,18 +96,20 @@ class SynthConfig:
         checks = {
             "clips must be >= 1": self.clips >= 1,
             "seconds must be >= 3 (accidents happen >= 2 s in and >= 0.5 s before the end)": self.seconds >= 3,
+            "seconds must be at most 600": self.seconds <= 600,
             "fps must be between 5 and 120": 5 <= self.fps <= 120,
             "size must be at least 64x32": self.width >= 64 and self.height >= 32,
+            "size must be at most 4096x2160": self.width <= 4096 and self.height <= 2160,
             "splits must be 3 non-negative shares with a positive sum":
                 len(self.splits) == 3 and min(self.splits) >= 0 and sum(self.splits) > 0,
             f"weather must be one of {', '.join(WEATHERS)}, mix": self.weather in (*WEATHERS, "mix"),
             f"light must be one of {', '.join(LIGHTS)}, mix": self.light in (*LIGHTS, "mix"),
-            "density must be >= 0": self.density >= 0,
+            "density must be between 0 and 20": 0 <= self.density <= 20,
             "passing must be between 0 and 10": 0 <= self.passing <= 10,
             "shade must be between 0 and 10": 0 <= self.shade <= 10,
             "sensor must be between 0 and 2": 0 <= self.sensor <= 2,
             f"ground must be one of {', '.join(GROUNDS)}": self.ground in GROUNDS,
-            "shake must be >= 0": self.shake >= 0,
+            "shake must be between 0 and 10": 0 <= self.shake <= 10,
             "accident-ratio must be in [0, 1]": 0 <= self.accident_ratio <= 1,
             "near-miss-ratio must be in [0, 1]": 0 <= self.near_miss_ratio <= 1,
         }

@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -223,10 +224,43 @@ def load_recipe(path: str | Path | None, overrides: list[str] | None = None) -> 
     """A recipe from YAML (or the defaults when ``path`` is None) with ``key=value`` overrides."""
     data: dict[str, Any] = load_yaml(path) if path is not None else {}
     data = apply_overrides(data, list(overrides or []))
+    where = f"{path or 'recipe'}{' with --set ' + ' '.join(overrides) if overrides else ''}"
     try:
         return from_dict(Recipe, data)
     except ConfigError as e:
-        raise ConfigError(f"{path or 'recipe'}: {e}") from None
+        raise ConfigError(f"{where}: {e}") from None
+
+
+#: Fields that count something: at least 1 when given (null, where allowed, keeps the default behaviour).
+_COUNTS = ("epochs", "batch_size", "pretrain_batch_size", "pretrain_interval", "interval", "capacity",
+           "updates_per_step", "val_every", "max_train_clips", "max_val_clips", "threads", "dim_state",
+           "dim_latent", "hidden", "policy_delay", "actor_update_interval", "target_update_interval")
+
+
+def check_values(recipe: Recipe) -> None:
+    """Refuse values that the schema's types let through but training cannot use, before anything is
+    written: counts below 1, learning rates that are not positive, numbers that are not finite, an unknown
+    device or fusion. Raises :class:`ConfigError` naming the field. `drivex train` calls it on the recipe it
+    is to train; loading a run's recipe does not (an old run loads as it was written)."""
+    from drivex.attention.fusion import FUSION_WEIGHTS
+    from drivex.precision import DEVICE_PATTERN
+
+    for key, value in _flat(to_dict(recipe)).items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        name = key.rsplit(".", 1)[-1]
+        if not math.isfinite(value):
+            raise ConfigError(f"{key}: must be a finite number, got {value}")
+        if name in _COUNTS and value < 1:
+            raise ConfigError(f"{key}: must be at least 1, got {value}")
+        if name == "pretrain_epochs" and value < 0:
+            raise ConfigError(f"{key}: must be 0 or more, got {value}")
+        if (name == "lr" or name.endswith("_lr") or name.startswith("lr_")) and value <= 0:
+            raise ConfigError(f"{key}: a learning rate must be positive, got {value}")
+    if not DEVICE_PATTERN.fullmatch(recipe.train.device):
+        raise ConfigError(f"train.device: must be cpu, cuda, cuda:N or mps, got {recipe.train.device!r}")
+    if recipe.env.fusion not in FUSION_WEIGHTS:
+        raise ConfigError(f"env.fusion: must be {' or '.join(sorted(FUSION_WEIGHTS))}, got {recipe.env.fusion!r}")
 
 
 #: Fields a resumed run may change (how long and where it trains, not what it learns or from what).

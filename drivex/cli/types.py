@@ -1,0 +1,20 @@
+"""Click parameter types shared by the commands."""
+
+from __future__ import annotations
+
+import math
+
+import click
+
+
+class FiniteFloat(click.FloatRange):
+    """A float in a range that is also finite: click's FloatRange lets ``nan`` through every bound (NaN
+    compares false) and ``inf`` through an open-ended one, and either then fails deep inside the work."""
+
+    name = "finite float"
+
+    def convert(self, value, param, ctx):
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number.", param, ctx)
+        return number

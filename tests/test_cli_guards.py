@@ -1,0 +1,184 @@
+"""Guards a demanding user's mistakes run into: refused before any work, nothing they had overwritten.
+
+Each case is the real CLI in a subprocess, as a user would run it: values a recipe's types let through but
+training cannot use, folders and files that are not the command's own, an output that is also the input,
+numbers that are not finite, a host the app cannot serve on, SIGTERM part-way, and the summaries and
+metadata that must say what happened (damaged clips, another clip's annotations, corrupt annotations).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from bad_inputs import write_avi, write_truncated
+from dada_fixture import make_dada
+from test_bad_input import BUNDLED, GOOD_LINES, assert_refused, drivex
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("guards")
+
+
+@pytest.fixture(scope="module")
+def data(work) -> Path:
+    return make_dada(work / "dada", {s: GOOD_LINES for s in ("training", "validation", "testing")}, n_frames=30,
+                     size_wh=(96, 40))
+
+
+@pytest.fixture(scope="module")
+def synth(work) -> Path:
+    """A tiny `drivex synth` benchmark (annotations with hazard boxes)."""
+    root = work / "synth"
+    res = drivex("synth", root, "--clips", 8, "--seconds", 3, "--fps", 10, "--size", "160x80", "--seed", 3)
+    assert res.returncode == 0, res.stderr[-800:]
+    return root
+
+
+BAD_VALUES = {
+    "train.epochs=0": "train.epochs: must be at least 1",
+    "td3.critic_lr=nan": "td3.critic_lr: must be a finite number",
+    "sac.lr=-1": "sac.lr: a learning rate must be positive",
+    "replay.capacity=0": "replay.capacity: must be at least 1",
+    "train.device=bogus": "train.device: must be cpu",
+    "env.fusion=bogus": "env.fusion: must be dynamic or static",
+}
+
+
+@pytest.mark.parametrize("override", list(BAD_VALUES))
+def test_train_refuses_values_it_cannot_use_before_writing(work, data, override):
+    out = work / f"run-{override.split('=')[0]}"
+    assert_refused(drivex("train", "--data", data, "--out", out, "--set", override), BAD_VALUES[override])
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["train", "train-saliency"])
+def test_training_will_not_write_into_a_folder_that_is_not_its_own(work, data, command):
+    folder = work / f"mine-{command}"
+    folder.mkdir()
+    (folder / "recipe.yaml" if command == "train-saliency" else folder / "notes.txt").write_text("precious\n")
+    args = ["train", "--data", data, "--out", folder] if command == "train" else ["train-saliency", data, "--out",
+                                                                                   folder]
+    assert_refused(drivex(*args), folder, "--force")
+    assert sorted(p.name for p in folder.iterdir()) == ["recipe.yaml" if command == "train-saliency" else "notes.txt"]
+    assert next(folder.iterdir()).read_text() == "precious\n"
+
+
+def test_explain_will_not_write_over_its_input_or_a_file_of_another_kind(work):
+    video = write_avi(work / "clip.avi")
+    before = video.read_bytes()
+    assert_refused(drivex("explain", video, "--rrd", video), "is also an input")
+    notes = work / "notes.txt"
+    notes.write_text("precious\n")
+    assert_refused(drivex("explain", video, "--rrd", notes), "notes.txt", "--force")
+    assert video.read_bytes() == before and notes.read_text() == "precious\n"
+    assert_refused(drivex("explain", video, "--rrd", work), "is a directory")  # click says it first
+
+
+def test_a_bad_device_is_input_not_a_bug(work):
+    video = write_avi(work / "device.avi")
+    assert_refused(drivex("explain", video, "--rrd", work / "d.rrd", "--device", "bogus"), "device", "bogus")
+    assert not (work / "d.rrd").exists()
+
+
+@pytest.mark.parametrize("args, option", [
+    (["synth", "SCRATCH", "--seconds", "inf"], "--seconds"),
+    (["synth", "SCRATCH", "--size", "100000x100000"], "size must be at most"),
+    (["eval", "--results", "SCRATCH/r.npz", "--fps", "nan"], "--fps"),
+    (["train-saliency", "DATA", "--out", "SCRATCH/g", "--lr", "-1"], "--lr"),
+    (["bench", "explain-memory", "--seconds", "-5"], "--seconds"),
+    (["demo", "SCRATCH/demo", "--clips", "6"], "--clips"),
+])
+def test_numbers_out_of_range_are_usage_errors(work, data, args, option):
+    scratch = work / "scratch"
+    res = drivex(*[a.replace("SCRATCH", str(scratch)).replace("DATA", str(data)) for a in args], timeout=60)
+    assert_refused(res, option)
+    assert not scratch.exists()
+
+
+def test_the_app_refuses_a_host_it_cannot_serve_on():
+    assert_refused(drivex("app", "--host", "999.1.1.1", "--port", "8097", timeout=60), "--host 999.1.1.1")
+
+
+def test_bare_groups_print_their_help():
+    for group in ([], ["data"], ["bench"]):
+        res = drivex(*group)
+        assert res.returncode == 0 and res.stdout.startswith(f"Usage: drivex {' '.join(group)}".rstrip())
+
+
+def test_bench_synth_json_is_json_alone():
+    res = drivex("bench", "synth", "--seconds", "0.1", "--json")
+    assert res.returncode == 0, res.stderr[-800:]
+    assert json.loads(res.stdout)["frames"] > 0
+
+
+def test_sigterm_cleans_up_like_ctrl_c(work):
+    out = work / "terminated"
+    env = dict(os.environ, RERUN_ANALYTICS="0")
+    proc = subprocess.Popen([sys.executable, "-m", "drivex.cli.main", "synth", str(out), "--clips", "40"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 90
+    while not list(work.glob(".terminated*")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)  # until it is writing its temporary folder
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err[-800:]
+    assert err.strip().splitlines()[-1] == "drivex: terminated" and "Traceback" not in err
+    assert not out.exists() and not list(work.glob(".terminated*"))
+
+
+def test_compare_with_out_leaves_the_runs_untouched(work, data):
+    import shutil
+
+    run = work / "bundled"
+    shutil.copytree(BUNDLED, run)
+    out = work / "cmp"
+    res = drivex("compare", run, run, "--data", data, "--out", out, timeout=300)
+    assert res.returncode == 0, res.stderr[-800:]
+    assert not (run / "eval_testing").exists()
+    for folder in ("bundled_testing", "bundled-2_testing"):
+        assert (out / folder / "metrics.json").is_file()
+    assert (out / "compare.md").is_file()
+
+
+def test_data_info_reads_every_annotation(work, synth):
+    import shutil
+
+    broken = work / "synth-broken"
+    shutil.copytree(synth, broken)
+    ann = sorted((broken / "testing" / "annotations").rglob("*.json"))[0]
+    ann.write_text("{not json")
+    assert_refused(drivex("data", "info", broken), ann.name)
+    res = drivex("data", "info", synth)
+    assert res.returncode == 0 and "synthetic annotations" in res.stdout
+
+
+def test_explain_refuses_another_clips_annotations(work, synth):
+    clip = sorted((synth / "testing" / "rgb_videos").rglob("*.avi"))[0]
+    other = write_avi(work / "other.avi", n=12, size_wh=(96, 54))
+    assert_refused(drivex("explain", other, "--annotations", clip, "--rrd", work / "a.rrd"), "the annotations are clip")
+    assert not (work / "a.rrd").exists()
+
+
+def test_bulk_summary_gives_a_damaged_clips_real_duration(work):
+    folder = work / "damaged"
+    folder.mkdir()
+    video = write_truncated(folder / "cut.avi", n=40)
+    res = drivex("explain", folder, "--out", work / "bulk", "--quiet", timeout=300)
+    assert res.returncode == 0, res.stderr[-800:]
+    warning = [ln for ln in res.stderr.splitlines() if "frames its header promises decode" in ln]
+    assert len(warning) == 1
+    decoded = int(warning[0].split("only ")[1].split(" of")[0])
+    with open(work / "bulk" / "summary.csv", newline="") as f:
+        row = next(csv.DictReader(f))
+    assert float(row["duration_s"]) == pytest.approx(decoded / 6.0, abs=0.01)  # write_avi: 6 fps
+    assert decoded < 40 and video.exists()
