@@ -77,11 +77,15 @@ def good_video(work) -> Path:
     return write_avi(work / "good.avi")
 
 
+def good_dada(root: Path) -> Path:
+    """A valid tiny DADA root with every split."""
+    return make_dada(root, {s: GOOD_LINES for s in ("training", "validation", "testing")}, n_frames=30,
+                     size_wh=(96, 40))
+
+
 @pytest.fixture(scope="module")
 def data(work) -> Path:
-    """A valid tiny DADA root with every split."""
-    return make_dada(work / "dada", {s: GOOD_LINES for s in ("training", "validation", "testing")}, n_frames=30,
-                     size_wh=(96, 40))
+    return good_dada(work / "dada")
 
 
 @pytest.fixture(scope="module")

@@ -19,8 +19,7 @@ from pathlib import Path
 
 import pytest
 from bad_inputs import write_avi, write_truncated
-from dada_fixture import make_dada
-from test_bad_input import BUNDLED, GOOD_LINES, assert_refused, drivex
+from test_bad_input import BUNDLED, assert_refused, drivex, good_dada
 
 
 @pytest.fixture(scope="module")
@@ -30,8 +29,7 @@ def work(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def data(work) -> Path:
-    return make_dada(work / "dada", {s: GOOD_LINES for s in ("training", "validation", "testing")}, n_frames=30,
-                     size_wh=(96, 40))
+    return good_dada(work / "dada")
 
 
 @pytest.fixture(scope="module")
