@@ -180,3 +180,11 @@ def test_bulk_summary_gives_a_damaged_clips_real_duration(work):
         row = next(csv.DictReader(f))
     assert float(row["duration_s"]) == pytest.approx(decoded / 6.0, abs=0.01)  # write_avi: 6 fps
     assert decoded < 40 and video.exists()
+
+
+def test_a_recipe_that_gives_a_key_twice_is_refused(work, data):
+    recipe = work / "twice.yaml"
+    recipe.write_text("learner: td3\ntrain:\n  epochs: 3\n  epochs: 5\n")
+    out = work / "twice-run"
+    assert_refused(drivex("train", "--config", recipe, "--data", data, "--out", out), "twice.yaml:4", "given twice")
+    assert not out.exists()

@@ -139,6 +139,10 @@ def test_eval_saliency(tmp_path):
     np.savez(tmp_path / "two.npz", a=gt, b=gt)
     bad = run("eval-saliency", "--pred", tmp_path / "two.npz", "--gt", tmp_path / "gt.npz")
     assert bad.returncode == 2 and "exactly one array" in bad.stderr
+    gt[1] = 0.0  # a frame with no attention at all: the metrics against it are undefined
+    np.savez(tmp_path / "blank.npz", maps=gt)
+    bad = run("eval-saliency", "--pred", tmp_path / "pred.npz", "--gt", tmp_path / "blank.npz")
+    assert bad.returncode == 2 and "hold no attention" in bad.stderr and "index 1" in bad.stderr
 
 
 def test_compare_metrics_files(tmp_path, results_npz):

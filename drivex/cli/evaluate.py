@@ -151,6 +151,10 @@ def eval_saliency(pred_path: Path, gt_path: Path, fix_path: Path | None, as_json
     gts = _load_maps(gt_path)
     if len(preds) != len(gts):
         raise DataError(f"{len(preds)} predicted maps but {len(gts)} ground-truth maps in {gt_path}", pred_path)
+    blank = np.flatnonzero(gts.reshape(len(gts), -1).max(axis=1) <= 0)
+    if len(blank):  # a map with no attention: SIM, CC and KLD against it mean nothing
+        raise DataError(f"{len(blank)} ground-truth map(s) hold no attention (all zero), the first at index "
+                        f"{int(blank[0])}; leave such frames out", gt_path)
     fixations = _load_fixations(fix_path, len(gts)) if fix_path is not None else None
     try:
         scores = saliency_scores(preds, gts, fixations)
