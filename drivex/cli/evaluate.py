@@ -170,15 +170,16 @@ def eval_saliency(pred_path: Path, gt_path: Path, fix_path: Path | None, as_json
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
     import zipfile
 
-    if not path.is_file():
-        raise DataError("file not found", path)
+    from drivex.metrics.results import require_npz_file, unreadable_npz
+
+    require_npz_file(path)
     try:
         with np.load(path, allow_pickle=False) as npz:
             if not hasattr(npz, "files"):
                 raise DataError("expected an .npz archive, got a single .npy array", path)
             return {k: npz[k] for k in npz.files}
     except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
-        raise DataError(f"not a readable .npz file ({type(e).__name__}: {e})", path) from None
+        raise DataError(unreadable_npz(e), path) from None
 
 
 def _load_maps(path: Path) -> np.ndarray:

@@ -94,17 +94,31 @@ def validate(results: EvalResults, source: str | Path | None = None) -> EvalResu
     return results
 
 
+def require_npz_file(path: Path, what: str = "file") -> None:
+    """:class:`DataError` unless ``path`` is a file (a folder and a missing path are told apart)."""
+    if path.is_dir():
+        raise DataError(f"is a folder; give the {what} (.npz)", path)
+    if not path.is_file():
+        raise DataError(f"{what} not found", path)
+
+
+def unreadable_npz(e: Exception) -> str:
+    """What to say of a file ``np.load`` could not read as an archive of arrays."""
+    if isinstance(e, ValueError) and "pickled" in str(e):  # numpy's words for "not an .npz or .npy at all"
+        return "not an .npz archive of arrays (is it another kind of file?)"
+    return f"not a readable .npz file ({type(e).__name__}: {e})"
+
+
 def load_results(path: str | Path) -> EvalResults:
     """Read and validate a DRIVE-layout ``results.npz``. Raises :class:`DataError` if malformed."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError("results file not found", path)
+    require_npz_file(path, "results file")
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {key: npz[key] for key in npz.files if key != "vids"}
             vids = _optional_vids(npz)
     except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
-        raise DataError(f"not a readable .npz file ({type(e).__name__}: {e})", path) from None
+        raise DataError(unreadable_npz(e), path) from None
     missing = [k for k in REQUIRED_KEYS if k not in arrays]
     if missing:
         raise DataError(f"missing array(s) {', '.join(missing)}; found {sorted(arrays) or 'none'}", path)
