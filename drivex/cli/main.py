@@ -11,6 +11,7 @@ import importlib
 import os
 import signal
 import sys
+import threading
 import traceback
 import warnings
 from typing import NoReturn
@@ -130,8 +131,20 @@ def main(argv: list[str] | None = None) -> None:
     args = list(sys.argv[1:] if argv is None else argv)
     debug = DEBUG_FLAG in args or os.environ.get("DRIVEX_DEBUG", "") not in ("", "0")
     args = [a for a in args if a != DEBUG_FLAG]
-    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:  # not when a host program has its own handler
+    # SIGTERM as Ctrl-C while the command runs; not when a host program has its own handler, not off the main
+    # thread (where Python cannot set one), and put back after (main() may be called in-process, e.g. by tests)
+    own = threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    if own:
         signal.signal(signal.SIGTERM, _terminate)
+    try:
+        _run(args, debug)
+    finally:
+        if own:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _run(args: list[str], debug: bool) -> NoReturn:
+    """The command line ``args`` run, and every way it can end turned into an exit status (see :func:`main`)."""
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
