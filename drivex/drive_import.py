@@ -48,6 +48,10 @@ def import_drive_run(sac: Path, out: Path, mlnet: Path | None = None, force: boo
         sac=dataclasses.replace(base.sac, network=network_config_from_drive(checkpoint)))
     learner = SAC(learner_config_for(recipe, image_shape, input_shape))
     load_drive_policies(learner.networks, checkpoint)
+    if force and out.is_dir():  # what is there of an earlier run must not mix with the imported one
+        from drivex.training.agent import clear_run
+
+        clear_run(out)
     out.mkdir(parents=True, exist_ok=True)
     written = [out / RECIPE, out / BEST, out / LAST]
     save_recipe(out / RECIPE, recipe)

@@ -194,10 +194,12 @@ def load_ensemble(runs: Sequence[str | Path], device: str = "cpu", precision: st
     agents = [load_run(r, device=device, precision=precision) for r in runs]
     first = agents[0]
     for other in agents[1:]:
-        if other.recipe.env.interval != first.recipe.env.interval or other.input_shape != first.input_shape:
+        if (other.recipe.env.interval != first.recipe.env.interval or other.input_shape != first.input_shape
+                or abs(other.step_fps - first.step_fps) > 1e-6):
             raise DrivexError(f"{other.checkpoint} cannot join an ensemble with {first.checkpoint}: frame interval "
-                              f"{other.recipe.env.interval} and input {other.input_shape} against "
-                              f"{first.recipe.env.interval} and {first.input_shape} (the steps must line up)")
+                              f"{other.recipe.env.interval}, {other.step_fps:g} steps/s and input {other.input_shape} "
+                              f"against {first.recipe.env.interval}, {first.step_fps:g} steps/s and "
+                              f"{first.input_shape} (the steps must line up)")
     return agents
 
 

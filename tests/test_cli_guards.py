@@ -188,3 +188,26 @@ def test_a_recipe_that_gives_a_key_twice_is_refused(work, data):
     out = work / "twice-run"
     assert_refused(drivex("train", "--config", recipe, "--data", data, "--out", out), "twice.yaml:4", "given twice")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("args, said", [
+    (["--connect", "127.0.0.1:1"], "no Rerun viewer answers there"),
+    (["--connect", "nowhere"], "give HOST:PORT"),
+    (["--connect", "127.0.0.1:99999"], "not HOST:PORT"),
+])
+def test_explain_refuses_a_viewer_it_cannot_reach_before_the_work(work, args, said):
+    video = write_avi(work / "viewer.avi")
+    assert_refused(drivex("explain", video, *args, timeout=60), said)
+
+
+def test_explain_spawn_needs_a_display(work):
+    video = write_avi(work / "spawn.avi")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    res = subprocess.run([sys.executable, "-m", "drivex.cli.main", "explain", str(video), "--spawn"],
+                         capture_output=True, text=True, timeout=60, env=dict(env, RERUN_ANALYTICS="0"))
+    if sys.platform.startswith("linux"):
+        assert_refused(res, "--spawn needs a display")
+
+
+def test_app_annotations_go_with_a_video(work):
+    assert_refused(drivex("app", BUNDLED, "--annotations", work, "--port", "8098", timeout=60), "--annotations")

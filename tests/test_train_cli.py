@@ -113,6 +113,12 @@ def test_resume_continues_the_runs_own_recipe(trained, tiny_data, tmp_path):
         res = drivex("train", "--data", tiny_data, "--out", run, "--resume", *args, "--quiet")
         assert res.returncode == 2 and field in res.stderr and res.stderr.count("\n") == 1, res.stderr
         assert (run / "recipe.yaml").read_text() == before
+    other = tiny_bench(tmp_path / "other")  # the same clips elsewhere: another dataset as far as a run can tell
+    for args, said in [(["--data", tiny_data, "--set", "train.epochs=1"], "has finished 2 epochs"),
+                       (["--data", other, "--set", "train.epochs=3"], "was trained on")]:
+        res = drivex("train", "--out", run, "--resume", *args, "--quiet")
+        assert res.returncode == 2 and said in res.stderr and res.stderr.count("\n") == 1, res.stderr
+        assert (run / "recipe.yaml").read_text() == before
     res = drivex("train", "--data", tiny_data, "--out", run, "--resume", "--set", "train.epochs=3", "--quiet")
     assert res.returncode == 0, res.stderr
     assert [json.loads(line)["epoch"] for line in (run / "metrics.jsonl").read_text().splitlines()] == [1, 2, 3]
@@ -185,6 +191,7 @@ def test_train_on_dad_holds_out_validation(trained, tmp_path):
                         fps=20, value=lambda j, k=k: (7 * j + 40 * k) % 256)
     res = drivex("train", "--data", tmp_path / "dad", "--out", tmp_path / "r0", *TINY, "--quiet")
     assert res.returncode == 2 and "saliency.weights" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "r0").exists()  # found before the run folder is made (it would block the fix)
     res = drivex("train", "--data", tmp_path / "dad", "--out", tmp_path / "r1", *TINY, "--set", "train.epochs=1",
                  "--set", "env.interval=10", "--set", f"saliency.weights={trained / 'saliency.pt'}", "--quiet")
     assert res.returncode == 0, res.stderr

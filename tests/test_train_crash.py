@@ -137,7 +137,8 @@ def test_starting_afresh_removes_the_old_runs_agents_and_keeps_the_rest(tmp_path
     from drivex.training.agent import clear_run
 
     old = [tmp_path / n for n in ("state_last.pt", "state_last.rank1.pt", "agent_best.pt", "agent_last.pt",
-                                  "agent_average.pt", "agent_epoch3.pt", "agent_epoch12.pt", "saliency.pt")]
+                                  "agent_average.pt", "agent_epoch3.pt", "agent_epoch12.pt", "saliency.pt",
+                                  "domain.npz", "state_bounds.npz")]
     kept = [tmp_path / n for n in ("metrics.jsonl", "mine.txt", "agent_mine.pt", "train.rrd")]
     (tmp_path / "eval_testing").mkdir()
     for p in old + kept + [tmp_path / "eval_testing" / "agent_epoch1.pt"]:

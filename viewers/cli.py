@@ -118,6 +118,7 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     os.environ.setdefault("RERUN_ANALYTICS", "0")
     from drivex.io.video import probe
 
+    _require_viewer(spawn, connect)  # a viewer that cannot be reached fails before the work, not after it
     probe(video)  # a bad video or an unwritable output fails before the model is loaded
     check_device(device)
     if rrd is not None:
@@ -187,6 +188,36 @@ def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet
         raise DrivexError(f"{len(failed)} of {len(rows)} clips failed, listed in {out / SUMMARY_CSV}: {names}")
 
 
+def _require_viewer(spawn: bool, connect: str | None) -> None:
+    """:class:`DrivexError` when --spawn has no display to open a viewer on (Linux) or --connect names an
+    address that is malformed or where nothing listens: the recording would be thrown away at the end."""
+    import socket
+    import sys
+    from urllib.parse import urlsplit
+
+    if spawn and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                           or os.environ.get("WAYLAND_DISPLAY")):
+        raise DrivexError("--spawn needs a display to open the viewer on (none is set here); write --rrd OUT.rrd "
+                          "and open it with `rerun OUT.rrd` where there is one")
+    if connect is None:
+        return
+    from viewers.rerun_log import grpc_url
+
+    try:
+        parts = urlsplit(grpc_url(connect))
+        host, port = parts.hostname, parts.port
+    except ValueError as e:
+        raise DrivexError(f"--connect {connect}: not HOST:PORT or a rerun+http://HOST:PORT/proxy URL ({e})") from None
+    if not host or port is None:
+        raise DrivexError(f"--connect {connect}: give HOST:PORT (a Rerun viewer listens on 9876 by default) or a "
+                          "rerun+http://HOST:PORT/proxy URL")
+    try:
+        socket.create_connection((host, port), timeout=3).close()
+    except OSError as e:
+        raise DrivexError(f"--connect {connect}: no Rerun viewer answers there ({e.strerror or e}); start one "
+                          "with `rerun`, or write --rrd OUT.rrd instead") from None
+
+
 def _require_bindable(host: str, port: int) -> None:
     """:class:`DrivexError` unless the app can listen on ``host`` (an address of this machine); a ``port``
     that is taken is only said, since the server then takes the next free one."""
@@ -204,12 +235,14 @@ def _require_bindable(host: str, port: int) -> None:
         except OSError as e:
             if e.errno != errno.EADDRINUSE:
                 raise DrivexError(f"--host {host}: cannot serve there ({e.strerror or e})") from None
+            if port == 65535:
+                raise DrivexError("--port 65535 is taken, and there is no next port to take; give another") from None
             click.echo(f"drivex: warning: port {port} is taken; the app takes the next free one", err=True)
 
 
 @click.command("app")
 @click.argument("source", required=False, type=click.Path(exists=True, path_type=Path),
-                metavar="[VIDEO | RUN | OUT.rrd]")
+                metavar="[VIDEO | RUN]")
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address to bind; anything but loopback exposes the app to the network.")
 @click.option("--port", type=click.IntRange(1, 65535), default=8080, show_default=True)
@@ -228,13 +261,16 @@ def app(source: Path | None, host: str, port: int, run: tuple[Path, ...], annota
     """Interactive browser app: play an explained video, switch attention layers, click to ask
     "what if it had looked here?".
 
-    SOURCE is a video (explained with the bundled model, or --run), a run folder (its own model and example
-    video; any --run joins it in an ensemble) or a recording written by `drivex explain`.
+    SOURCE is a video (explained with the bundled model, or --run) or a run folder (its own model and
+    example video with its annotations; any --run joins it in an ensemble). A recording written by
+    `drivex explain` opens in Rerun (`rerun OUT.rrd`), not here.
     """
     _require_bindable(host, port)  # before the model is loaded: an address that is not this machine's fails now
     if source is not None and source.suffix == ".rrd":
         raise DrivexError(f"{source}: opening a recording in the app is not supported yet; "
                           f"use `rerun {source}` or `drivex app VIDEO`")
+    if annotations is not None and (source is None or not source.is_file()):
+        raise click.UsageError("--annotations go with a VIDEO (a run folder's example clip brings its own)")
     if source is not None and source.is_file():
         from drivex.io.video import probe
 

@@ -29,6 +29,10 @@ def domain_fit(run: Path, data: Path, as_json: bool) -> None:
     from drivex.training.agent import make_env, training_and_validation
 
     agent = load_run(run, domain=False)  # the file it has, if any, is the one being replaced
+    trained_on = agent.meta.get("data")
+    if trained_on and Path(trained_on).exists() and Path(trained_on).resolve() != data.resolve():
+        click.echo(f"drivex: warning: {run} was trained on {trained_on}, not {data}: the domain model then "
+                   "describes this data, and domain_shift measures the distance from it", err=True)
     train, held, _ = training_and_validation(data, agent.recipe, agent.recipe.env.interval)
     if not train or not held:
         raise DrivexError(f"{data}: needs training and held-out clips to fit and calibrate a domain model")
@@ -76,8 +80,10 @@ def state_bounds(run: Path, data: Path | None, percentile: float, remove: bool, 
     agent = load_run(run, bounds=False)  # the file it has, if any, is the one being replaced
     target = agent.path / STATE_BOUNDS
     if remove:
+        had = target.exists()
         target.unlink(missing_ok=True)
-        click.echo(json.dumps({"state_bounds": None}) if as_json else f"removed {target}")
+        click.echo(json.dumps({"state_bounds": None}) if as_json
+                   else f"removed {target}" if had else f"{target}: there was none to remove")
         return
     if data is None:
         raise click.UsageError("give --data ROOT, the data the run was trained on (or --remove)")

@@ -57,7 +57,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     from drivex.distributed import env_rank, teardown
     from drivex.io.writable import require_own_folder
     from drivex.training import defaults
-    from drivex.training.agent import STATE, clear_run, remove_stale_temporaries, train_agent
+    from drivex.training.agent import LAST, STATE, clear_run, remove_stale_temporaries, train_agent
     from drivex.training.preflight import check_training_inputs
     from drivex.training.recipe import check_values, load_recipe, resumed_recipe
 
@@ -74,6 +74,8 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     else:
         recipe = load_recipe(config or defaults.DEFAULT_RECIPE, list(overrides))
     check_values(recipe)
+    if resume and (out / LAST).is_file() and main:
+        _check_resumed(out / LAST, recipe, data if data is not None else defaults.DEFAULT_BENCH)
     if int(os.environ.get("WORLD_SIZE", "1")) <= 1:  # under torchrun rank 0 may already be writing it
         require_own_folder(out, "recipe.yaml", "drivex run", allowed=resume or force)
     if defaulted:
@@ -114,3 +116,22 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     click.echo(f"{which}: " + ", ".join(f"{k[4:]}={v:.4g}" for k, v in shown.items()))
     click.echo(f"run: {out}  (evaluate: drivex eval {out} --data {data})")
     click.echo("next:\n" + "\n".join(f"  {line}" for line in defaults.next_steps(out, data)))
+
+
+def _check_resumed(last: Path, recipe, data: Path) -> None:
+    """--resume continues a run (its latest agent ``last``) on the data it was trained on, and not below the
+    epochs it has finished."""
+    import torch
+
+    out = last.parent
+    meta = torch.load(last, map_location="cpu", weights_only=True).get("meta", {})
+    done, trained_on = int(meta.get("epoch", 0)), meta.get("data")
+    if recipe.train.epochs < done:
+        raise DrivexError(f"{out}: has finished {done} epochs; --resume may raise train.epochs, not lower it to "
+                          f"{recipe.train.epochs} (evaluate an epoch's agent instead, or start afresh with --force)")
+    if trained_on is None:
+        return
+    given = Path(data).resolve()
+    if Path(trained_on).exists() and Path(trained_on).resolve() != given:
+        raise DrivexError(f"{out}: was trained on {trained_on}; --resume continues it on the same data "
+                          f"(give --data {trained_on}), not on {given}")

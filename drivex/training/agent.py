@@ -454,12 +454,15 @@ SALIENCY_RUN_FILES = ("best.pt", "last.pt", "state.pt", "metrics.jsonl", "config
 
 
 def clear_run(out: Path) -> list[Path]:
-    """What ``drivex train --force`` removes before starting afresh in ``out``: the run's agents (best, last,
-    average and every kept epoch's), its resume files (every rank's), its G and its hazard detector, so that
-    nothing of the old run is taken for the new one's. Its evaluations, recordings and anything else in the
-    folder stay.
+    """What ``drivex train --force`` (and ``import-drive --force``) removes before starting afresh in ``out``:
+    the run's agents (best, last, average and every kept epoch's), its resume files (every rank's), its G, its
+    hazard detector and the files fitted to them (the domain model, the state bounds), so that nothing of the
+    old run is taken for the new one's. Its evaluations, recordings and anything else in the folder stay.
     Returns what was removed."""
-    names = (STATE, BEST, LAST, AVERAGE, SALIENCY, HAZARD)
+    from drivex.agents.bounds import STATE_BOUNDS
+    from drivex.explain.domain import DOMAIN
+
+    names = (STATE, BEST, LAST, AVERAGE, SALIENCY, HAZARD, DOMAIN, STATE_BOUNDS)
     gone = [p for p in (*(out / n for n in names), *out.glob("state_last.rank*.pt"), *out.glob("agent_epoch*.pt"))
             if p.is_file()]
     for path in gone:

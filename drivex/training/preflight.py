@@ -21,8 +21,15 @@ def check_training_inputs(recipe: Recipe, data: Path, out: Path) -> None:
     from drivex.runs import HAZARD, make_observer
     from drivex.training.agent import training_and_validation
 
-    training_and_validation(data, recipe, recipe.env.interval)  # every phase line and video of both splits
+    train, _, _ = training_and_validation(data, recipe, recipe.env.interval)  # every phase line and video
     s, h = recipe.saliency, recipe.hazard
+    if not s.weights and not (out / "saliency.pt").exists():  # G is to be trained first (a resumed run has its G)
+        if s.pretrain_epochs == 0:
+            raise DrivexError("saliency.weights is not set and saliency.pretrain_epochs is 0: G would be untrained")
+        if not any(c.salmap_path is not None for c in train):
+            raise DrivexError(f"{data}: saliency.weights is not set and the data has no attention maps to train G on "
+                              "(DAD has none): give --set saliency.weights=G.pt, e.g. a RUN/saliency.pt trained on "
+                              "DADA")
     g = build_saliency_model(s.model, s.input_shape)
     if s.weights:
         load_saliency_weights(g, s.weights)
