@@ -402,8 +402,11 @@ def serve(session: Any, host: str = "127.0.0.1", port: int = 8080) -> None:
     try:
         while True:
             time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
+    except KeyboardInterrupt as stop:  # Ctrl-C is how the app is stopped (exit 0); SIGTERM still ends as one (143)
+        from drivex.cli.main import Terminated
+
+        if isinstance(stop, Terminated):
+            raise
     finally:
         handles.close()
         server.stop()
