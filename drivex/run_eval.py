@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -91,6 +92,17 @@ def phases_section(phases: Mapping[str, float]) -> ExtraSection:
     return ExtraSection("Scores by phase", body)
 
 
+def _step_rate_interval(agent, clip) -> int | None:
+    """The frame interval that keeps ``agent``'s trained step rate on ``clip``'s video, where it differs from
+    the one the dataset was opened with (None: it does not, or the run does not record its step rate)."""
+    from drivex.explain.runner import default_interval
+
+    if "step_fps" not in agent.meta:
+        return None
+    kept = default_interval(agent, clip.fps)
+    return kept if kept != clip.interval else None
+
+
 def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split: str = "testing",
                  out: str | Path | None = None, progress: bool = True, extra_sections: tuple[ExtraSection, ...] = (),
                  faithfulness_clips: int = 0, precision: str | None = None,
@@ -114,6 +126,12 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
     clips = list(open_dataset(data, split, interval=agent.recipe.env.interval))
     if not clips:
         raise DrivexError(f"{data}/{split}: no clips")
+    kept = _step_rate_interval(agent, clips[0])
+    if kept is not None:  # videos at another frame rate than the run's: step as `drivex explain` does
+        warnings.warn(f"{data}: {clips[0].fps:g} fps video, and {Path(agent.path).name} was trained at "
+                      f"{agent.step_fps:g} steps/s: it steps every {kept} frames here ({clips[0].fps / kept:.3g} "
+                      f"steps/s), as `drivex explain` does, not every {clips[0].interval}", stacklevel=2)
+        clips = list(open_dataset(data, split, interval=kept))
     if not any(c.label == 1 for c in clips):
         raise DrivexError(f"{data}/{split}: no accident clip, so AP and TTA are undefined")
     has_fix = detect_kind(data) == "dada"

@@ -177,3 +177,16 @@ def test_protocol_choices_are_every_protocol_and_all():
     from drivex.metrics.evaluation import PROTOCOLS
 
     assert PROTOCOL_CHOICES == (*PROTOCOLS, "all")  # the CLI keeps a literal copy to start fast
+
+
+def test_eval_keeps_the_runs_step_rate_on_video_of_another_frame_rate():
+    """As `drivex explain` does: a run trained at 6 steps/s steps every 3 frames of 20-fps DAD video (not the
+    recipe's 5, which would give 4 steps/s); at 30 fps nothing changes, nor for a run that does not say."""
+    from types import SimpleNamespace
+
+    from drivex.run_eval import _step_rate_interval
+
+    run = SimpleNamespace(meta={"step_fps": 6.0}, step_fps=6.0)
+    assert _step_rate_interval(run, SimpleNamespace(fps=20.0, interval=5)) == 3
+    assert _step_rate_interval(run, SimpleNamespace(fps=30.0, interval=5)) is None
+    assert _step_rate_interval(SimpleNamespace(meta={}, step_fps=6.0), SimpleNamespace(fps=20.0, interval=5)) is None
