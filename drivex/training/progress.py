@@ -11,7 +11,12 @@ T = TypeVar("T")
 
 
 class Progress:
-    """``for x in Progress(items, "epoch 3"): ...; bar.set(loss=0.1)``. Silent when ``enabled`` is False."""
+    """``for x in Progress(items, "epoch 3"): ...; bar.set(loss=0.1)``. Silent when ``enabled`` is False.
+
+    On a terminal the bar is redrawn in place; into a file or a pipe (a log, a batch job) it is written as a
+    plain line every :attr:`LOG_EVERY_S` seconds and at the end, without carriage returns or escapes."""
+
+    LOG_EVERY_S = 30.0
 
     def __init__(self, items: Iterable[T], label: str, total: int | None = None, enabled: bool = True):
         self.items = items
@@ -19,14 +24,15 @@ class Progress:
         self.total = total if total is not None else (len(items) if hasattr(items, "__len__") else None)
         self.enabled = enabled
         self.values: dict[str, float] = {}
-        self._last = 0.0
+        self._tty = sys.stderr.isatty()
+        self._last = 0.0 if self._tty else time.monotonic()
 
     def set(self, **values: float) -> None:
         self.values.update(values)
 
     def _draw(self, done: int, start: float, final: bool = False) -> None:
         now = time.monotonic()
-        if not self.enabled or (not final and now - self._last < 0.2):
+        if not self.enabled or (not final and now - self._last < (0.2 if self._tty else self.LOG_EVERY_S)):
             return
         self._last = now
         elapsed = now - start
@@ -38,7 +44,8 @@ class Progress:
         else:
             head = f"{self.label} {done} {elapsed:.0f}s"
         tail = " ".join(f"{k}={v:.4g}" for k, v in self.values.items())
-        sys.stderr.write(f"\r{head} {tail}\033[K" + ("\n" if final else ""))
+        line = f"{head} {tail}".rstrip()
+        sys.stderr.write(f"\r{line}\033[K" + ("\n" if final else "") if self._tty else line + "\n")
         sys.stderr.flush()
 
     def __iter__(self) -> Iterator[T]:
