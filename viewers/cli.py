@@ -119,7 +119,10 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     from drivex.io.video import probe
 
     _require_viewer(spawn, connect)  # a viewer that cannot be reached fails before the work, not after it
-    probe(video)  # a bad video or an unwritable output fails before the model is loaded
+    info = probe(video)  # a bad video or an unwritable output fails before the model is loaded
+    if interval is not None and interval >= info.frame_count:
+        click.echo(f"drivex: warning: --interval {interval} is at least the video's {info.frame_count} frames: "
+                   "only its first frame is explained", err=True)
     check_device(device)
     if rrd is not None:
         from drivex.io.writable import require_output_file
