@@ -29,6 +29,8 @@ if TYPE_CHECKING:
 # choices, and `drivex CMD --help` should not pay for torch.
 
 PRECISIONS = ("auto", "fp32", "bf16", "fp16")
+"""Names accepted by ``--precision`` and ``train.precision``."""
+
 #: What a --device or train.device may say (``cuda:N`` picks a GPU).
 DEVICE_PATTERN = re.compile(r"cpu|cuda(:\d+)?|mps")
 
@@ -46,7 +48,6 @@ def check_device(device: str) -> str:
         if index >= count:
             raise DrivexError(f"device {device}: this machine has {count or 'no'} CUDA device{'s' * (count != 1)}")
     return device
-"""Names accepted by ``--precision`` and ``train.precision``."""
 
 
 def _cpu_flags(path: str = "/proc/cpuinfo") -> set[str]:

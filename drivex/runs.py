@@ -203,6 +203,15 @@ def load_ensemble(runs: Sequence[str | Path], device: str = "cpu", precision: st
     return agents
 
 
+def trained_on_other_data(meta: dict, data: str | Path) -> str | None:
+    """The data folder a checkpoint's ``meta`` says its run was trained on, when that folder still exists and
+    is not ``data``; None otherwise (the same data, or a run that does not say, or data since moved)."""
+    trained_on = meta.get("data")
+    if trained_on and Path(trained_on).exists() and Path(trained_on).resolve() != Path(data).resolve():
+        return trained_on
+    return None
+
+
 def save_agent(path: Path, learner: Learner, meta: dict) -> None:
     """The learner's full state with ``meta`` (epoch, image size, validation metrics), atomically."""
     with atomic_path(path) as tmp:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from drivex.errors import DrivexError, TruncatedVideoWarning
 from drivex.explain.bulk import CLIPS, ClipSummary, PeakTracker, clip_names, fill_scores, write_summaries
+from drivex.io.writable import require_output_folder
 from drivex.training.progress import Progress
 
 
@@ -34,8 +35,7 @@ class BulkOptions:
 
 def prepare_out(out: Path, force: bool) -> None:
     """Create OUT (and OUT/clips) before any work; refuse to mix with earlier files unless ``force``."""
-    if out.exists() and not out.is_dir():
-        raise DrivexError(f"{out}: exists and is not a folder")
+    require_output_folder(out)
     if out.is_dir() and any(p.is_file() for p in out.rglob("*")) and not force:  # empty folders (a run
         # interrupted before its first clip) do not count
         raise DrivexError(f"{out}: exists and is not empty; pass --force to write into it (the clips explained "

@@ -25,12 +25,12 @@ def domain_fit(run: Path, data: Path, as_json: bool) -> None:
     imported from DRIVE. The file is replaced atomically.
     """
     from drivex.explain.domain import DOMAIN, clip_features, fit_domain
-    from drivex.runs import load_run
+    from drivex.runs import load_run, trained_on_other_data
     from drivex.training.agent import make_env, training_and_validation
 
     agent = load_run(run, domain=False)  # the file it has, if any, is the one being replaced
-    trained_on = agent.meta.get("data")
-    if trained_on and Path(trained_on).exists() and Path(trained_on).resolve() != data.resolve():
+    trained_on = trained_on_other_data(agent.meta, data)
+    if trained_on is not None:
         click.echo(f"drivex: warning: {run} was trained on {trained_on}, not {data}: the domain model then "
                    "describes this data, and domain_shift measures the distance from it", err=True)
     train, held, _ = training_and_validation(data, agent.recipe, agent.recipe.env.interval)

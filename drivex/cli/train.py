@@ -123,15 +123,15 @@ def _check_resumed(last: Path, recipe, data: Path) -> None:
     epochs it has finished."""
     import torch
 
+    from drivex.runs import trained_on_other_data
+
     out = last.parent
     meta = torch.load(last, map_location="cpu", weights_only=True).get("meta", {})
-    done, trained_on = int(meta.get("epoch", 0)), meta.get("data")
+    done = int(meta.get("epoch", 0))
     if recipe.train.epochs < done:
         raise DrivexError(f"{out}: has finished {done} epochs; --resume may raise train.epochs, not lower it to "
                           f"{recipe.train.epochs} (evaluate an epoch's agent instead, or start afresh with --force)")
-    if trained_on is None:
-        return
-    given = Path(data).resolve()
-    if Path(trained_on).exists() and Path(trained_on).resolve() != given:
+    trained_on = trained_on_other_data(meta, data)
+    if trained_on is not None:
         raise DrivexError(f"{out}: was trained on {trained_on}; --resume continues it on the same data "
-                          f"(give --data {trained_on}), not on {given}")
+                          f"(give --data {trained_on}), not on {Path(data).resolve()}")

@@ -144,6 +144,18 @@ def _record_held_out(out: Path, val: Sequence[Clip], resume: bool) -> None:
         tmp.write_text(text)
 
 
+def g_training_clips(recipe: Recipe, train: Sequence[Clip], data: Path) -> list[Clip]:
+    """The training clips G is pretrained on when the recipe gives no weights (those with attention maps);
+    :class:`DrivexError` when G would be untrained. The preflight calls it before anything is written."""
+    if recipe.saliency.pretrain_epochs == 0:
+        raise DrivexError("saliency.weights is not set and saliency.pretrain_epochs is 0: G would be untrained")
+    with_maps = [c for c in train if c.salmap_path is not None]
+    if not with_maps:
+        raise DrivexError(f"{data}: saliency.weights is not set and the data has no attention maps to train G on "
+                          "(DAD has none): give --set saliency.weights=G.pt, e.g. a RUN/saliency.pt trained on DADA")
+    return with_maps
+
+
 def _saliency_model(recipe: Recipe, data: Path, out: Path, progress: bool):
     """G from the recipe's weights, or trained on the dataset's attention maps (stored as RUN/saliency.pt)."""
     s = recipe.saliency
@@ -153,23 +165,18 @@ def _saliency_model(recipe: Recipe, data: Path, out: Path, progress: bool):
     elif (out / SALIENCY).exists():  # resumed run: G was trained before
         load_saliency_weights(model, out / SALIENCY)
         return model
-    elif s.pretrain_epochs > 0:
+    else:
         from drivex.training.saliency import SaliencyTrainConfig, train_saliency
 
+        train, val, _ = training_and_validation(data, recipe, s.pretrain_interval)
+        with_maps = g_training_clips(recipe, train, data)
         config = SaliencyTrainConfig(model=s.model, input_shape=s.input_shape, epochs=s.pretrain_epochs,
                                      batch_size=s.pretrain_batch_size, lr=s.pretrain_lr, seed=recipe.seed,
                                      loss=s.pretrain_loss, interval=s.pretrain_interval,
                                      augment=s.pretrain_augment)
-        train, val, _ = training_and_validation(data, recipe, s.pretrain_interval)
-        with_maps = [c for c in train if c.salmap_path is not None]
-        if not with_maps:
-            raise DrivexError("saliency.weights is not set and the data has no attention maps to train G on (DAD has "
-                              "none): give --set saliency.weights=G.pt, e.g. a RUN/saliency.pt trained on DADA")
         train_saliency(with_maps, [c for c in val if c.salmap_path is not None] or with_maps[:2],
                        out / "saliency", config, progress=progress)
         load_saliency_weights(model, out / "saliency" / "best.pt")
-    else:
-        raise DrivexError("saliency.weights is not set and saliency.pretrain_epochs is 0: G would be untrained")
     save_saliency_weights(model, out / SALIENCY, meta={"source": s.weights or "pretrained on the training split"})
     return model
 

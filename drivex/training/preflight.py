@@ -18,18 +18,13 @@ def check_training_inputs(recipe: Recipe, data: Path, out: Path) -> None:
     from drivex.attention.hazard import load_hazard_net
     from drivex.attention.saliency import build_saliency_model, load_saliency_weights
     from drivex.attention.state import StateSpec
-    from drivex.runs import HAZARD, make_observer
-    from drivex.training.agent import training_and_validation
+    from drivex.runs import HAZARD, SALIENCY, make_observer
+    from drivex.training.agent import g_training_clips, training_and_validation
 
     train, _, _ = training_and_validation(data, recipe, recipe.env.interval)  # every phase line and video
     s, h = recipe.saliency, recipe.hazard
-    if not s.weights and not (out / "saliency.pt").exists():  # G is to be trained first (a resumed run has its G)
-        if s.pretrain_epochs == 0:
-            raise DrivexError("saliency.weights is not set and saliency.pretrain_epochs is 0: G would be untrained")
-        if not any(c.salmap_path is not None for c in train):
-            raise DrivexError(f"{data}: saliency.weights is not set and the data has no attention maps to train G on "
-                              "(DAD has none): give --set saliency.weights=G.pt, e.g. a RUN/saliency.pt trained on "
-                              "DADA")
+    if not s.weights and not (out / SALIENCY).exists():  # G is to be trained first (a resumed run has its G)
+        g_training_clips(recipe, train, data)
     g = build_saliency_model(s.model, s.input_shape)
     if s.weights:
         load_saliency_weights(g, s.weights)
