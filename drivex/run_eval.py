@@ -103,6 +103,19 @@ def _step_rate_interval(agent, clip) -> int | None:
     return kept if kept != clip.interval else None
 
 
+def default_out(agent, members: int, data: str | Path, split: str) -> Path:
+    """Where an evaluation goes without ``--out``: ``RUN/eval_<split>`` on the data the run was trained on,
+    ``RUN/eval_<data>_<split>`` on any other (so that one run scored on two benchmarks keeps both), with
+    ``_ensemble<N>`` for an ensemble. The bundled model has none: its folder is part of drivex."""
+    from drivex.explain.runner import refuse_bundled
+
+    refuse_bundled(agent.path, "writing the evaluation into it", "give --out DIR")
+    trained_on = agent.meta.get("data")
+    own = trained_on is not None and Path(trained_on).resolve() == Path(data).resolve()
+    name = f"eval_{split}" if own else f"eval_{Path(data).resolve().name}_{split}"
+    return agent.path / (name if members == 1 else f"{name}_ensemble{members}")
+
+
 def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split: str = "testing",
                  out: str | Path | None = None, progress: bool = True, extra_sections: tuple[ExtraSection, ...] = (),
                  faithfulness_clips: int = 0, precision: str | None = None,
@@ -110,11 +123,11 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
     """Run ``run`` deterministically over ``data``'s ``split``; write results.npz, metrics.json, report.md.
 
     ``run`` may be several runs: an ensemble (:func:`~drivex.training.rollout.ensemble_predictions`), each
-    member playing every clip on its own, scored by the mean of their scores and fixations; its report
-    goes by default to the first run's ``eval_<split>_ensemble<N>``. With ``faithfulness_clips`` > 0 (one
-    run only) the report also gets deletion / insertion curves on that many accident clips
-    (:mod:`drivex.explain.faithfulness`). ``precision`` is G's (None: each run's own); ``protocols`` are
-    the protocols to score, ``seed`` the random baseline's.
+    member playing every clip on its own, scored by the mean of their scores and fixations. Without ``out``
+    the report goes to :func:`default_out`'s folder (the first run's, for an ensemble). With
+    ``faithfulness_clips`` > 0 (one run only) the report also gets deletion / insertion curves on that many
+    accident clips (:mod:`drivex.explain.faithfulness`). ``precision`` is G's (None: each run's own);
+    ``protocols`` are the protocols to score, ``seed`` the random baseline's.
     """
     runs = [run] if isinstance(run, (str, Path)) else list(run)
     if not runs:
@@ -123,6 +136,7 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
         raise DrivexError("--faithfulness explains one run's attention: give a single RUN")
     agents = load_ensemble(runs, precision=precision)
     agent = agents[0]
+    out = Path(out) if out is not None else default_out(agent, len(agents), data, split)
     clips = list(open_dataset(data, split, interval=agent.recipe.env.interval))
     if not clips:
         raise DrivexError(f"{data}/{split}: no clips")
@@ -141,8 +155,6 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
         members.append(predict(env, member.learner, clips, member.recipe.env.batch_size, progress=progress,
                                label="evaluating" if len(agents) == 1 else f"member {k + 1}/{len(agents)}"))
     pred = members[0] if len(members) == 1 else ensemble_predictions(members)
-    default = f"eval_{split}" if len(agents) == 1 else f"eval_{split}_ensemble{len(agents)}"
-    out = Path(out) if out is not None else agent.path / default
     out.mkdir(parents=True, exist_ok=True)
     save_results(out / "results.npz", pred.results)
     evaluation = evaluate(pred.results, pred.step_fps, protocols, seed=seed)

@@ -148,6 +148,22 @@ def test_compare_with_out_leaves_the_runs_untouched(work, data):
     assert (out / "compare.md").is_file()
 
 
+def test_eval_keeps_each_benchmarks_report_and_leaves_the_bundled_model_alone(work, data):
+    import shutil
+
+    before = sorted(p.name for p in BUNDLED.iterdir())
+    for args in (("eval", BUNDLED, "--data", data), ("faithfulness", BUNDLED, "--data", data)):
+        assert_refused(drivex(*args), "bundled model", "--out")
+    for args in (("domain-fit", BUNDLED, "--data", data), ("state-bounds", BUNDLED, "--data", data)):
+        assert_refused(drivex(*args), "bundled model", "copy it first")
+    assert sorted(p.name for p in BUNDLED.iterdir()) == before
+    run = work / "copied"
+    shutil.copytree(BUNDLED, run)
+    res = drivex("eval", run, "--data", data, timeout=300)  # not the data it was trained on: named after it
+    assert res.returncode == 0, res.stderr[-800:]
+    assert (run / f"eval_{data.name}_testing" / "metrics.json").is_file() and not (run / "eval_testing").exists()
+
+
 def test_data_info_reads_every_annotation(work, synth):
     import shutil
 

@@ -124,6 +124,16 @@ def test_bulk_explain_end_to_end(footage, tmp_path):
     # A folder that is not empty is kept unless --force.
     again = drivex("explain", footage / "road" / "a.avi", "--out", out, "--quiet")
     assert again.returncode == 2 and "--force" in again.stderr and (out / "clips" / "b.rrd").exists()
+    # With --force the clip given again is replaced and the earlier clips keep their rows (same model and
+    # threshold); with another threshold the summaries list only this run's clips.
+    again = drivex("explain", footage / "road" / "a.avi", "--out", out, "--quiet", "--force")
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert sorted(r["clip"] for r in csv.DictReader((out / "summary.csv").open())) == ["a", "b", "broken"]
+    assert json.loads((out / "summary.json").read_text())["clips"] == 3
+    assert "<b>b</b>" in (out / "index.html").read_text()
+    again = drivex("explain", footage / "road" / "a.avi", "--out", out, "--quiet", "--force", "--threshold", "0.3")
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert [r["clip"] for r in csv.DictReader((out / "summary.csv").open())] == ["a"]
 
 
 def test_bulk_needs_out_and_refuses_single_video_options(footage, tmp_path):

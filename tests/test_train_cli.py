@@ -349,6 +349,7 @@ def test_select_average_keeps_the_mean_of_the_epochs_and_resumes_exactly(trained
     assert (out / "agent_average.pt").read_bytes() == (out / "agent_best.pt").read_bytes()
     res = drivex("eval", out, "--data", tiny_data, "--json")
     assert res.returncode == 0, res.stderr
+    assert (out / "eval_testing" / "metrics.json").is_file()  # on its own training data: no data name
     video = next(iter(open_dataset(tiny_data, "testing"))).video.path  # a checkpoint explains as its run does
     res = drivex("explain", video, "--run", out / "agent_epoch2.pt", "--rrd", tmp_path / "e2.rrd", "--json")
     assert res.returncode == 0 and json.loads(res.stdout)["steps"] > 0, res.stderr

@@ -74,3 +74,21 @@ def test_app_rejects_rrd_for_now(tmp_path):
     f.write_bytes(b"")
     with pytest.raises(DrivexError, match="not supported"):
         CliRunner().invoke(cli.app, [str(f)], catch_exceptions=False)
+
+
+def test_app_warns_once_when_the_video_is_far_outside_training(fake_runner, monkeypatch):
+    import dataclasses
+
+    import viewers.app
+
+    served = []
+    monkeypatch.setattr(viewers.app, "serve", lambda session, host, port: served.append(session))
+    for shift, warned in ((3.0, True), (0.8, False)):
+        records = [dataclasses.replace(r, domain_shift=shift) for r in make_records(5, video=False)]
+        fake_runner.make_session = lambda records=records, **kw: FakeSession(records)
+        res = CliRunner().invoke(cli.app, [str(VIDEO), "--port", "8131"])
+        assert res.exit_code == 0, res.output
+        said = [ln for ln in res.output.splitlines() if "far outside what the model was trained on" in ln]
+        assert len(said) == (1 if warned else 0) and (not warned or "3.0" in said[0])
+    assert len(served) == 2
+

@@ -294,8 +294,8 @@ def build_app(server: viser.ViserServer, session: Any, *, fps: float | None = No
         gui_layer = gui.add_dropdown("Attention", layers, initial_value="fused")
         gui_opacity = gui.add_slider("Opacity", min=0.0, max=1.0, step=0.05, initial_value=0.5)
         gui_show_predicted = gui.add_checkbox("Agent fixation", True)
-        gui_show_true = gui.add_checkbox("Human fixation", True, disabled=all(
-            r.gt_fixation_video_xy is None for r in (records[0], records[n // 2], records[n - 1])))
+        has_human = any(r.gt_fixation_video_xy is not None for r in (records[0], records[n // 2], records[n - 1]))
+        gui_show_true = gui.add_checkbox("Human fixation", has_human, disabled=not has_human)
     with gui.add_folder("Accident score"):
         gui_plot = gui.add_uplot(
             data=score_plot_data(times, scores, threshold, toa_s, times[0]),

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from drivex.errors import DrivexError, TruncatedVideoWarning
-from drivex.explain.bulk import CLIPS, ClipSummary, PeakTracker, clip_names, fill_scores, write_summaries
+from drivex.explain.bulk import CLIPS, ClipSummary, PeakTracker, clip_names, earlier_rows, fill_scores, write_summaries
 from drivex.io.writable import require_output_folder
 from drivex.training.progress import Progress
 
@@ -39,7 +39,8 @@ def prepare_out(out: Path, force: bool) -> None:
     if out.is_dir() and any(p.is_file() for p in out.rglob("*")) and not force:  # empty folders (a run
         # interrupted before its first clip) do not count
         raise DrivexError(f"{out}: exists and is not empty; pass --force to write into it (the clips explained "
-                          "again are replaced, other recordings stay; the summaries and index list this run's clips)")
+                          "again are replaced; the others' recordings stay, and their rows too where the same "
+                          "run, threshold and --interval made them)")
     (out / CLIPS).mkdir(parents=True, exist_ok=True)
 
 
@@ -83,15 +84,19 @@ def _failed(name: str, video: Path, error: BaseException) -> ClipSummary:
 
 
 def explain_many(videos: Sequence[Path], out: Path, options: BulkOptions, progress: bool = True) -> list[ClipSummary]:
-    """Explain every video into ``out``; returns one row per video (failed ones included), in input order."""
+    """Explain every video into ``out``; returns one row per video (failed ones included), in input order. The
+    summaries and index also list the clips an earlier explanation into ``out`` left (:func:`earlier_rows`)."""
     from drivex.explain.runner import resolve_runs
     from drivex.report.footage import write_index
 
     os.environ.setdefault("RERUN_ANALYTICS", "0")
     agents = resolve_runs(options.runs or None)  # once for all clips; a bad run fails here, before any clip
     rows: list[ClipSummary] = []
-    meta = {"run": ", ".join(map(str, options.runs)) or "bundled model", "threshold": options.threshold}
-    bar = Progress(list(zip(videos, clip_names(videos), strict=True)), "explain", enabled=progress)
+    meta = {"run": ", ".join(map(str, options.runs)) or "bundled model", "threshold": options.threshold,
+            "interval": options.interval}
+    names = clip_names(videos)
+    kept = earlier_rows(out, meta, names)  # an earlier explanation into OUT (with --force) keeps its other clips
+    bar = Progress(list(zip(videos, names, strict=True)), "explain", enabled=progress)
     for video, name in bar:
         try:
             row = explain_clip(agents, video, name, out, options)
@@ -101,6 +106,6 @@ def explain_many(videos: Sequence[Path], out: Path, options: BulkOptions, progre
             row = _failed(name, video, e)
         rows.append(row)
         bar.set(failed=sum(r.status != "ok" for r in rows))
-        write_summaries(out, rows, meta)
-        write_index(out, rows, f"drivex explain: {out.name}", options.threshold)
+        write_summaries(out, kept + rows, meta)
+        write_index(out, kept + rows, f"drivex explain: {out.name}", options.threshold)
     return rows

@@ -33,6 +33,13 @@ def _fmt_s(x: float | None) -> str:
     return "none" if x is None else f"{x:.2f} s"
 
 
+def _warn_if_far_outside(name: str, mean_shift: float | None) -> None:
+    """One stderr warning when a clip's mean domain shift says it is far outside the model's training."""
+    if mean_shift is not None and mean_shift > DOMAIN_SHIFT_WARN:
+        click.echo(f"drivex: warning: {name} is far outside what the model was trained on (mean domain "
+                   f"shift {mean_shift:.1f}, above {DOMAIN_SHIFT_WARN:g}); its scores deserve little trust", err=True)
+
+
 def format_summary(s: dict) -> str:
     """Human-readable lines: first alarm, max score, TTA (and the domain shift when the run measures it)."""
     alarm = "none" if s["first_alarm_s"] is None else f"{s['first_alarm_s']:.2f} s (step {s['first_alarm_step']})"
@@ -66,8 +73,9 @@ RRD_MAGIC = b"RRF"
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), metavar="DIR", default=None,
               help="Bulk: explain every video given or found in the folders (recursively) into DIR: one recording "
                    "per clip, summary.csv, summary.json and index.html sorted by max score.")
-@click.option("--force", is_flag=True, help="With --out: write into a DIR that is not empty; with --rrd: replace a "
-              "file that is not a Rerun recording.")
+@click.option("--force", is_flag=True, help="With --out: write into a DIR that is not empty (clips given again are "
+              "replaced, the others' rows kept if the same run, threshold and interval made them); with --rrd: "
+              "replace a file that is not a Rerun recording.")
 @click.option("--quiet", is_flag=True, help="With --out: no progress bar.")
 @click.option("--run", "run", type=click.Path(exists=True, path_type=Path), multiple=True,
               help="Trained run folder, or one of its agent_*.pt checkpoints (default: the bundled model, trained "
@@ -146,10 +154,7 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     s = logger.summary()
     if s["steps"] == 0:
         raise DrivexError(f"{video}: no frames were explained")
-    if s["domain_shift"] is not None and s["domain_shift"] > DOMAIN_SHIFT_WARN:
-        click.echo(f"drivex: warning: {video.name} is far outside what the model was trained on (mean domain "
-                   f"shift {s['domain_shift']:.1f}, above {DOMAIN_SHIFT_WARN:g}); its scores deserve little "
-                   "trust", err=True)
+    _warn_if_far_outside(video.name, s["domain_shift"])
     if as_json:
         timing = {"first_frame_s": getattr(records, "first_frame_age_s", None), "process_s": process_age_s()}
         click.echo(json.dumps({"video": str(video), "rrd": None if rrd is None else str(rrd), **s, **timing}))
@@ -284,6 +289,8 @@ def app(source: Path | None, host: str, port: int, run: tuple[Path, ...], annota
                                       precision=precision)
     else:  # a run folder: its own example clip (with any --run beside it, as an ensemble)
         session = runner.make_session(video_path=None, run=(source, *run), interval=interval, precision=precision)
+    shifts = [r.domain_shift for r in session.records if r.domain_shift is not None]
+    _warn_if_far_outside(session.title, sum(shifts) / len(shifts) if shifts else None)  # the panel: each step's
     if host not in ("127.0.0.1", "localhost", "::1"):
         click.echo(f"drivex: warning: serving on {host}, reachable from other machines", err=True)
 

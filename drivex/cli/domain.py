@@ -25,10 +25,13 @@ def domain_fit(run: Path, data: Path, as_json: bool) -> None:
     imported from DRIVE. The file is replaced atomically.
     """
     from drivex.explain.domain import DOMAIN, clip_features, fit_domain
+    from drivex.explain.runner import refuse_bundled
     from drivex.runs import load_run, trained_on_other_data
     from drivex.training.agent import make_env, training_and_validation
 
     agent = load_run(run, domain=False)  # the file it has, if any, is the one being replaced
+    refuse_bundled(agent.path, f"writing a new {DOMAIN}",
+                   f"copy it first (cp -r {agent.path} my_run) and fit that copy")
     trained_on = trained_on_other_data(agent.meta, data)
     if trained_on is not None:
         click.echo(f"drivex: warning: {run} was trained on {trained_on}, not {data}: the domain model then "
@@ -73,12 +76,15 @@ def state_bounds(run: Path, data: Path | None, percentile: float, remove: bool, 
     quiets few clips (docs/experiments.md, "Transfer to real footage").
     """
     from drivex.agents.bounds import STATE_BOUNDS, fit_state_bounds
+    from drivex.explain.runner import refuse_bundled
     from drivex.runs import load_run
     from drivex.training.agent import make_env, training_and_validation
     from drivex.training.rollout import observed_states
 
     agent = load_run(run, bounds=False)  # the file it has, if any, is the one being replaced
     target = agent.path / STATE_BOUNDS
+    refuse_bundled(agent.path, f"{'removing' if remove else 'writing'} {STATE_BOUNDS}",
+                   f"copy it first (cp -r {agent.path} my_run) and {'change' if remove else 'fit'} that copy")
     if remove:
         had = target.exists()
         target.unlink(missing_ok=True)

@@ -38,7 +38,8 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object {protocol: {metric: value}}.")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
               help="Write metrics.json, baselines.json, report.md and PNG figures into this folder "
-                   "(with RUN also results.npz; default RUN/eval_<split>).")
+                   "(with RUN also results.npz; default RUN/eval_<split> on the run's own training data, "
+                   "RUN/eval_<data>_<split> on other data; the bundled model needs --out).")
 @click.option("--seed", type=int, default=123, show_default=True, help="Seed of the random baseline.")
 @click.option("--faithfulness", "faithfulness_clips", type=click.IntRange(min=0), default=0, show_default=True,
               help="With RUN: add deletion/insertion curves of the attention on this many accident clips to the "
@@ -64,7 +65,7 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
     Several RUNs are scored as an ensemble: each plays every clip on its own (its own fixations and
     top-down maps) and the ensemble's score and fixation at each step are the mean of theirs (the runs
     must share the frame interval and model input; the report goes to the first run's
-    eval_<split>_ensemble<N> unless --out says).
+    eval_<split>_ensemble<N>, or eval_<data>_<split>_ensemble<N> on other data, unless --out says).
     """
     from drivex.io.writable import require_output_folder
     from drivex.metrics.evaluation import evaluate, resolve_protocols
@@ -222,7 +223,8 @@ def _load_fixations(path: Path, n_maps: int) -> np.ndarray:
                    "runs given one name are grouped into one column (mean and min-max).")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
               help="Write compare.md and compare.json into this folder (with --data, also each run's evaluation, "
-                   "as <name>_<split>/; without --out each goes to RUN/eval_<split>, as `drivex eval` writes it).")
+                   "as <name>_<split>/; without --out each goes where `drivex eval` puts it: RUN/eval_<split>, or "
+                   "RUN/eval_<data>_<split> on other data than the run's own).")
 @click.option("--json", "as_json", is_flag=True, help="Print the JSON table instead of Markdown.")
 def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_paths: tuple[Path, ...],
             names: tuple[str, ...], out_dir: Path | None, as_json: bool) -> None:

@@ -63,6 +63,10 @@ def faithfulness(run: Path, data: Path, split: str, n_clips: int, fractions: str
     if out_dir is not None:
         require_output_folder(out_dir)
     agent = load_run(run, precision=precision)
+    if out_dir is None:
+        from drivex.explain.runner import refuse_bundled
+
+        refuse_bundled(agent.path, "writing the curves into it", "give --out DIR")
     clips = select_clips(open_dataset(data, split, interval=agent.recipe.env.interval), n_clips)
     if not clips:
         raise DrivexError(f"{data}/{split}: no clips")

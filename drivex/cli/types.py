@@ -17,4 +17,4 @@ class FiniteFloat(click.FloatRange):
         number = super().convert(value, param, ctx)
         if not math.isfinite(number):
             self.fail(f"{value!r} is not a finite number.", param, ctx)
-        return number
+        return number + 0.0  # -0 reads back as 0, not as "-0" in messages and reports

@@ -106,6 +106,12 @@ class ClipSummary:
         base = {name: getattr(self, name) for name in COLUMNS}
         return {**base, **{k: v for k, v in self.extra.items() if k not in base}}
 
+    @classmethod
+    def from_row(cls, row: dict[str, Any]) -> ClipSummary:
+        """The summary a :meth:`row` came from (as ``summary.json`` keeps it)."""
+        return cls(**{name: row[name] for name in COLUMNS if name in row},
+                   extra={k: v for k, v in row.items() if k not in COLUMNS})
+
     @property
     def sort_key(self) -> tuple[int, float, str]:
         """Highest max score first; failed clips last."""
@@ -136,6 +142,28 @@ def _csv_value(v: Any) -> str:
     if isinstance(v, float):
         return "" if not math.isfinite(v) else f"{v:.6g}"
     return str(v)
+
+
+def earlier_rows(out: Path, meta: dict[str, Any], again: Iterable[str]) -> list[ClipSummary]:
+    """The rows an earlier explanation into ``out`` left that this one keeps: those of clips not explained
+    ``again`` whose recording is still there (failed ones too), when ``summary.json`` says the same ``meta``
+    (run, threshold and frame interval). Nothing when there is no summary, it cannot be read, or another model made it:
+    rows of two models in one table would read as one model's."""
+    try:
+        doc = json.loads((out / SUMMARY_JSON).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    if not isinstance(doc, dict) or any(doc.get(k) != v for k, v in meta.items()):
+        return []
+    skip, kept = set(again), []
+    for item in doc.get("rows", []) if isinstance(doc.get("rows"), list) else []:
+        try:
+            row = ClipSummary.from_row(item)
+        except TypeError:  # not a row of ours (clip or video missing)
+            continue
+        if row.clip not in skip and (row.status != "ok" or (row.recording and (out / row.recording).is_file())):
+            kept.append(row)
+    return kept
 
 
 def write_summaries(out: Path, rows: Sequence[ClipSummary], meta: dict[str, Any] | None = None) -> None:

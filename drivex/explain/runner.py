@@ -36,6 +36,14 @@ BUNDLED_RUN = Path(drivex.__file__).parent / "assets" / "default_run"
 CHUNK = 16
 
 
+def refuse_bundled(folder: str | Path, doing: str, way: str) -> None:
+    """Refuse to write into the bundled model's folder (part of the installation, shared by every user of
+    it): ``doing`` says what would have been written, ``way`` what to do instead."""
+    if Path(folder).resolve() == BUNDLED_RUN.resolve():
+        raise DrivexError(f"{folder} is drivex's bundled model, part of the installation: {doing} would change "
+                          f"it; {way}")
+
+
 def _require_device(device: str) -> None:
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise DrivexError(f"--device {device}: no CUDA GPU is available here")
