@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -13,6 +14,7 @@ import numpy as np
 from drivex.data.clip import Clip
 from drivex.data.datasets import detect_kind, open_dataset
 from drivex.errors import DrivexError
+from drivex.io.atomic import write_json
 from drivex.metrics.accident import NEGATIVE_KINDS, negative_alarms
 from drivex.metrics.baselines import DEFAULT_SEED
 from drivex.metrics.evaluation import PROTOCOLS, Evaluation, evaluate
@@ -22,6 +24,9 @@ from drivex.report.report import ExtraSection, ReportFiles, write_report
 from drivex.runs import load_ensemble
 from drivex.training.agent import make_env
 from drivex.training.rollout import ensemble_predictions, predict
+
+SOURCE = "source.json"
+"""What an evaluation folder was made from: ``{"data", "split", "runs"}``."""
 
 
 @dataclass
@@ -105,15 +110,30 @@ def _step_rate_interval(agent, clip) -> int | None:
 
 def default_out(agent, members: int, data: str | Path, split: str) -> Path:
     """Where an evaluation goes without ``--out``: ``RUN/eval_<split>`` on the data the run was trained on,
-    ``RUN/eval_<data>_<split>`` on any other (so that one run scored on two benchmarks keeps both), with
+    ``RUN/eval_<data>_<split>`` on any other (so that one run scored on two benchmarks keeps both; a
+    benchmark of the same folder name as one already there gets ``eval_<data>-2_<split>``), with
     ``_ensemble<N>`` for an ensemble. The bundled model has none: its folder is part of drivex."""
     from drivex.explain.runner import refuse_bundled
 
     refuse_bundled(agent.path, "writing the evaluation into it", "give --out DIR")
     trained_on = agent.meta.get("data")
-    own = trained_on is not None and Path(trained_on).resolve() == Path(data).resolve()
-    name = f"eval_{split}" if own else f"eval_{Path(data).resolve().name}_{split}"
-    return agent.path / (name if members == 1 else f"{name}_ensemble{members}")
+    data = Path(data).resolve()
+    own = trained_on is not None and Path(trained_on).resolve() == data
+    stem = "eval" if own else f"eval_{data.name}"
+    ending = f"_{split}" if members == 1 else f"_{split}_ensemble{members}"
+    out, k = agent.path / f"{stem}{ending}", 1
+    while evaluated_data(out) not in (None, str(data)):  # another benchmark of the same folder name
+        k += 1
+        out = agent.path / f"{stem}-{k}{ending}"
+    return out
+
+
+def evaluated_data(folder: Path) -> str | None:
+    """The data root an evaluation folder says it was made from (its ``source.json``), or None."""
+    try:
+        return str(json.loads((folder / SOURCE).read_text(encoding="utf-8"))["data"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split: str = "testing",
@@ -148,6 +168,8 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
         clips = list(open_dataset(data, split, interval=kept))
     if not any(c.label == 1 for c in clips):
         raise DrivexError(f"{data}/{split}: no accident clip, so AP and TTA are undefined")
+    for clip in clips:  # a synthetic annotation whose boxes do not cover the clip fails before the rollout
+        clip.hazard_boxes()
     has_fix = detect_kind(data) == "dada"
     members = []
     for k, member in enumerate(agents):
@@ -157,6 +179,8 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
     pred = members[0] if len(members) == 1 else ensemble_predictions(members)
     out.mkdir(parents=True, exist_ok=True)
     save_results(out / "results.npz", pred.results)
+    write_json(out / SOURCE, {"data": str(Path(data).resolve()), "split": split,
+                              "runs": [str(Path(m.checkpoint).resolve()) for m in agents]})
     evaluation = evaluate(pred.results, pred.step_fps, protocols, seed=seed)
     extra = synthetic_figures(pred.results.scores, clips)
     if pred.hazard_ratio is not None:

@@ -162,6 +162,15 @@ def test_eval_keeps_each_benchmarks_report_and_leaves_the_bundled_model_alone(wo
     res = drivex("eval", run, "--data", data, timeout=300)  # not the data it was trained on: named after it
     assert res.returncode == 0, res.stderr[-800:]
     assert (run / f"eval_{data.name}_testing" / "metrics.json").is_file() and not (run / "eval_testing").exists()
+    namesake = work / "elsewhere" / data.name  # another benchmark of the same folder name keeps the first's report
+    shutil.copytree(data, namesake)
+    first = (run / f"eval_{data.name}_testing" / "results.npz").read_bytes()
+    for root in (namesake, data):
+        assert drivex("eval", run, "--data", root, "--json", timeout=300).returncode == 0
+    assert (run / f"eval_{data.name}_testing" / "results.npz").read_bytes() == first
+    source = json.loads((run / f"eval_{data.name}-2_testing" / "source.json").read_text())
+    assert source["data"] == str(namesake.resolve()) and source["split"] == "testing"
+    assert sorted(p.name for p in run.glob("eval_*")) == [f"eval_{data.name}-2_testing", f"eval_{data.name}_testing"]
 
 
 def test_data_info_reads_every_annotation(work, synth):
@@ -227,3 +236,91 @@ def test_explain_spawn_needs_a_display(work):
 
 def test_app_annotations_go_with_a_video(work):
     assert_refused(drivex("app", BUNDLED, "--annotations", work, "--port", "8098", timeout=60), "--annotations")
+
+
+# ------------------------------------------------------------------------- third sweep: numbers that lie ---
+
+def _split_with(root: Path, tmp: Path, label: int) -> Path:
+    """A copy of the synthetic benchmark ``root`` whose testing split keeps only clips of ``label``."""
+    import shutil
+
+    copy = tmp / f"only{label}"
+    shutil.copytree(root, copy)
+    listing = copy / "testing" / "testing.txt"
+    lines = [ln for ln in listing.read_text().splitlines() if ln.split()[1] == str(label)]
+    listing.write_text("".join(f"{ln}\n" for ln in lines))
+    return copy
+
+
+def test_results_files_that_are_not_what_they_seem_are_refused(work):
+    import numpy as np
+
+    def results(name: str, scores, toas) -> Path:
+        np.savez(work / name, pred_scores=scores, gt_labels=np.array([1, 0]), toas=np.array(toas))
+        return work / name
+
+    npy = work / "scores.npy"
+    np.save(npy, np.zeros((2, 4)))
+    cases = {npy: "a single .npy array", BUNDLED / "agent_best.pt": "a PyTorch checkpoint",
+             results("complex.npz", np.full((2, 4), 0.5 + 1j), [0.3, -1 / 6]): "must be real numbers",
+             results("early.npz", np.full((2, 4), 0.5), [-5.0, -1 / 6]): "negative toa"}
+    for path, said in cases.items():
+        line = assert_refused(drivex("eval", "--results", path, "--fps", 6), path.name, said)
+        assert len(line) < 300  # not every member of the archive
+    assert_refused(drivex("eval-saliency", "--pred", npy, "--gt", npy), "a single .npy array")
+
+
+def test_eval_says_when_a_protocol_would_mislead_and_refuses_options_it_would_ignore(work):
+    import numpy as np
+
+    odd = work / "odd-negatives.npz"  # harmless clips whose toa is not DRIVE's -1/fps
+    np.savez(odd, pred_scores=np.linspace(0, 1, 24).reshape(4, 6), gt_labels=np.array([1, 0, 1, 0]),
+             toas=np.array([0.5, -1.0, 0.4, 0.0]))
+    res = drivex("eval", "--results", odd, "--fps", 6, "--json")
+    assert res.returncode == 0 and "2 harmless clip(s) have a toa other than -1/fps" in res.stderr
+    accidents = work / "accidents-only.npz"
+    np.savez(accidents, pred_scores=np.zeros((2, 6)), gt_labels=np.array([1, 1]), toas=np.array([0.5, 0.4]))
+    res = drivex("eval", "--results", accidents, "--fps", 6, "--protocol", "strict", "--json")
+    assert res.returncode == 0 and "no harmless clip" in res.stderr
+    for args, said in (((odd, "--fps", 6, "--data", work), "--data goes with a RUN"),
+                       ((odd, "--fps", 6, "--split", "validation", "--faithfulness", 2), "--split and --faithfulness")):
+        assert_refused(drivex("eval", "--results", *args), said)
+    assert_refused(drivex("eval", BUNDLED, "--data", work, "--fps", 6), "--fps goes with --results")
+
+
+def test_eval_refuses_clips_that_step_at_different_rates(work):
+    import shutil
+
+    dad = work / "dad-mixed"
+    for split in ("training", "testing"):
+        write_avi(dad / split / "positive" / "000001.avi", n=100, fps=30)
+        write_avi(dad / split / "negative" / "000002.MP4", n=100, fps=20)  # any video ending, any case
+    run = work / "mixed-run"
+    shutil.copytree(BUNDLED, run)
+    line = assert_refused(drivex("eval", run, "--data", dad, "--out", work / "mixed-eval", timeout=300),
+                          "different rates", "30 fps", "20 fps")
+    assert "evaluate videos of each frame rate apart" in line and not (work / "mixed-eval").exists()
+
+
+def test_oracle_and_eval_refuse_what_they_cannot_answer(work, synth):
+    import shutil
+
+    plain = _split_with(synth, work, 0)
+    assert_refused(drivex("oracle", plain), "no accident clip")
+    res = drivex("oracle", _split_with(synth, work, 1), "--json")  # no harmless clip: metrics undefined, JSON null
+    assert res.returncode == 0, res.stderr[-800:]
+
+    def no_nan(token: str):
+        raise AssertionError(f"{token} in the JSON")
+
+    json.loads(res.stdout, parse_constant=no_nan)
+    for target, said in (("strict.far=0.1", "is not PROTOCOL.METRIC=VALUE"), ("drive.ap=nan", "not a finite number")):
+        assert_refused(drivex("oracle", synth, "--target", target), said)
+    cut = work / "cut-boxes"  # an annotation whose boxes stop part-way
+    shutil.copytree(synth, cut)
+    ann = next((cut / "testing" / "annotations").rglob("*.json"))
+    doc = json.loads(ann.read_text())
+    doc["hazard_boxes"] = doc["hazard_boxes"][:5]
+    ann.write_text(json.dumps(doc))
+    for args in (("data", "info", cut), ("oracle", cut)):
+        assert_refused(drivex(*args), ann.name, "hazard_boxes holds 5 entries")

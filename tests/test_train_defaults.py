@@ -58,7 +58,8 @@ def test_train_without_data_or_out_reuses_the_bench_and_takes_the_next_run(tmp_p
     cmd = [sys.executable, "-m", "drivex.cli.main", "train", *TINY]
     first = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
     assert first.returncode == 0, first.stderr[-2000:]
-    assert "data: drivex-bench (reused" in first.stderr and "run:  runs/td3_lite (recipe td3_lite" in first.stderr
+    assert "data: drivex-bench (reused: the benchmark already there, 14 clips" in first.stderr  # what is there, said
+    assert "run:  runs/td3_lite (recipe td3_lite" in first.stderr
     assert first.stderr.index("run:  runs/td3_lite") < first.stderr.index("data: drivex-bench")
     assert (tmp_path / "runs" / "td3_lite" / "agent_best.pt").exists()
     assert "drivex eval runs/td3_lite --data drivex-bench" in first.stdout

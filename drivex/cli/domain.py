@@ -26,16 +26,14 @@ def domain_fit(run: Path, data: Path, as_json: bool) -> None:
     """
     from drivex.explain.domain import DOMAIN, clip_features, fit_domain
     from drivex.explain.runner import refuse_bundled
-    from drivex.runs import load_run, trained_on_other_data
+    from drivex.runs import load_run
     from drivex.training.agent import make_env, training_and_validation
 
     agent = load_run(run, domain=False)  # the file it has, if any, is the one being replaced
     refuse_bundled(agent.path, f"writing a new {DOMAIN}",
                    f"copy it first (cp -r {agent.path} my_run) and fit that copy")
-    trained_on = trained_on_other_data(agent.meta, data)
-    if trained_on is not None:
-        click.echo(f"drivex: warning: {run} was trained on {trained_on}, not {data}: the domain model then "
-                   "describes this data, and domain_shift measures the distance from it", err=True)
+    _warn_if_other_data(run, agent.meta, data, "the domain model then describes this data, and domain_shift "
+                        "measures the distance from it")
     train, held, _ = training_and_validation(data, agent.recipe, agent.recipe.env.interval)
     if not train or not held:
         raise DrivexError(f"{data}: needs training and held-out clips to fit and calibrate a domain model")
@@ -93,6 +91,7 @@ def state_bounds(run: Path, data: Path | None, percentile: float, remove: bool, 
         return
     if data is None:
         raise click.UsageError("give --data ROOT, the data the run was trained on (or --remove)")
+    _warn_if_other_data(run, agent.meta, data, "the bounds then come from this data's rollouts")
     train, _, _ = training_and_validation(data, agent.recipe, agent.recipe.env.interval)
     if not train:
         raise DrivexError(f"{data}: has no training clips to fit state bounds on")
@@ -109,3 +108,12 @@ def state_bounds(run: Path, data: Path | None, percentile: float, remove: bool, 
     else:
         click.echo(f"wrote {target}: {bounds.dim} dimensions clipped to their {percentile:g}th-{100 - percentile:g}th "
                    f"percentiles over {bounds.n_states} steps of {len(train)} training clips")
+
+
+def _warn_if_other_data(run: Path, meta: dict, data: Path, consequence: str) -> None:
+    """One stderr warning when ``data`` is not what the run was trained on (it still exists elsewhere)."""
+    from drivex.runs import trained_on_other_data
+
+    trained_on = trained_on_other_data(meta, data)
+    if trained_on is not None:
+        click.echo(f"drivex: warning: {run} was trained on {trained_on}, not {data}: {consequence}", err=True)

@@ -78,6 +78,8 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
             raise DrivexError("give either RUN (with --data) or --results, not both")
         if data is None:
             raise DrivexError("RUN needs --data ROOT (the dataset to evaluate on)")
+        if fps is not None:
+            raise click.UsageError("--fps goes with --results: a RUN is scored at the step rate its clips play at")
         from drivex.run_eval import evaluate_run
 
         done = evaluate_run(list(runs), data, split, out_dir, progress=not as_json,
@@ -99,6 +101,12 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
         return
     if results_path is None:
         raise DrivexError("give a RUN (with --data ROOT) or --results FILE.npz")
+    given = [name for name, value in (("--data", data), ("--split", None if split == "testing" else split),
+                                      ("--faithfulness", faithfulness_clips or None), ("--precision", precision))
+             if value is not None]
+    if given:
+        raise click.UsageError(f"{' and '.join(given)} {'goes' if len(given) == 1 else 'go'} with a RUN: --results "
+                               "scores saved predictions as they are")
     if fps is None:
         raise DrivexError("--results needs --fps (agent steps per second of the saved scores)")
     if not fps > 0:
@@ -169,24 +177,17 @@ def eval_saliency(pred_path: Path, gt_path: Path, fix_path: Path | None, as_json
 
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
-    import zipfile
+    from drivex.metrics.results import read_npz
 
-    from drivex.metrics.results import require_npz_file, unreadable_npz
-
-    require_npz_file(path)
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            if not hasattr(npz, "files"):
-                raise DataError("expected an .npz archive, got a single .npy array", path)
-            return {k: npz[k] for k in npz.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
-        raise DataError(unreadable_npz(e), path) from None
+    return read_npz(path)
 
 
 def _load_maps(path: Path) -> np.ndarray:
+    from drivex.metrics.results import names_found
+
     arrays = _read_npz(path)
     if len(arrays) != 1:
-        raise DataError(f"expected exactly one array (N, H, W), found {len(arrays)}: {sorted(arrays)}", path)
+        raise DataError(f"expected exactly one array (N, H, W), found {len(arrays)}: {names_found(arrays)}", path)
     maps = next(iter(arrays.values()))
     if maps.ndim == 2:
         maps = maps[None]
@@ -198,9 +199,11 @@ def _load_maps(path: Path) -> np.ndarray:
 
 
 def _load_fixations(path: Path, n_maps: int) -> np.ndarray:
+    from drivex.metrics.results import names_found
+
     arrays = _read_npz(path)
     if "fixations" not in arrays:
-        raise DataError(f"missing array 'fixations'; found {sorted(arrays) or 'none'}", path)
+        raise DataError(f"missing array 'fixations'; found {names_found(arrays)}", path)
     fix = arrays["fixations"]
     if fix.ndim != 3 or fix.shape[0] != n_maps or fix.shape[2] != 2:
         raise DataError(f"fixations must have shape ({n_maps}, K, 2), got {fix.shape}", path)
@@ -248,6 +251,8 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
     )
 
     given = [n.strip() for item in names for n in item.split(",") if n.strip()]
+    if names and not given:
+        raise click.UsageError(f"--names {','.join(names)!r} gives no name")
     if out_dir is not None:
         from drivex.io.writable import require_output_folder
 

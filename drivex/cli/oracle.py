@@ -66,6 +66,11 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
     clips = list(open_dataset(data, split, interval=interval))
     if not clips:
         raise DrivexError(f"{data}/{split}: no clips")
+    for clip in clips:  # an annotation whose boxes do not cover its clip fails before the search
+        clip.hazard_boxes()
+    if not any(c.label == 1 for c in clips):
+        raise DrivexError(f"{data}/{split}: no accident clip, so AP, recall and TTA are undefined and no target can "
+                          "be met")
     report = clip_search(clips, chosen, wrap=lambda items: Progress(items, "oracle scorings", enabled=progress))
     text = format_report(report, f"{data} ({split}, {len(clips)} clips)")
     if fixation_target is None:
@@ -81,7 +86,7 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
         with atomic_open(out, "w", encoding="utf-8") as f:
             f.write(text)
     result = {**report.to_dict(), "fixation": None if bounds is None else bounds.to_dict()}
-    click.echo(json.dumps(result, indent=2) if as_json else text.rstrip())
+    click.echo(json.dumps(result, indent=2, allow_nan=False) if as_json else text.rstrip())
 
 
 def _training_clips(data: Path, split: str, interval: int | None) -> list | None:

@@ -31,9 +31,11 @@ def _shares(text: str) -> tuple[float, float, float]:
 @click.command("synth")
 @click.argument("out", type=click.Path(path_type=Path))
 @click.option("--clips", default=60, show_default=True, help="Number of clips over all splits.")
-@click.option("--seconds", type=FiniteFloat(), default=5.0, show_default=True, help="Clip length in seconds (>= 3).")
-@click.option("--fps", default=30, show_default=True, help="Frame rate.")
-@click.option("--size", "size", default="792x330", show_default=True, help="Frame size WxH (DADA-2000-small: 792x330).")
+@click.option("--seconds", type=FiniteFloat(), default=5.0, show_default=True,
+              help="Clip length in seconds (3 to 600).")
+@click.option("--fps", default=30, show_default=True, help="Frame rate (5 to 120).")
+@click.option("--size", "size", default="792x330", show_default=True,
+              help="Frame size WxH, 64x32 to 4096x2160 (DADA-2000-small: 792x330).")
 @click.option("--splits", default="0.7,0.1,0.2", show_default=True,
               help="Training,validation,testing shares; every split of >= 2 clips gets both labels.")
 @click.option("--seed", default=0, show_default=True, help="Master seed; same arguments give byte-identical output.")
@@ -41,11 +43,12 @@ def _shares(text: str) -> tuple[float, float, float]:
               show_default=True, help="Weather of every clip, or a random mix.")
 @click.option("--light", type=click.Choice(["day", "dusk", "night", "mix"]), default="mix", show_default=True,
               help="Daylight, dusk or night (headlights), or a random mix.")
-@click.option("--density", default=1.0, show_default=True, help="Background traffic multiplier (0 = none).")
+@click.option("--density", default=1.0, show_default=True, help="Background traffic multiplier (0 = none, at most 20).")
 @click.option("--passing", default=0.0, show_default=True,
               help="Vehicles per same-direction side lane and clip that overtake the ego car or that it "
-                   "overtakes, entering or leaving the picture at its edge (0 = none).")
-@click.option("--shake", default=1.0, show_default=True, help="Camera shake multiplier (0 = steady camera).")
+                   "overtakes, entering or leaving the picture at its edge (0 = none, at most 10).")
+@click.option("--shake", default=1.0, show_default=True,
+              help="Camera shake multiplier (0 = steady camera, at most 10).")
 @click.option("--scene", default="mix", show_default=True,
               help="Street setting of every clip: city, suburb or highway (a highway hosts only rear-end and "
                    "cut-in); mix (city 0.45, suburb 0.3, highway 0.25 among the settings that host the clip's "
@@ -57,7 +60,7 @@ def _shares(text: str) -> tuple[float, float, float]:
                    "texture fixed to the ground streams towards the camera as real asphalt does.")
 @click.option("--shade", default=0.0, show_default=True,
               help="Shadows of trees and bridges cast across the road (on clear days and at dusk) and changes of "
-                   "its surface (concrete, fresh asphalt), about this many per 100 m of road (0 = none).")
+                   "its surface (concrete, fresh asphalt), about this many per 100 m of road (0 = none, at most 10).")
 @click.option("--fixed-camera", is_flag=True,
               help="One camera for every clip (default: field of view, mount height and pitch vary per clip).")
 @click.option("--accident-ratio", default=0.5, show_default=True, help="Share of accident clips per split.")
@@ -86,4 +89,6 @@ def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: st
                       accident_ratio=accident_ratio, near_miss_ratio=near_miss_ratio, full_fixations=full_fixations)
     metas = generate(out, cfg, progress=not quiet, force=force)
     n_acc = sum(m.label for m in metas)
-    click.echo(f"wrote {len(metas)} clips ({n_acc} accidents, {sum(m.near_miss for m in metas)} near misses) to {out}")
+    n_near = sum(m.near_miss for m in metas)
+    click.echo(f"wrote {len(metas)} clip{'s' * (len(metas) != 1)} ({n_acc} accident{'s' * (n_acc != 1)}, {n_near} "
+               f"near miss{'es' * (n_near != 1)}) to {out}")

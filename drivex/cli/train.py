@@ -84,8 +84,10 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
         data = defaults.DEFAULT_BENCH
         what = (f"the default synthetic benchmark, {defaults.DEFAULT_BENCH_CLIPS} clips, seed "
                 f"{defaults.DEFAULT_BENCH_SEED}")
-        if defaults.bench_present(data):
-            click.echo(f"data: {data} (reused: {what})", err=True)
+        if defaults.bench_present(data):  # whatever is there: it may be a benchmark the user made at that path
+            found = defaults.listed_clips(data)
+            click.echo(f"data: {data} (reused: the benchmark already there"
+                       f"{'' if found is None else f', {found} clips'}; generated, it is {what})", err=True)
         else:
             click.echo(f"data: {data} (generating {what}: about a minute on 2 cores)", err=True)
         defaults.ensure_default_bench(data, progress=not quiet)

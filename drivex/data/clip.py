@@ -8,6 +8,7 @@ frames are decoded.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
@@ -180,7 +181,17 @@ class Clip:
                 return None if b is None else tuple(b)
             return (width - b[2], b[1], width - b[0], b[3])
 
-        return [step_box(boxes[i]) for i in self.frame_indices if i < len(boxes)]
+        frames = self.frame_indices
+        if not isinstance(boxes, list) or (len(frames) and len(boxes) <= max(frames)):
+            count = len(boxes) if isinstance(boxes, list) else type(boxes).__name__
+            raise DataError(f"hazard_boxes holds {count} entries, and the clip's steps read frames up to "
+                            f"{max(frames) if len(frames) else 0}: one entry per video frame", self.annotation_path)
+        for i in frames:
+            b = boxes[i]
+            if b is not None and not (isinstance(b, list) and len(b) == 4
+                                      and all(isinstance(v, int | float) and math.isfinite(v) for v in b)):
+                raise DataError(f"hazard_boxes[{i}] is {b!r}, not null or [x0, y0, x1, y1]", self.annotation_path)
+        return [step_box(boxes[i]) for i in frames]
 
 
 class ClipSet:

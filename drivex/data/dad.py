@@ -1,7 +1,8 @@
 """Reader for DAD (Chan et al., ACCV 2016; SPEC §1.2).
 
-``ROOT/{training,testing}/{positive,negative}/*.mp4``: clips of 100 frames at 20 fps; in positive
-clips the accident happens at frame 90. DAD has no fixations, so fixation rewards and metrics are off.
+``ROOT/{training,testing}/{positive,negative}/*.mp4`` (or another video ending, in any case): clips of 100
+frames at 20 fps; in positive clips the accident happens at frame 90. DAD has no fixations, so fixation
+rewards and metrics are off.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from pathlib import Path
 
 from drivex.data.clip import Clip, ClipSet, check_offset, phase_fits
 from drivex.errors import DataError
-from drivex.io.video import probe
+from drivex.io.video import VIDEO_SUFFIXES, probe
 
 DAD_TOA_FRAME = 90
 DAD_SPLITS = ("training", "testing")
@@ -33,7 +34,8 @@ class DadDataset(ClipSet):
                             split_dir)
         self.clips: list[Clip] = []
         for folder, label in _FOLDERS.items():
-            for video in sorted((split_dir / folder).glob("*.mp4")):
+            videos = [p for p in (split_dir / folder).glob("*") if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES]
+            for video in sorted(videos):
                 info = probe(video)
                 toa = DAD_TOA_FRAME if label == 1 else -1
                 if label == 1 and toa >= info.frame_count:
@@ -45,4 +47,5 @@ class DadDataset(ClipSet):
                                        label=label, start=offset, end=info.frame_count - 1, toa_frame=toa,
                                        interval=interval, video=info))
         if not self.clips:
-            raise DataError("no videos in positive/ or negative/", split_dir)
+            raise DataError(f"no videos directly in positive/ or negative/ (looked for {', '.join(VIDEO_SUFFIXES)})",
+                            split_dir)

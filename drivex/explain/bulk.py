@@ -27,9 +27,7 @@ import numpy as np
 from drivex.errors import DrivexError
 from drivex.explain.records import ExplanationRecord
 from drivex.io.atomic import atomic_open
-
-#: File name endings taken for videos when a folder is searched (case-insensitive).
-VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv", ".ts")
+from drivex.io.video import VIDEO_SUFFIXES
 
 SUMMARY_CSV, SUMMARY_JSON, INDEX_HTML, CLIPS = "summary.csv", "summary.json", "index.html", "clips"
 

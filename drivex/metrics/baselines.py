@@ -1,8 +1,9 @@
 """The trivial baselines DRIVE reports beside a model: random, all-positive and all-negative scores.
 
 DRIVE's test script (``--baseline random|all_pos|all_neg``) replaces the scores and, for every baseline,
-draws random fixations ``randint(0, H_in)`` for x and for y (H_in = 480, the input height, for both
-coordinates: DRIVE's choice, kept); the random baseline also draws fresh per-clip v-AUC scores. The
+draws random fixations ``randint(0, H_in)`` for x and for y (H_in the input height, 480 for DRIVE's 480x640,
+for both coordinates: DRIVE's choice, kept; a results file that records another input, e.g. the lite
+model's 240x320, draws in its height); the random baseline also draws fresh per-clip v-AUC scores. The
 draws happen in that order from one seeded generator, so a run is reproducible.
 """
 
@@ -18,7 +19,8 @@ from drivex.metrics.results import EvalResults
 DEFAULT_SEED = 123
 """DRIVE's default ``--seed``."""
 FIXATION_HIGH = 480
-"""Exclusive upper bound of DRIVE's random fixation coordinates (its input height)."""
+"""Exclusive upper bound of DRIVE's random fixation coordinates (its input height), where a results file
+does not record its input."""
 
 
 @dataclass(frozen=True)
@@ -71,8 +73,11 @@ BASELINES: dict[str, Callable[..., BaselinePredictions]] = {
 
 
 def baseline_results(name: str, results: EvalResults, seed: int = DEFAULT_SEED,
-                     high: int = FIXATION_HIGH) -> tuple[EvalResults, np.ndarray | None]:
-    """``results`` with baseline ``name``'s predictions, and its per-clip v-AUC scores (or None)."""
+                     high: int | None = None) -> tuple[EvalResults, np.ndarray | None]:
+    """``results`` with baseline ``name``'s predictions, and its per-clip v-AUC scores (or None). Fixations
+    are drawn below ``high``, by default the input height ``results`` records (else DRIVE's 480)."""
+    if high is None:
+        high = results.input_hw[0] if results.input_hw is not None else FIXATION_HIGH
     pred = BASELINES[name](results.n_clips, results.n_steps, seed=seed, high=high)
     fixations = pred.pred_fixations if results.gt_fixations is not None else None
     return results.with_predictions(pred.scores, fixations), pred.clip_scores

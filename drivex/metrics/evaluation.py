@@ -9,6 +9,7 @@ clip) and ``"phases": {"accident_committed": ..., ...}`` (where the scores peak)
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -21,6 +22,7 @@ from drivex.metrics.accident import (
     StrictMetrics,
     classic_protocol,
     drive_protocol,
+    frames_of_accident,
     strict_protocol,
 )
 from drivex.metrics.baselines import BASELINES, DEFAULT_SEED, baseline_results
@@ -94,9 +96,23 @@ def score(results: EvalResults, fps: float, protocols: Sequence[str] = tuple(PRO
     return {name: PROTOCOLS[name](results, fps, clip_scores) for name in protocols}
 
 
+def _warn_on_odd_negative_toas(results: EvalResults, fps: float) -> None:
+    """SPEC §7's v-AUC reads a harmless clip's last step (foa = int(toa * fps) = -1, from DRIVE's toa of
+    -1/fps); a file whose harmless clips carry other toas moves v-AUC, so say so."""
+    negative = results.labels == 0
+    odd = int((frames_of_accident(results.toa_s[negative], fps) != -1).sum())
+    if odd:
+        warnings.warn(f"{odd} harmless clip(s) have a toa other than -1/fps (DRIVE's convention): v-AUC reads "
+                      "each from step int(toa * fps), not from its last step as for DRIVE's own files", stacklevel=3)
+
+
 def evaluate(results: EvalResults, fps: float, protocols: Sequence[str] = tuple(PROTOCOLS),
              baselines: Sequence[str] = tuple(BASELINES), seed: int = DEFAULT_SEED) -> Evaluation:
     """The model's metrics and each baseline's, on the same clips and ground truth."""
+    _warn_on_odd_negative_toas(results, fps)
+    if "strict" in protocols and not (results.labels == 0).any():
+        warnings.warn("no harmless clip: the strict protocol bounds the false alarms of none, so its threshold is "
+                      "the lowest peak score and its recall says nothing", stacklevel=2)
     model = score(results, fps, protocols)
     per_baseline = {}
     for name in baselines:

@@ -67,7 +67,9 @@ DEFAULT_TARGETS = (
 
 METRICS = {"drive": ("ap", "f_auc", "v_auc", "mtta_at_05", "precision_at_05", "recall_at_05"),
            "classic": ("ap", "mtta", "tta_r80", "precision_at_05", "recall_at_05", "tta_at_05"),
-           "strict": ("recall", "mtta", "far")}
+           "strict": ("recall", "mtta")}
+"""The metrics a target may name: each is better the higher it is (the strict protocol's ``far`` is its bound,
+at most 0.1 by construction, so it is no target)."""
 
 
 def parse_target(text: str) -> Target:
@@ -78,9 +80,12 @@ def parse_target(text: str) -> Target:
         known = ", ".join(f"{p}.{m}" for p, ms in METRICS.items() for m in ms)
         raise ValueError(f"target {text!r} is not PROTOCOL.METRIC=VALUE with one of: {known}")
     try:
-        return Target(protocol, metric, float(value))
+        number = float(value)
     except ValueError:
         raise ValueError(f"target {text!r}: {value!r} is not a number") from None
+    if not math.isfinite(number):
+        raise ValueError(f"target {text!r}: {value.strip()!r} is not a finite number")
+    return Target(protocol, metric, number)
 
 
 # -------------------------------------------------------------------------------------------- phases ---
@@ -171,7 +176,8 @@ class OracleReport:
         def scored(s: Scored | None) -> dict | None:
             if s is None:
                 return None
-            return {"scoring": s.scoring_dict(), "values": dict(zip((t.name for t in self.targets), s.values,
+            values = (None if v is None or not math.isfinite(v) else float(v) for v in s.values)  # JSON null
+            return {"scoring": s.scoring_dict(), "values": dict(zip((t.name for t in self.targets), values,
                                                                    strict=True))}
         return {
             "targets": {t.name: t.at_least for t in self.targets},
@@ -254,6 +260,8 @@ def clip_search(clips: Sequence[Clip], targets: Sequence[Target] = DEFAULT_TARGE
                 levels: Sequence[float] = LEVELS, wrap: Callable[[list], Iterable] = iter) -> OracleReport:
     """:func:`search` over synthetic clips (their phases, labels and accident times)."""
     clips = list(clips)
+    if not any(c.label == 1 for c in clips):
+        raise DataError("no accident clip in this split: AP, recall and TTA are undefined, so no target can be met")
     rates = {c.step_fps for c in clips}
     if len(rates) != 1:
         raise DataError(f"clips have different step rates {sorted(rates)}: the protocols need one")

@@ -10,16 +10,20 @@ from __future__ import annotations
 
 import warnings
 import zipfile
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
+from numpy.lib.npyio import NpzFile
 
 from drivex.errors import DataError
 from drivex.io.atomic import atomic_path
 
 REQUIRED_KEYS = ("pred_scores", "gt_labels", "toas")
 FIXATION_KEYS = ("pred_fixations", "gt_fixations")
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -68,7 +72,8 @@ def validate(results: EvalResults, source: str | Path | None = None) -> EvalResu
     scores, labels, toa = results.scores, results.labels, results.toa_s
     _check(scores.ndim == 2 and scores.size > 0, f"pred_scores must be a non-empty (N, T) array, got shape "
            f"{scores.shape}", source)
-    _check(np.issubdtype(scores.dtype, np.number), f"pred_scores must be numeric, got {scores.dtype}", source)
+    _check(np.issubdtype(scores.dtype, np.number) and not np.issubdtype(scores.dtype, np.complexfloating),
+           f"pred_scores must be real numbers, got {scores.dtype}", source)
     n = scores.shape[0]
     for name, arr in (("gt_labels", labels), ("toas", toa)):
         _check(arr.shape == (n,), f"{name} must have shape ({n},) to match pred_scores {scores.shape}, "
@@ -82,6 +87,10 @@ def validate(results: EvalResults, source: str | Path | None = None) -> EvalResu
                       f"{scores.max():.3g}); the @0.5 metrics assume probabilities", stacklevel=2)
     _check(bool(np.isin(labels, (0, 1)).all()), "gt_labels must be 0 or 1", source)
     _check(bool(labels.any()), "no accident clip (every gt_labels is 0): AP and recall are undefined", source)
+    early = np.flatnonzero((labels == 1) & (toa < 0))
+    if early.size:
+        _check(False, f"toas: {early.size} accident clip(s) have a negative toa (the first: clip {int(early[0])}); "
+               "an accident's toa is its time of contact in seconds, 0 or later", source)
     for name, arr in (("pred_fixations", results.pred_fixations), ("gt_fixations", results.gt_fixations)):
         if arr is not None:
             _check(arr.shape == (*scores.shape, 2), f"{name} must have shape {(*scores.shape, 2)}, "
@@ -109,19 +118,43 @@ def unreadable_npz(e: Exception) -> str:
     return f"not a readable .npz file ({type(e).__name__}: {e})"
 
 
+def read_npz(path: str | Path, what: str = "file", read: Callable[[NpzFile], T] | None = None) -> T | dict[str, Any]:
+    """``read(npz)`` of the archive at ``path`` (default: every array by name), or :class:`DataError` naming
+    it: not a file, not an archive (a single ``.npy`` array, a zip of other files such as a PyTorch
+    checkpoint), or unreadable."""
+    path = Path(path)
+    require_npz_file(path, what)
+    try:
+        loaded = np.load(path, allow_pickle=False)
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+        raise DataError(unreadable_npz(e), path) from None
+    if not isinstance(loaded, NpzFile):
+        raise DataError("a single .npy array, not an .npz archive of named arrays", path)
+    with loaded as npz:
+        if not any(name.endswith(".npy") for name in npz.zip.namelist()):
+            raise DataError("not an .npz archive of arrays (a zip of other files: a PyTorch checkpoint?)", path)
+        try:
+            return read(npz) if read is not None else {key: npz[key] for key in npz.files}
+        except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+            raise DataError(unreadable_npz(e), path) from None
+
+
+def names_found(arrays: Iterable[str], most: int = 8) -> str:
+    """The arrays an archive holds, for an error line: at most ``most`` names, then how many more."""
+    names = sorted(arrays)
+    if not names:
+        return "none"
+    return ", ".join(names[:most]) + (f" and {len(names) - most} more" if len(names) > most else "")
+
+
 def load_results(path: str | Path) -> EvalResults:
     """Read and validate a DRIVE-layout ``results.npz``. Raises :class:`DataError` if malformed."""
     path = Path(path)
-    require_npz_file(path, "results file")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {key: npz[key] for key in npz.files if key != "vids"}
-            vids = _optional_vids(npz)
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
-        raise DataError(unreadable_npz(e), path) from None
+    arrays, vids = read_npz(path, "results file", lambda npz: (
+        {key: npz[key] for key in npz.files if key != "vids"}, _optional_vids(npz)))
     missing = [k for k in REQUIRED_KEYS if k not in arrays]
     if missing:
-        raise DataError(f"missing array(s) {', '.join(missing)}; found {sorted(arrays) or 'none'}", path)
+        raise DataError(f"missing array(s) {', '.join(missing)}; found {names_found(arrays)}", path)
     results = EvalResults(
         scores=arrays["pred_scores"],
         labels=_as_labels(arrays["gt_labels"], path),

@@ -111,6 +111,9 @@ def _cell(fmt: MetricFormat, value: float | None, spread: Spread | None, runs: i
 def load_metrics(path: str | Path) -> RunMetrics:
     """Read one ``metrics.json``; raises :class:`DataError` if it is missing or not that schema."""
     path = Path(path)
+    if path.is_dir():
+        inside = path / "metrics.json"
+        raise DataError("is a folder; give its metrics.json" + (f" ({inside})" if inside.is_file() else ""), path)
     if not path.is_file():
         raise DataError("metrics file not found", path)
     try:

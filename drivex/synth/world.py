@@ -400,7 +400,7 @@ def setting_weights(choice: str) -> dict[str, float]:
         return {n: float(n == choice) for n in SETTINGS}
     if choice == "mix":
         return dict(SETTING_MIX)
-    weights = dict.fromkeys(SETTINGS, 0.0)
+    weights, seen = dict.fromkeys(SETTINGS, 0.0), set()
     for part in choice.split(","):
         name, sep, value = part.partition("=")
         name = name.strip()
@@ -411,6 +411,9 @@ def setting_weights(choice: str) -> dict[str, float]:
         if not sep or name not in SETTINGS or not weight >= 0:
             raise ValueError(f"scene must be {', '.join(SETTINGS)}, mix or weights like highway=3,city=1; "
                              f"got {choice!r}")
+        if name in seen:
+            raise ValueError(f"scene gives {name} twice in {choice!r}")
+        seen.add(name)
         weights[name] = weight
     if sum(weights.values()) <= 0:
         raise ValueError(f"scene weights must have a positive sum, got {choice!r}")

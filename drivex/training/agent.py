@@ -319,8 +319,10 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
             print(f"note: {out} has no finished epoch yet; starting training from the beginning", file=sys.stderr)
         resume = False
     if resume and not ctx.all_true(state_file.exists()):
-        raise DrivexError(f"{out}: the run was trained on another number of processes (no {rank_state(ctx.rank)} "
-                          f"for rank {ctx.rank}); resume with the same torchrun --nproc-per-node and --nnodes")
+        missing = [rank_state(r) for r, there in enumerate(ctx.gather(state_file.exists())) if not there]
+        raise DrivexError(f"{out}: the run was trained on another number of processes (no {', '.join(missing)} for "
+                          f"{'that rank' if len(missing) == 1 else 'those ranks'}); resume with the same torchrun "
+                          "--nproc-per-node and --nnodes")
     if resume:
         state = torch.load(state_file, map_location=device, weights_only=False)
         if state.get("world_size", 1) != ctx.world_size:

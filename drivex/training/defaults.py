@@ -52,6 +52,17 @@ def bench_present(path: Path) -> bool:
     return path.exists() and (not path.is_dir() or any(path.iterdir()))
 
 
+def listed_clips(path: Path) -> int | None:
+    """How many clips a DADA-layout benchmark's split lists name (None where it has no such lists)."""
+    lists = [path / split / f"{split}.txt" for split in ("training", "validation", "testing")]
+    try:
+        counts = [sum(1 for line in f.read_text(encoding="utf-8").splitlines() if line.strip())
+                  for f in lists if f.is_file()]
+    except (OSError, UnicodeDecodeError):
+        return None
+    return sum(counts) if counts else None
+
+
 def ensure_default_bench(path: Path, progress: bool) -> bool:
     """Generate the default benchmark at ``path`` unless it is there; True if it was generated now.
 

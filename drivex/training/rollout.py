@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -13,6 +14,7 @@ from drivex.agents.config import ReplayConfig
 from drivex.data.clip import Clip
 from drivex.distributed import DistContext
 from drivex.env.dashcam import DashcamEnv
+from drivex.errors import DataError
 from drivex.metrics.hazard import hazard_attention
 from drivex.metrics.results import EvalResults
 from drivex.training.progress import Progress
@@ -120,6 +122,17 @@ def observed_states(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], ba
 
 
 @torch.no_grad()
+def require_one_step_rate(clips: Sequence[Clip]) -> None:
+    """:class:`DataError` unless every clip steps at one rate: the protocols score one rate (a
+    ``results.npz`` holds one), and TTA read at another clip's rate would be wrong."""
+    rates = Counter(round(c.step_fps, 6) for c in clips)
+    if len(rates) > 1:
+        said = ", ".join(f"{n} at {r:g} steps/s ({next(c for c in clips if round(c.step_fps, 6) == r).fps:g} fps)"
+                         for r, n in rates.most_common())
+        raise DataError(f"clips that step at different rates: {said}; the protocols score one rate, so evaluate "
+                        "videos of each frame rate apart (or re-encode them to one)")
+
+
 def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size: int, progress: bool = False,
             on_step: Callable[[int, dict], None] | None = None, label: str = "evaluating") -> Predictions:
     """Deterministic actions on every clip; scores (N, T) and fixations padded to the longest clip.
@@ -129,6 +142,7 @@ def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size
     fixation of step t+1, the frame it is meant for.
     """
     clips = list(clips)
+    require_one_step_rate(clips)
     t_max = max(c.num_steps for c in clips)
     n = len(clips)
     scores = np.zeros((n, t_max), np.float32)
