@@ -121,7 +121,6 @@ def observed_states(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], ba
     return np.concatenate(rows)
 
 
-@torch.no_grad()
 def require_one_step_rate(clips: Sequence[Clip]) -> None:
     """:class:`DataError` unless every clip steps at one rate: the protocols score one rate (a
     ``results.npz`` holds one), and TTA read at another clip's rate would be wrong."""
@@ -133,6 +132,7 @@ def require_one_step_rate(clips: Sequence[Clip]) -> None:
                         "videos of each frame rate apart (or re-encode them to one)")
 
 
+@torch.no_grad()
 def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size: int, progress: bool = False,
             on_step: Callable[[int, dict], None] | None = None, label: str = "evaluating") -> Predictions:
     """Deterministic actions on every clip; scores (N, T) and fixations padded to the longest clip.
