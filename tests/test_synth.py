@@ -427,3 +427,13 @@ def test_shade_streams_past_with_the_road_and_needs_a_sun_for_shadows() -> None:
     night = Renderer(replace(world, light="night"), camera, np.random.default_rng(0), 0.0,
                      shade=(6.0, np.random.default_rng(3)))
     assert all(polys.shape[2] == 4 for polys, _, _ in night.shades)  # surface changes only, no shadows
+
+
+def test_a_split_left_with_one_label_is_said(tmp_path) -> None:
+    r = run_cli(str(tmp_path / "two"), "--clips", "2", "--seconds", "3", "--size", "160x68", "--fps", "10", "--quiet")
+    assert r.returncode == 0, r.stderr
+    said = [ln for ln in r.stderr.splitlines() if ln.startswith("drivex: warning:")]
+    assert said and all("holds only" in ln and "both labels" in ln for ln in said)
+    r = run_cli(str(tmp_path / "eight"), "--clips", "8", "--seconds", "3", "--size", "160x68", "--fps", "10",
+                "--quiet", "--splits", "0.5,0.25,0.25")
+    assert r.returncode == 0 and "holds only" not in r.stderr, r.stderr

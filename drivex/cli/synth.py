@@ -92,3 +92,9 @@ def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: st
     n_near = sum(m.near_miss for m in metas)
     click.echo(f"wrote {len(metas)} clip{'s' * (len(metas) != 1)} ({n_acc} accident{'s' * (n_acc != 1)}, {n_near} "
                f"near miss{'es' * (n_near != 1)}) to {out}")
+    for split in dict.fromkeys(m.split for m in metas):  # a one-label split cannot be trained or scored on
+        labels = {m.label for m in metas if m.split == split}
+        if len(labels) == 1:
+            click.echo(f"drivex: warning: {split} holds only {'accident' if 1 in labels else 'harmless'} clips "
+                       "(a split needs 2 or more clips for both labels): training needs both in training and "
+                       "validation, `drivex eval` an accident in testing", err=True)
