@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drivex.data.clip import Clip
+from drivex.data.clip import Clip, check_hazard_boxes
 from drivex.data.datasets import detect_kind, open_dataset
 from drivex.errors import DrivexError
 from drivex.io.atomic import write_json
@@ -109,16 +109,18 @@ def _step_rate_interval(agent, clip) -> int | None:
 
 
 def default_out(agent, members: int, data: str | Path, split: str) -> Path:
-    """Where an evaluation goes without ``--out``: ``RUN/eval_<split>`` on the data the run was trained on,
+    """Where an evaluation goes without ``--out``: ``RUN/eval_<split>`` on the data the run was trained on
+    (or where the run does not say, as an imported DRIVE run, or its data has moved),
     ``RUN/eval_<data>_<split>`` on any other (so that one run scored on two benchmarks keeps both; a
     benchmark of the same folder name as one already there gets ``eval_<data>-2_<split>``), with
     ``_ensemble<N>`` for an ensemble. The bundled model has none: its folder is part of drivex."""
     from drivex.explain.runner import refuse_bundled
 
     refuse_bundled(agent.path, "writing the evaluation into it", "give --out DIR")
-    trained_on = agent.meta.get("data")
+    from drivex.runs import trained_on_other_data
+
+    own = trained_on_other_data(agent.meta, data) is None  # or a run that does not say (imported), or data moved
     data = Path(data).resolve()
-    own = trained_on is not None and Path(trained_on).resolve() == data
     stem = "eval" if own else f"eval_{data.name}"
     ending = f"_{split}" if members == 1 else f"_{split}_ensemble{members}"
     out, k = agent.path / f"{stem}{ending}", 1
@@ -168,8 +170,7 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
         clips = list(open_dataset(data, split, interval=kept))
     if not any(c.label == 1 for c in clips):
         raise DrivexError(f"{data}/{split}: no accident clip, so AP and TTA are undefined")
-    for clip in clips:  # a synthetic annotation whose boxes do not cover the clip fails before the rollout
-        clip.hazard_boxes()
+    check_hazard_boxes(clips)  # a synthetic annotation whose boxes do not cover its clip fails before the rollout
     has_fix = detect_kind(data) == "dada"
     members = []
     for k, member in enumerate(agents):

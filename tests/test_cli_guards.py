@@ -157,20 +157,35 @@ def test_eval_keeps_each_benchmarks_report_and_leaves_the_bundled_model_alone(wo
     for args in (("domain-fit", BUNDLED, "--data", data), ("state-bounds", BUNDLED, "--data", data)):
         assert_refused(drivex(*args), "bundled model", "copy it first")
     assert sorted(p.name for p in BUNDLED.iterdir()) == before
-    run = work / "copied"
-    shutil.copytree(BUNDLED, run)
+    run, imported = _copy_of_bundled(work / "copied", work / "trained-here"), _copy_of_bundled(work / "imported", None)
     res = drivex("eval", run, "--data", data, timeout=300)  # not the data it was trained on: named after it
     assert res.returncode == 0, res.stderr[-800:]
     assert (run / f"eval_{data.name}_testing" / "metrics.json").is_file() and not (run / "eval_testing").exists()
     namesake = work / "elsewhere" / data.name  # another benchmark of the same folder name keeps the first's report
     shutil.copytree(data, namesake)
-    first = (run / f"eval_{data.name}_testing" / "results.npz").read_bytes()
-    for root in (namesake, data):
-        assert drivex("eval", run, "--data", root, "--json", timeout=300).returncode == 0
-    assert (run / f"eval_{data.name}_testing" / "results.npz").read_bytes() == first
-    source = json.loads((run / f"eval_{data.name}-2_testing" / "source.json").read_text())
-    assert source["data"] == str(namesake.resolve()) and source["split"] == "testing"
+    assert drivex("eval", run, "--data", namesake, "--json", timeout=300).returncode == 0
     assert sorted(p.name for p in run.glob("eval_*")) == [f"eval_{data.name}-2_testing", f"eval_{data.name}_testing"]
+    for folder, root in ((f"eval_{data.name}_testing", data), (f"eval_{data.name}-2_testing", namesake)):
+        source = json.loads((run / folder / "source.json").read_text())
+        assert source["data"] == str(root.resolve()) and source["split"] == "testing"
+    res = drivex("eval", imported, "--data", data, "--json", timeout=300)  # a run that does not say (imported)
+    assert res.returncode == 0 and (imported / "eval_testing" / "metrics.json").is_file(), res.stderr[-800:]
+
+
+def _copy_of_bundled(run: Path, trained_on: Path | None) -> Path:
+    """A copy of the bundled model whose checkpoint says it was trained on ``trained_on`` (None: says nothing)."""
+    import shutil
+
+    import torch
+
+    shutil.copytree(BUNDLED, run)
+    checkpoint = torch.load(run / "agent_best.pt", weights_only=False)
+    checkpoint["meta"].pop("data", None)
+    if trained_on is not None:
+        trained_on.mkdir(parents=True, exist_ok=True)
+        checkpoint["meta"]["data"] = str(trained_on.resolve())
+    torch.save(checkpoint, run / "agent_best.pt")
+    return run
 
 
 def test_data_info_reads_every_annotation(work, synth):
@@ -293,13 +308,17 @@ def test_eval_refuses_clips_that_step_at_different_rates(work):
 
     dad = work / "dad-mixed"
     for split in ("training", "testing"):
-        write_avi(dad / split / "positive" / "000001.avi", n=100, fps=30)
-        write_avi(dad / split / "negative" / "000002.MP4", n=100, fps=20)  # any video ending, any case
+        for k in range(2):  # two of each label: training can hold one of each out for validation
+            write_avi(dad / split / "positive" / f"00000{k}.avi", n=100, fps=30)
+            write_avi(dad / split / "negative" / f"00001{k}.MP4", n=100, fps=20)  # any video ending, any case
     run = work / "mixed-run"
     shutil.copytree(BUNDLED, run)
     line = assert_refused(drivex("eval", run, "--data", dad, "--out", work / "mixed-eval", timeout=300),
                           "different rates", "30 fps", "20 fps")
-    assert "evaluate videos of each frame rate apart" in line and not (work / "mixed-eval").exists()
+    assert "the videos of each frame rate apart" in line and not (work / "mixed-eval").exists()
+    assert_refused(drivex("train", "--data", dad, "--out", work / "mixed-train", "--set",  # before any training
+                          f"saliency.weights={BUNDLED / 'saliency.pt'}"), "different rates")
+    assert not (work / "mixed-train").exists()
 
 
 def test_oracle_and_eval_refuse_what_they_cannot_answer(work, synth):

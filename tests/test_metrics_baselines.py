@@ -24,6 +24,19 @@ def test_random_baseline_is_seeded_and_uniform():
     assert not np.array_equal(random_baseline(4, 5, seed=8).scores, a.scores)
 
 
+def test_random_fixations_are_drawn_below_the_results_input_height():
+    import dataclasses
+
+    from drivex.metrics.baselines import baseline_results
+
+    big = dataclasses.replace(small_results(), gt_fixations=np.full((3, 200, 2), 100.0, np.float32),
+                              pred_fixations=np.full((3, 200, 2), 100.0, np.float32),
+                              scores=np.zeros((3, 200), np.float32))
+    for input_hw, high in ((None, 480), ((240, 320), 240), ((96, 160), 96)):
+        drawn, _ = baseline_results("random", dataclasses.replace(big, input_hw=input_hw))
+        assert drawn.pred_fixations.max() < high and drawn.pred_fixations.max() >= 0.9 * high
+
+
 def test_constant_baselines():
     ev = evaluate(small_results(), 6.0)
     assert set(ev.baselines) == set(BASELINES)

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from drivex.data.clip import Clip
+from drivex.data.clip import Clip, check_hazard_boxes
 from drivex.data.datasets import available_splits, detect_kind, open_dataset
 from drivex.errors import DataError
 
@@ -62,8 +62,7 @@ def _summary(split: str, clips: list[Clip]) -> list[str]:
     else:
         lines.append("  no fixations (fixation rewards and metrics are off)")
     annotated = sum(c.annotation is not None for c in clips)  # reads each one: a corrupt file fails here
-    for clip in clips:
-        clip.hazard_boxes()  # and a box list that does not cover the clip's frames
+    check_hazard_boxes(clips)  # and a box list that does not cover the clip's frames
     if annotated:
         lines.append(f"  synthetic annotations (scenario, hazard boxes) for {annotated}/{len(clips)} clips")
     return lines

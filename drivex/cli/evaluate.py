@@ -264,6 +264,12 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
 
         if given and len(given) != len(paths):
             raise DataError(f"--names gives {len(given)} names for {len(paths)} runs")
+        if out_dir is None:  # each evaluation goes into its run: the bundled model's folder is not to be written
+            from drivex.explain.runner import refuse_bundled
+
+            for run in paths:
+                refuse_bundled(run if Path(run).is_dir() else Path(run).parent, "writing the evaluation into it",
+                               "give --out DIR")
         labels = given or unique_names([Path(run).resolve().name for run in paths])
         folders = unique_names([f"{label}_{split}" for label in labels])  # grouped runs share a label, not a folder
         files = []

@@ -49,6 +49,7 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
     drivex oracle BENCH                      # the anticipation issue's targets, testing split
     drivex oracle BENCH --target drive.ap=0.85 --target drive.mtta_at_05=1.5 --json
     """
+    from drivex.data.clip import check_hazard_boxes
     from drivex.data.datasets import open_dataset
     from drivex.io.atomic import atomic_open
     from drivex.io.writable import require_output_file
@@ -66,8 +67,7 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
     clips = list(open_dataset(data, split, interval=interval))
     if not clips:
         raise DrivexError(f"{data}/{split}: no clips")
-    for clip in clips:  # an annotation whose boxes do not cover its clip fails before the search
-        clip.hazard_boxes()
+    check_hazard_boxes(clips)  # an annotation whose boxes do not cover its clip fails before the search
     if not any(c.label == 1 for c in clips):
         raise DrivexError(f"{data}/{split}: no accident clip, so AP, recall and TTA are undefined and no target can "
                           "be met")

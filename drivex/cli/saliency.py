@@ -96,8 +96,8 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
 @click.option("--model", type=click.Choice(["lite", "mlnet"]), default=None,
               help="Model of the weights (default: read from the checkpoint; mlnet for DRIVE's file).")
 @click.option("--input-shape", nargs=2, type=int, default=None, metavar="H W",
-              help="Model input size (default: the checkpoint's, else the model's default; a checkpoint that "
-                   "records its input loads only at that size).")
+              help="Model input size (default: the checkpoint's, else the model's default; another size loads "
+                   "only where the saliency prior keeps its shape).")
 @click.option("--split", default="testing", show_default=True)
 @click.option("--interval", type=click.IntRange(min=1), default=5, show_default=True)
 @click.option("--max-clips", type=click.IntRange(min=1), default=None)

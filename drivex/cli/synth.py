@@ -94,7 +94,7 @@ def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: st
                f"near miss{'es' * (n_near != 1)}) to {out}")
     for split in dict.fromkeys(m.split for m in metas):  # a one-label split cannot be trained or scored on
         labels = {m.label for m in metas if m.split == split}
-        if len(labels) == 1:
+        if len(labels) == 1 and 0 < accident_ratio < 1:  # not a set of one kind made on purpose
             click.echo(f"drivex: warning: {split} holds only {'accident' if 1 in labels else 'harmless'} clips "
                        "(a split needs 2 or more clips for both labels): training needs both in training and "
                        "validation, `drivex eval` an accident in testing", err=True)

@@ -194,6 +194,13 @@ class Clip:
         return [step_box(boxes[i]) for i in frames]
 
 
+def check_hazard_boxes(clips: Sequence[Clip]) -> None:
+    """Read every clip's hazard boxes, so that an annotation that does not cover its clip fails now (a
+    :class:`DataError` naming it) rather than after the work."""
+    for clip in clips:
+        clip.hazard_boxes()
+
+
 class ClipSet:
     """A dataset split: its clips in a list, indexable and iterable (readers fill ``self.clips``)."""
 

@@ -28,10 +28,10 @@ import numpy as np  # noqa: E402
 from drivex.errors import TruncatedVideoWarning, VideoError  # noqa: E402
 from drivex.io.timing import check_timing  # noqa: E402
 
-#: Codecs whose every frame is a key frame, so seeking is exact and cheap.
 #: File name endings taken for videos where a folder is searched (case-insensitive).
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv", ".ts")
 
+#: Codecs whose every frame is a key frame, so seeking is exact and cheap.
 _INTRA_ONLY_FOURCCS = {"MJPG", "mjpg", "MJPEG", "jpeg", "PNG ", "png ", "FFV1"}
 
 

@@ -22,7 +22,6 @@ from drivex.metrics.accident import (
     StrictMetrics,
     classic_protocol,
     drive_protocol,
-    frames_of_accident,
     strict_protocol,
 )
 from drivex.metrics.baselines import BASELINES, DEFAULT_SEED, baseline_results
@@ -97,10 +96,10 @@ def score(results: EvalResults, fps: float, protocols: Sequence[str] = tuple(PRO
 
 
 def _warn_on_odd_negative_toas(results: EvalResults, fps: float) -> None:
-    """SPEC §7's v-AUC reads a harmless clip's last step (foa = int(toa * fps) = -1, from DRIVE's toa of
-    -1/fps); a file whose harmless clips carry other toas moves v-AUC, so say so."""
+    """SPEC §7's v-AUC reads a harmless clip from foa = int(toa * fps), its last step for DRIVE's toa of
+    -1/fps; a file whose harmless clips carry other toas moves v-AUC, so say so."""
     negative = results.labels == 0
-    odd = int((frames_of_accident(results.toa_s[negative], fps) != -1).sum())
+    odd = int((~np.isclose(results.toa_s[negative] * float(fps), -1.0)).sum())
     if odd:
         warnings.warn(f"{odd} harmless clip(s) have a toa other than -1/fps (DRIVE's convention): v-AUC reads "
                       "each from step int(toa * fps), not from its last step as for DRIVE's own files", stacklevel=3)

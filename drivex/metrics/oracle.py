@@ -260,8 +260,6 @@ def clip_search(clips: Sequence[Clip], targets: Sequence[Target] = DEFAULT_TARGE
                 levels: Sequence[float] = LEVELS, wrap: Callable[[list], Iterable] = iter) -> OracleReport:
     """:func:`search` over synthetic clips (their phases, labels and accident times)."""
     clips = list(clips)
-    if not any(c.label == 1 for c in clips):
-        raise DataError("no accident clip in this split: AP, recall and TTA are undefined, so no target can be met")
     rates = {c.step_fps for c in clips}
     if len(rates) != 1:
         raise DataError(f"clips have different step rates {sorted(rates)}: the protocols need one")

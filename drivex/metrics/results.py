@@ -131,7 +131,8 @@ def read_npz(path: str | Path, what: str = "file", read: Callable[[NpzFile], T] 
     if not isinstance(loaded, NpzFile):
         raise DataError("a single .npy array, not an .npz archive of named arrays", path)
     with loaded as npz:
-        if not any(name.endswith(".npy") for name in npz.zip.namelist()):
+        members = npz.zip.namelist()
+        if members and not any(name.endswith(".npy") for name in members):
             raise DataError("not an .npz archive of arrays (a zip of other files: a PyTorch checkpoint?)", path)
         try:
             return read(npz) if read is not None else {key: npz[key] for key in npz.files}

@@ -20,8 +20,10 @@ def check_training_inputs(recipe: Recipe, data: Path, out: Path) -> None:
     from drivex.attention.state import StateSpec
     from drivex.runs import HAZARD, SALIENCY, make_observer
     from drivex.training.agent import g_training_clips, training_and_validation
+    from drivex.training.rollout import require_one_step_rate
 
-    train, _, _ = training_and_validation(data, recipe, recipe.env.interval)  # every phase line and video
+    train, held, _ = training_and_validation(data, recipe, recipe.env.interval)  # every phase line and video
+    require_one_step_rate([*train, *held])  # validation scores them at one rate: fail now, not after epoch 1
     s, h = recipe.saliency, recipe.hazard
     if not s.weights and not (out / SALIENCY).exists():  # G is to be trained first (a resumed run has its G)
         g_training_clips(recipe, train, data)

@@ -128,7 +128,7 @@ def require_one_step_rate(clips: Sequence[Clip]) -> None:
     if len(rates) > 1:
         said = ", ".join(f"{n} at {r:g} steps/s ({next(c for c in clips if round(c.step_fps, 6) == r).fps:g} fps)"
                          for r, n in rates.most_common())
-        raise DataError(f"clips that step at different rates: {said}; the protocols score one rate, so evaluate "
+        raise DataError(f"clips that step at different rates: {said}; the protocols score one rate, so give the "
                         "videos of each frame rate apart (or re-encode them to one)")
 
 

@@ -111,7 +111,9 @@ def load_saliency_weights(model: nn.Module, path: str | Path) -> dict[str, Any]:
     if saved_name is not None and own_name is not None and saved_name != own_name:
         raise WeightsError(f"{path.name}: a {saved_name!r} checkpoint, not {own_name!r}")
     trained_hw, built_hw = meta.get("input_shape"), getattr(model, "input_shape", None)
-    if trained_hw and built_hw and tuple(trained_hw) != tuple(built_hw) and "prior" in state:
+    prior = model.state_dict().get("prior")
+    if (trained_hw and built_hw and tuple(trained_hw) != tuple(built_hw) and "prior" in state and prior is not None
+            and state["prior"].shape != prior.shape):
         raise WeightsError(f"{path.name}: trained for a {trained_hw[0]}x{trained_hw[1]} input, the model is built for "
                            f"{built_hw[0]}x{built_hw[1]} (its prior's size follows the input): build it for the "
                            "file's input")
