@@ -38,8 +38,8 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object {protocol: {metric: value}}.")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
               help="Write metrics.json, baselines.json, report.md and PNG figures into this folder "
-                   "(with RUN also results.npz; default RUN/eval_<split> on the run's own training data, "
-                   "RUN/eval_<data>_<split> on other data; the bundled model needs --out).")
+                   "(with RUN also results.npz; default RUN/eval_<split> on the run's own training data or where the "
+                   "run does not say, RUN/eval_<data>_<split> on other data; the bundled model needs --out).")
 @click.option("--seed", type=int, default=123, show_default=True, help="Seed of the random baseline.")
 @click.option("--faithfulness", "faithfulness_clips", type=click.IntRange(min=0), default=0, show_default=True,
               help="With RUN: add deletion/insertion curves of the attention on this many accident clips to the "
