@@ -115,10 +115,9 @@ def default_out(agent, members: int, data: str | Path, split: str) -> Path:
     benchmark of the same folder name as one already there gets ``eval_<data>-2_<split>``), with
     ``_ensemble<N>`` for an ensemble. The bundled model has none: its folder is part of drivex."""
     from drivex.explain.runner import refuse_bundled
-
-    refuse_bundled(agent.path, "writing the evaluation into it", "give --out DIR")
     from drivex.runs import trained_on_other_data
 
+    refuse_bundled(agent.path, "writing the evaluation into it", "give --out DIR")
     own = trained_on_other_data(agent.meta, data) is None  # or a run that does not say (imported), or data moved
     data = Path(data).resolve()
     stem = "eval" if own else f"eval_{data.name}"

@@ -176,16 +176,10 @@ def eval_saliency(pred_path: Path, gt_path: Path, fix_path: Path | None, as_json
     click.echo(f"{scores.n} maps: SIM {scores.sim:.4f}  CC {scores.cc:.4f}  KLD {scores.kld:.4f}  NSS {nss}")
 
 
-def _read_npz(path: Path) -> dict[str, np.ndarray]:
-    from drivex.metrics.results import read_npz
-
-    return read_npz(path)
-
-
 def _load_maps(path: Path) -> np.ndarray:
-    from drivex.metrics.results import names_found
+    from drivex.metrics.results import names_found, read_npz
 
-    arrays = _read_npz(path)
+    arrays = read_npz(path)
     if len(arrays) != 1:
         raise DataError(f"expected exactly one array (N, H, W), found {len(arrays)}: {names_found(arrays)}", path)
     maps = next(iter(arrays.values()))
@@ -199,9 +193,9 @@ def _load_maps(path: Path) -> np.ndarray:
 
 
 def _load_fixations(path: Path, n_maps: int) -> np.ndarray:
-    from drivex.metrics.results import names_found
+    from drivex.metrics.results import names_found, read_npz
 
-    arrays = _read_npz(path)
+    arrays = read_npz(path)
     if "fixations" not in arrays:
         raise DataError(f"missing array 'fixations'; found {names_found(arrays)}", path)
     fix = arrays["fixations"]
@@ -266,10 +260,10 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
             raise DataError(f"--names gives {len(given)} names for {len(paths)} runs")
         if out_dir is None:  # each evaluation goes into its run: the bundled model's folder is not to be written
             from drivex.explain.runner import refuse_bundled
+            from drivex.runs import resolve_checkpoint
 
             for run in paths:
-                refuse_bundled(run if Path(run).is_dir() else Path(run).parent, "writing the evaluation into it",
-                               "give --out DIR")
+                refuse_bundled(resolve_checkpoint(run)[0], "writing the evaluation into it", "give --out DIR")
         labels = given or unique_names([Path(run).resolve().name for run in paths])
         folders = unique_names([f"{label}_{split}" for label in labels])  # grouped runs share a label, not a folder
         files = []

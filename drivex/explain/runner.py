@@ -28,6 +28,7 @@ from drivex.explain.ground_truth import ClipAnnotations, load_clip_annotations
 from drivex.explain.records import ExplanationRecord, GroundTruth
 from drivex.io.prefetch import prefetch
 from drivex.io.video import VideoReader, probe
+from drivex.precision import check_device
 from drivex.proc import process_age_s
 from drivex.runs import LoadedRun, load_ensemble, load_run
 
@@ -44,14 +45,9 @@ def refuse_bundled(folder: str | Path, doing: str, way: str) -> None:
                           f"it; {way}")
 
 
-def _require_device(device: str) -> None:
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise DrivexError(f"--device {device}: no CUDA GPU is available here")
-
-
 def resolve_run(run: str | Path | None, precision: str | None = "auto", device: str = "cpu") -> LoadedRun:
     """The given run, or the bundled default model, inference-only, G in ``precision`` (see drivex.precision)."""
-    _require_device(device)
+    check_device(device)
     if run is not None:
         return load_run(run, precision=precision, device=device)
     if not (BUNDLED_RUN / "agent_best.pt").exists():
@@ -67,7 +63,7 @@ def resolve_runs(runs: str | Path | Sequence[str | Path] | None, precision: str 
     runs = list(runs)
     if len(runs) <= 1:
         return [resolve_run(runs[0] if runs else None, precision, device)]
-    _require_device(device)
+    check_device(device)
     return load_ensemble(runs, device=device, precision=precision)
 
 
