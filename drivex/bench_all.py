@@ -236,7 +236,7 @@ def bench_updates(quick: bool, batch_size: int = 64, seed: int = 0, rounds: tupl
                           done=(torch.rand(n, generator=g) < 0.05).float(), lstm_h=rand(n, 64), lstm_c=rand(n, 64),
                           next_lstm_h=rand(n, 64), next_lstm_c=rand(n, 64), time_s=torch.rand(n, generator=g) * 5,
                           toa_s=torch.rand(n, generator=g) * 5, is_accident=(torch.rand(n, generator=g) < 0.5).float(),
-                          next_fixation_xy=torch.rand(n, 2, generator=g)))
+                          next_fixation_xy=torch.rand(n, 2, generator=g), committed_s=torch.zeros(n)))
     learners = {name: make_learner(name) for name in ("td3", "sac")}
     rounds, per_round = rounds or ((5, 20) if quick else (10, 50))
     times: dict[str, list[float]] = {name: [] for name in learners}

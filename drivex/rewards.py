@@ -60,6 +60,10 @@ class RewardConfig:
     """drivex's anticipation horizon H in seconds: an accident clip's steps more than H before the accident
     are scored as a normal clip's steps, and the earliness weight spans the last H seconds. None (DRIVE and
     the thesis): every step of an accident clip is an accident step, weighted from t = 0."""
+    committed: bool = False
+    """drivex's committed labels (as ``aux.committed``): an accident clip's steps before the accident is
+    committed (``committed_s`` of :func:`anticipation_reward`, the synthetic annotation's
+    ``distinct_frame``) are scored as a normal clip's steps, as its near-miss twin's are."""
 
     def __post_init__(self) -> None:
         check_horizon(self.horizon_s)
@@ -96,9 +100,16 @@ def earliness_weight(time_s: Tensor, toa_s: Tensor, horizon_s: float | None = No
                        torch.zeros_like(numerator))
 
 
-def step_labels(time_s: Tensor, toa_s: Tensor, is_accident: Tensor, horizon_s: float | None = None) -> Tensor:
-    """y_t, (B,): the clip label, or with a horizon H only where the accident is at most H seconds ahead."""
+def step_labels(time_s: Tensor, toa_s: Tensor, is_accident: Tensor, horizon_s: float | None = None,
+                committed_s: Tensor | None = None) -> Tensor:
+    """y_t, (B,): the clip label, or with a horizon H only where the accident is at most H seconds ahead.
+
+    With ``committed_s`` ((B,), the step time from which each accident can no longer turn out a near miss; 0
+    where not known) an accident's steps before it are negatives too, as a near miss's same steps are.
+    """
     y = is_accident.to(torch.get_default_dtype())
+    if committed_s is not None:  # within float error of the step times (steps are >= 1/60 s apart)
+        y = y * (time_s >= committed_s - 1e-3).to(y.dtype)
     if horizon_s is None:
         return y
     return y * (toa_s - time_s <= horizon_s).to(y.dtype)
@@ -115,7 +126,7 @@ def has_fixation(fixation_xy: Tensor) -> Tensor:
 
 
 def anticipation_reward(score: Tensor, time_s: Tensor, toa_s: Tensor, is_accident: Tensor,
-                        config: RewardConfig = RewardConfig()) -> Tensor:
+                        config: RewardConfig = RewardConfig(), committed_s: Tensor | None = None) -> Tensor:
     """Dense anticipation reward with the thesis' false-negative (and optional false-positive) penalty.
 
     Args:
@@ -123,11 +134,16 @@ def anticipation_reward(score: Tensor, time_s: Tensor, toa_s: Tensor, is_acciden
         time_s: (B,) time of the step in seconds.
         toa_s: (B,) time of accident in seconds (negative for non-accident clips).
         is_accident: (B,) clip labels y (bool or 0/1).
+        committed_s: (B,) step time from which each accident is committed (0: not known); read only with
+            ``config.committed``, which needs it.
     Returns:
         (B,) r_A.
     """
     time_s, toa_s = time_s.to(score.dtype), toa_s.to(score.dtype)
-    y = step_labels(time_s, toa_s, is_accident, config.horizon_s).to(score.dtype)
+    if config.committed and committed_s is None:
+        raise ValueError("reward.committed needs each clip's committed_s")
+    y = step_labels(time_s, toa_s, is_accident, config.horizon_s,
+                    committed_s.to(score.dtype) if config.committed else None).to(score.dtype)
     correct = xnor(score > config.score_threshold, y).to(score.dtype)
     weight = earliness_weight(time_s, toa_s, config.horizon_s)
     # normal steps: DRIVE's formula gives 0 on normal clips ("drive"), or a constant; the same value
@@ -156,9 +172,10 @@ def fixation_reward(predicted_xy: Tensor, true_xy: Tensor, eta: float = 10.0) ->
 
 
 def step_reward(score: Tensor, predicted_xy: Tensor, time_s: Tensor, toa_s: Tensor, is_accident: Tensor,
-                next_fixation_xy: Tensor, config: RewardConfig = RewardConfig()) -> Reward:
+                next_fixation_xy: Tensor, config: RewardConfig = RewardConfig(),
+                committed_s: Tensor | None = None) -> Reward:
     """Total reward r = r_A + r_F of one step for B clips (shapes as in the two functions above)."""
-    r_a = anticipation_reward(score, time_s, toa_s, is_accident, config)
+    r_a = anticipation_reward(score, time_s, toa_s, is_accident, config, committed_s)
     if config.use_fixation_reward:
         r_f = fixation_reward(predicted_xy.to(r_a.dtype), next_fixation_xy.to(r_a.dtype), config.fixation_eta)
     else:

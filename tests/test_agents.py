@@ -15,6 +15,7 @@ from drivex.agents.buffer import Transition
 from drivex.agents.common import (
     accident_exp_loss,
     autoencoder_loss,
+    aux_accident_loss,
     fixation_loss,
     polyak_update,
     scales_to_normalised_point,
@@ -48,7 +49,8 @@ def tiny_batch(n=16, seed=0, hidden=5, dim_state=8) -> Transition:
         next_lstm_h=torch.randn(n, hidden, generator=g), next_lstm_c=torch.randn(n, hidden, generator=g),
         time_s=torch.rand(n, generator=g) * 5,
         toa_s=torch.where(is_accident > 0, torch.tensor(3.0), torch.tensor(-0.2)),
-        is_accident=is_accident, next_fixation_xy=fixation)
+        is_accident=is_accident, next_fixation_xy=fixation,
+        committed_s=torch.where(is_accident > 0, torch.tensor(2.0), torch.tensor(0.0)))
 
 
 def tiny(name, **overrides):
@@ -333,3 +335,31 @@ def test_make_learner_rejects_unknown_names_and_configs():
         make_learner("ppo")
     with pytest.raises(DrivexError, match="TD3Config"):
         make_learner("td3", SACConfig())
+
+
+def test_committed_labels_train_the_shared_manoeuvre_as_normal_steps():
+    action = torch.tensor([[0.0], [0.6], [0.6]])  # scores 0.5, 0.8, 0.8
+    time = torch.tensor([1.0, 2.5, 1.0])
+    toa = torch.tensor([3.0, 3.0, -0.2])
+    y = torch.tensor([1.0, 1.0, 0.0])
+    committed = torch.tensor([2.0, 2.0, 0.0])  # the accident is committed from t = 2 s on
+    # horizon 2.5 s: t = 1 (2 s ahead) is a positive, but a negative once the accident is committed only at 2 s;
+    # t = 2.5 stays a positive
+    assert accident_exp_loss(action, time, toa, y, 2.5, committed).item() != pytest.approx(
+        accident_exp_loss(action, time, toa, y, 2.5).item())
+    expected = (-math.log(0.5 + 1e-6) - math.exp(-0.0) * math.log(0.8 + 1e-6) - math.log(0.2 + 1e-6)) / 3
+    assert accident_exp_loss(action, time, toa, y, 2.5, committed).item() == pytest.approx(expected, rel=1e-5)
+    # committed at 0 (not known, e.g. DADA-2000) changes nothing
+    assert accident_exp_loss(action, time, toa, y, 2.5, torch.zeros(3)).item() == pytest.approx(
+        accident_exp_loss(action, time, toa, y, 2.5).item(), rel=1e-6)
+
+
+def test_aux_committed_reads_the_batch_only_when_asked():
+    batch = tiny_batch()  # accident clips committed from 2 s on, steps at 0-5 s
+    on, off = AuxLossConfig(committed=True), AuxLossConfig()
+    action = batch.action[:, :1]
+    assert aux_accident_loss(action, batch, off).item() == pytest.approx(
+        accident_exp_loss(action, batch.time_s, batch.toa_s, batch.is_accident).item())
+    assert aux_accident_loss(action, batch, on).item() == pytest.approx(
+        accident_exp_loss(action, batch.time_s, batch.toa_s, batch.is_accident, None, batch.committed_s).item())
+    assert aux_accident_loss(action, batch, on).item() != pytest.approx(aux_accident_loss(action, batch, off).item())

@@ -24,8 +24,8 @@ def test_hardware_names_threads_and_versions():
 
 def test_replay_storage_per_million_matches_the_field_sizes():
     r = bench_replay(capacity=20_000)
-    # 128-d state and next state, 3 actions, 4 x 64 LSTM, 2 fixation and 5 scalars: 522 float32 per row
-    assert abs(r["fp32_states"]["storage_mb_per_million"] - 522 * 4 * 1e6 / (1 << 20)) < 1
+    # 128-d state and next state, 3 actions, 4 x 64 LSTM, 2 fixation and 6 scalars: 523 float32 per row
+    assert abs(r["fp32_states"]["storage_mb_per_million"] - 523 * 4 * 1e6 / (1 << 20)) < 1
     assert r["fp16_states"]["storage_mb_per_million"] < r["fp32_states"]["storage_mb_per_million"]
 
 

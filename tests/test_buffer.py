@@ -71,3 +71,15 @@ def test_wrong_shape_is_rejected():
     good = indexed_transitions(0, 2)
     with pytest.raises(ValueError, match="next_fixation_xy"):
         buffer.add(good._replace(next_fixation_xy=torch.zeros(2, 3)))
+
+
+def test_a_state_saved_before_committed_labels_resumes_with_none_known():
+    old = make_buffer()
+    old.add(indexed_transitions(1, 4))
+    state = old.state_dict()
+    del state["fields"]["committed_s"]  # what drivex saved before it stored the field
+    new = make_buffer()
+    new.load_state_dict(state)
+    assert len(new) == 4
+    assert torch.equal(new.storage["committed_s"][:4], torch.zeros(4))
+    assert torch.equal(new.storage["time_s"][:4], old.storage["time_s"][:4])

@@ -47,8 +47,10 @@ def test_reset_and_step_shapes(clips, observer):
     assert len(out) == 5
     s, r, term, trunc, info = out
     assert s.shape == (2, 128) and r.shape == (2,) and term.dtype == torch.bool and not trunc.any()
-    for key in ("score", "fixation_xy", "time_s", "toa_s", "is_accident", "next_fixation_norm", "fusion_weight"):
+    for key in ("score", "fixation_xy", "time_s", "toa_s", "committed_s", "is_accident", "next_fixation_norm",
+                "fusion_weight"):
         assert key in info
+    assert info["committed_s"].tolist() == [0.0, 0.0]  # DADA-2000 does not say when an accident is committed
     assert info["score"].tolist() == [0.5, 0.5]
     # action (0, 0) looks at the centre of the unpadded image
     assert info["fixation_xy"][0].tolist() == pytest.approx([80.0, 48.0], abs=1.0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +61,19 @@ def test_phases_follow_the_annotations(bench: Path) -> None:
             assert np.all(phases[frames >= ann["distinct_frame"]] == ABORTED)
         seen |= set(phases.tolist())
     assert seen == {QUIET, AMBIGUOUS, COMMITTED, CONTACT, ABORTED}
+
+
+def test_committed_time_is_where_the_oracle_commits(bench: Path) -> None:
+    """``Clip.committed_s`` (the committed labels' onset) is the step time of the first committed step."""
+    clips = list(open_dataset(bench, "testing"))
+    for clip in clips + [replace(c, start=c.start + 2) for c in clips]:  # another phase of the interval too
+        phases = clip_phases(clip)
+        if clip.label != 1:
+            assert clip.committed_s == 0.0
+            continue
+        first = int(np.flatnonzero(phases >= COMMITTED)[0])
+        assert clip.committed_s * clip.step_fps == pytest.approx(first)
+    assert replace(clips[0], annotation_path=None).committed_s == 0.0  # e.g. DADA-2000: not known
 
 
 def test_scorings_keep_the_phase_order() -> None:

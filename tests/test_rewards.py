@@ -11,6 +11,7 @@ from drivex.rewards import (
     earliness_weight,
     fixation_reward,
     has_fixation,
+    step_labels,
     step_reward,
     xnor,
 )
@@ -162,3 +163,31 @@ def test_recipes_carry_the_horizon_and_old_ones_go_without():
     from drivex.training.recipe import load_recipe
     assert load_recipe(None).reward.horizon_s is None  # a recipe (or an old run's) that does not say: DRIVE's
     assert load_recipe(None, ["reward.horizon_s=1.5"]).reward.horizon_s == 1.5
+
+
+def test_committed_labels_make_the_steps_before_commitment_normal_ones():
+    time = t(0.0, 1.0, 2.0, 3.0, 1.0)
+    toa = t(3.0, 3.0, 3.0, 3.0, -0.2)
+    y = t(1, 1, 1, 1, 0)
+    committed = t(2.0, 2.0, 2.0, 2.0, 0.0)
+    assert step_labels(time, toa, y, None, committed).tolist() == [0, 0, 1, 1, 0]
+    assert step_labels(time, toa, y, 2.5, committed).tolist() == [0, 0, 1, 1, 0]
+    # 0 (not known) keeps every label; a step time a float error short of the commitment counts as committed
+    assert step_labels(time, toa, y, None, torch.zeros(5)).tolist() == step_labels(time, toa, y).tolist()
+    assert step_labels(t(2.0 - 1e-6), t(3.0), t(1), None, t(2.0)).tolist() == [1]
+
+
+def test_committed_reward_scores_the_shared_manoeuvre_as_normal_steps():
+    score, time, toa, y = t(0.2, 0.2), t(1.0, 2.5), t(3.0, 3.0), t(1, 1)
+    committed = t(2.0, 2.0)
+    cfg = horizon(2.5, committed=True)
+    r = anticipation_reward(score, time, toa, y, cfg, committed)
+    # t = 1: before commitment, a quiet score is a correct negative (weight 1); t = 2.5: a missed accident
+    assert r[0].item() == pytest.approx(1.0)
+    assert r[1].item() == pytest.approx(-(1 - 0.2))
+    plain = anticipation_reward(score, time, toa, y, horizon(2.5))
+    assert plain[0].item() < 0 and plain[1].item() == pytest.approx(r[1].item())
+    assert step_reward(score, t([0.5, 0.5], [0.5, 0.5]), time, toa, y, t([0, 0], [0, 0]), cfg,
+                       committed).anticipation.tolist() == pytest.approx(r.tolist())
+    with pytest.raises(ValueError, match="committed_s"):
+        anticipation_reward(score, time, toa, y, cfg)

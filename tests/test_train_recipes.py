@@ -113,3 +113,14 @@ def test_ensemble_script_trains_members_on_one_g_and_scores_them_together(tiny_d
         res = subprocess.run(["bash", str(script), str(tiny_data), str(tmp_path / "bad")], capture_output=True,
                              text=True, env=dict(env, **bad))
         assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_committed_labels_on_data_that_cannot_say_warn(tiny_data, tmp_path):
+    """A DADA-layout benchmark has no distinct_frame: td3_committed trains as td3_lite there, and says so."""
+    from drivex.training.preflight import check_training_inputs
+
+    recipe = load_recipe(Path(__file__).parents[1] / "train" / "td3_committed.yaml",
+                         ["saliency.input_shape=[96,160]"])
+    assert recipe.td3.aux.committed and not load_recipe(None).td3.aux.committed
+    with pytest.warns(UserWarning, match="td3.aux.committed: no training clip .* says when its accident is committed"):
+        check_training_inputs(recipe, tiny_data, tmp_path / "run")

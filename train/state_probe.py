@@ -2,7 +2,7 @@
 
     python train/state_probe.py BENCH --saliency RUN/saliency.pt [--test-bench OTHER] [--horizon H]
                                 [--model linear|trees] [--variants V,...] [--centre]
-                                [--after-contact-weight W] [--negative-weight W]
+                                [--after-contact-weight W] [--negative-weight W] [--committed]
                                 [--real VIDEO_OR_DIR ...] [--clip Q] [--cache FILE] [--json]
 
 Every step of every clip is observed as the agent would see it when it looks at the centre and has
@@ -16,7 +16,8 @@ distance at 480x640. ``--horizon H`` trains the score on drivex's horizon labels
 more than H s before the accident are negatives, every step weighted 1: ``aux.horizon_s``), and
 ``--model trees`` swaps the logistic regression for gradient-boosted trees (a non-linear read-out);
 ``--after-contact-weight W`` and ``--negative-weight W`` reweigh the steps from contact on and those of
-the non-accident clips in the score's fit. A
+the non-accident clips in the score's fit, and ``--committed`` makes an accident's steps before its
+committed phase (the synthetic annotation's ``distinct_frame``) negatives, as a near miss's same steps are. A
 probe is not the agent: the numbers say how much of the answer a part makes available, not what RL
 makes of it.
 
@@ -143,7 +144,8 @@ def features(states: np.ndarray, cols: np.ndarray, centre: bool = False) -> np.n
 
 
 def design(clips: list, cols: np.ndarray, horizon: float | None = None, centre: bool = False,
-           after_contact: float = 1.0, negative: float = 1.0) -> tuple[np.ndarray, ...]:
+           after_contact: float = 1.0, negative: float = 1.0,
+           onsets: list[float] | None = None) -> tuple[np.ndarray, ...]:
     x = np.concatenate([features(c[0], cols, centre) for c in clips])
     y = np.concatenate([np.full(len(c[0]), c[1]) for c in clips])
     t = np.concatenate([np.arange(len(c[0])) / c[3] for c in clips])
@@ -155,6 +157,9 @@ def design(clips: list, cols: np.ndarray, horizon: float | None = None, centre: 
     else:  # drivex's horizon labels
         y = step_labels(torch.from_numpy(t), torch.from_numpy(toa), torch.from_numpy(y), horizon).numpy()
         weight = np.ones(len(y))
+    if onsets is not None:  # committed labels: an accident's steps before its committed phase are negatives
+        onset = np.concatenate([np.full(len(c[0]), o) for c, o in zip(clips, onsets, strict=True)])
+        y = np.where(t >= onset, y, 0)
     weight = weight * np.where(accident_clip, 1.0, negative) * np.where(accident_clip & (t >= toa), after_contact, 1.0)
     return x, y.astype(int), weight, fix
 
@@ -186,13 +191,14 @@ def padded(per_clip: list[np.ndarray], fill: float | None = None) -> np.ndarray:
 
 def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: float | None = None,
           model: str = "linear", centre: bool = False, real: list | None = None,
-          clip: float | None = None, weights: tuple[float, float] = (1.0, 1.0)) -> dict:
+          clip: float | None = None, weights: tuple[float, float] = (1.0, 1.0),
+          onsets: list[float] | None = None) -> dict:
     from sklearn.linear_model import Ridge
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
     cols = columns(variant)
-    x, y, w, fix = design(train, cols, horizon, centre, *weights)
+    x, y, w, fix = design(train, cols, horizon, centre, *weights, onsets=onsets)
     clf, weight_arg = score_model(model)
     clf.fit(x, y, **{weight_arg: w})
     seen = fix[:, 0] > 0
@@ -265,6 +271,10 @@ def main() -> None:
                              "them out; DRIVE's loss: 1)")
     parser.add_argument("--negative-weight", type=float, default=1.0, metavar="W",
                         help="weight of every step of the non-accident clips in the score's fit (default 1)")
+    parser.add_argument("--committed", action="store_true",
+                        help="train the score positive only from each accident's committed phase on (the synthetic "
+                             "annotation's distinct_frame): the manoeuvre accidents share with near misses is a "
+                             "negative in both")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -298,7 +308,8 @@ def main() -> None:
     train, test, real = cached(args.cache, [OBSERVED.name, *key], observe)
     input_hw = np.asarray(observer.input_shape)
     weights = (args.after_contact_weight, args.negative_weight)
-    rows = [probe(train, test, v, input_hw, args.horizon, args.model, centre, real, args.clip, weights)
+    onsets = [c.committed_s for c in train_clips] if args.committed else None
+    rows = [probe(train, test, v, input_hw, args.horizon, args.model, centre, real, args.clip, weights, onsets)
             for v in variants for centre in ((False, True) if args.centre else (False,))]
     if args.json:
         print(json.dumps(rows))

@@ -16,6 +16,8 @@ A :class:`Transition` is what the environment loop stores for each clip at each 
     next_fixation_xy (N, 2)    ground-truth fixation of step t+1 in the model input, normalised by the
                                input width and height to [0, 1]; (0, 0) means "no fixation" (the
                                fixation reward and loss are masked where x <= 0 or y <= 0)
+    committed_s      (N,)      step time from which the clip's accident is committed (0: not known; see
+                               ``aux.committed``)
 
 Memory: ``torch.empty`` reserves the capacity without touching it, so only the filled part costs RAM.
 """
@@ -44,6 +46,7 @@ class Transition(NamedTuple):
     toa_s: Tensor
     is_accident: Tensor
     next_fixation_xy: Tensor
+    committed_s: Tensor
 
 
 #: A sampled mini-batch has the same fields as the stored transitions.
@@ -115,6 +118,9 @@ class ReplayBuffer:
             raise ValueError(f"buffer capacity {self.capacity} differs from the saved {state['capacity']}")
         size = int(state["size"])
         for name, store in self.storage.items():
+            if name == "committed_s" and name not in state["fields"]:  # saved before drivex stored it
+                store[:size] = 0.0
+                continue
             store[:size] = state["fields"][name].to(device=self.device, dtype=store.dtype)
         self.size = size
         self.position = int(state["position"])

@@ -9,6 +9,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from drivex.agents.buffer import Transition
 from drivex.agents.config import AutoencoderConfig, AuxLossConfig
 from drivex.agents.networks import ActorCritic, StateDecoder, StateEncoder, accident_score
 from drivex.distributed import average_gradients
@@ -72,22 +73,29 @@ def scales_to_normalised_point(scales: Tensor, image_hw: tuple[int, int], input_
 
 
 def accident_exp_loss(accident_action: Tensor, time_s: Tensor, toa_s: Tensor, is_accident: Tensor,
-                      horizon_s: float | None = None) -> Tensor:
+                      horizon_s: float | None = None, committed_s: Tensor | None = None) -> Tensor:
     """DRIVE's exp_loss: time-weighted binary cross-entropy of the score (a + 1) / 2, averaged over (B,).
 
         positives: -exp(-max(0, toa - t - 1)) * log(score + 1e-6)
         negatives: -log(1 - score + 1e-6)
 
     With drivex's horizon H, an accident clip's steps more than H seconds before the accident count as
-    negatives (:func:`drivex.rewards.step_labels`).
+    negatives (:func:`drivex.rewards.step_labels`), and with ``committed_s`` those before the accident is
+    committed (``aux.committed``).
     """
     score = accident_score(accident_action.reshape(-1))
-    y = step_labels(time_s, toa_s, is_accident, horizon_s).to(score.dtype)
+    y = step_labels(time_s, toa_s, is_accident, horizon_s, committed_s).to(score.dtype)
     weight = torch.exp(-torch.clamp(toa_s - time_s - 1.0, min=0.0))
     weight = torch.where(toa_s > 0, weight, torch.ones_like(weight))
     positive = -weight * torch.log(score + 1e-6)
     negative = -torch.log(1.0 - score + 1e-6)
     return (y * positive + (1.0 - y) * negative).mean()
+
+
+def aux_accident_loss(accident_action: Tensor, batch: Transition, aux: AuxLossConfig) -> Tensor:
+    """:func:`accident_exp_loss` of a replay batch with the labels ``aux`` asks for (horizon, committed)."""
+    return accident_exp_loss(accident_action, batch.time_s, batch.toa_s, batch.is_accident, aux.horizon_s,
+                             batch.committed_s if aux.committed else None)
 
 
 def fixation_loss(fixation_action: Tensor, next_fixation_xy: Tensor, aux: AuxLossConfig) -> Tensor:

@@ -53,6 +53,11 @@ class AuxLossConfig:
     """drivex's anticipation horizon H for the accident loss: an accident clip's steps more than H seconds
     before the accident are trained as a normal clip's (target 0, weight 1). None: DRIVE's exp_loss, which
     asks for a high score at every step of an accident clip, weighted exp(-max(0, toa - t - 1))."""
+    committed: bool = False
+    """drivex's committed labels: an accident clip's steps before the accident is committed (the synthetic
+    annotation's ``distinct_frame``, where an accident and its near-miss twin stop moving alike) are
+    trained as a normal clip's, as the near miss's same steps are. Clips without that annotation keep
+    their labels. False: every step within the horizon is an accident step."""
     image_hw: tuple[int, int] = (330, 792)
     """Height, width of the source video frames (only their aspect ratio matters for the padding)."""
     input_hw: tuple[int, int] = (480, 640)

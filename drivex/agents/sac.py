@@ -25,8 +25,8 @@ from torch import Tensor
 from drivex.agents.buffer import Transition
 from drivex.agents.common import (
     LearnerBase,
-    accident_exp_loss,
     adam,
+    aux_accident_loss,
     fixation_loss,
     optimiser_step,
     polyak_update,
@@ -96,8 +96,7 @@ class SAC(LearnerBase):
         q_acc = torch.min(*critic(batch.state, torch.cat([acc.action, fix.action.detach()], -1), detach_encoder=True))
         q_fix = torch.min(*critic(batch.state, torch.cat([acc.action.detach(), fix.action], -1), detach_encoder=True))
         alpha = self.alpha
-        aux_acc = accident_exp_loss(deterministic_action(accident), batch.time_s, batch.toa_s, batch.is_accident,
-                                     cfg.aux.horizon_s)
+        aux_acc = aux_accident_loss(deterministic_action(accident), batch, cfg.aux)
         aux_fix = fixation_loss(deterministic_action(fixation), batch.next_fixation_xy, cfg.aux)
         loss_acc = (alpha * acc.log_prob - q_acc).mean() + cfg.aux.beta_accident * aux_acc
         loss_fix = (alpha * fix.log_prob - q_fix).mean() + cfg.aux.beta_fixation * aux_fix

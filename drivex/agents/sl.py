@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 
 from drivex.agents.buffer import Transition
-from drivex.agents.common import LearnerBase, NoisyDeterministicActing, accident_exp_loss, fixation_loss
+from drivex.agents.common import LearnerBase, NoisyDeterministicActing, aux_accident_loss, fixation_loss
 from drivex.agents.config import SLConfig
 from drivex.agents.networks import LSTMState
 
@@ -28,7 +28,7 @@ class SL(NoisyDeterministicActing, LearnerBase):
         self.num_updates += 1
         action, _ = self.networks.deterministic(batch.state, LSTMState(batch.lstm_h, batch.lstm_c),
                                                 detach_encoder=self.detach_latent)
-        aux_acc = accident_exp_loss(action[:, :1], batch.time_s, batch.toa_s, batch.is_accident, cfg.aux.horizon_s)
+        aux_acc = aux_accident_loss(action[:, :1], batch, cfg.aux)
         aux_fix = fixation_loss(action[:, 1:], batch.next_fixation_xy, cfg.aux)
         loss_acc = cfg.aux.beta_accident * aux_acc
         loss_fix = cfg.aux.beta_fixation * aux_fix

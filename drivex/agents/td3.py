@@ -27,8 +27,8 @@ from drivex.agents.buffer import Transition
 from drivex.agents.common import (
     LearnerBase,
     NoisyDeterministicActing,
-    accident_exp_loss,
     adam,
+    aux_accident_loss,
     clipped_noise,
     fixation_loss,
     optimiser_step,
@@ -83,7 +83,7 @@ class TD3(NoisyDeterministicActing, LearnerBase):
         # each head maximises Q1 with the other head's action held fixed (stop-gradient)
         q1_acc, q1_fix = critic.q1_pair(batch.state, torch.cat([a_acc, a_fix.detach()], dim=-1),
                                         torch.cat([a_acc.detach(), a_fix], dim=-1), detach_encoder=True)
-        aux_acc = accident_exp_loss(a_acc, batch.time_s, batch.toa_s, batch.is_accident, cfg.aux.horizon_s)
+        aux_acc = aux_accident_loss(a_acc, batch, cfg.aux)
         aux_fix = fixation_loss(a_fix, batch.next_fixation_xy, cfg.aux)
         q_weight = self.actor_q_scale(q1_acc)
         loss_acc = -q_weight * q1_acc.mean() + cfg.aux.beta_accident * aux_acc

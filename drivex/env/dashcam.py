@@ -52,6 +52,9 @@ class EpisodeData(NamedTuple):
     """(B,) bool."""
     toa_s: torch.Tensor
     """(B,) accident time in seconds (DRIVE's -1/step_fps for non-accident clips)."""
+    committed_s: torch.Tensor
+    """(B,) step time from which each accident is committed (:attr:`drivex.data.clip.Clip.committed_s`; 0: not
+    known)."""
     step_fps: torch.Tensor
     """(B,) steps per second."""
     fixations: torch.Tensor
@@ -187,6 +190,7 @@ class DashcamEnv:
             lengths=torch.tensor(lengths, device=self.device),
             is_accident=torch.tensor([c.label == 1 for c in clips], device=self.device),
             toa_s=torch.tensor([c.toa_s for c in clips], dtype=torch.float32, device=self.device),
+            committed_s=torch.tensor([c.committed_s for c in clips], dtype=torch.float32, device=self.device),
             step_fps=torch.tensor([c.step_fps for c in clips], dtype=torch.float32, device=self.device),
             fixations=fix.to(self.device), flow=None if flow is None else flow.to(self.device),
         )
@@ -235,7 +239,7 @@ class DashcamEnv:
 
         Returns ``(state_{t+1} (B, D), reward (B,), terminated (B,), truncated (B,), info)``; ``info`` has
         the decoded action (``score`` (B,), ``fixation_xy`` (B, 2) input pixels, ``fixation_norm``), the
-        reward terms, what the learner stores (``time_s``, ``toa_s``, ``is_accident``,
+        reward terms, what the learner stores (``time_s``, ``toa_s``, ``committed_s``, ``is_accident``,
         ``next_fixation_norm`` (B, 2)), ``active`` (B,) (the clip had step t), and the maps of the
         returned observation (``bottom_up``, ``top_down``, ``fused`` (B, 1, h, w), ``fusion_weight``).
         """
@@ -251,7 +255,8 @@ class DashcamEnv:
         t_next = min(t + 1, ep.frames.shape[1] - 1)
         next_gt = ep.fixations[:, t_next] if t + 1 < ep.frames.shape[1] else torch.zeros_like(fix_norm)
         time_s = t / ep.step_fps
-        reward = self.reward_fn(score, fix_norm, time_s, ep.toa_s, ep.is_accident, next_gt, self.reward_config)
+        reward = self.reward_fn(score, fix_norm, time_s, ep.toa_s, ep.is_accident, next_gt, self.reward_config,
+                                committed_s=ep.committed_s)
         keep = (~last & active).float()
         reward = Reward(*(r * keep for r in reward))
 
@@ -262,7 +267,8 @@ class DashcamEnv:
         self.obs, self.t = obs, t + 1
         info = self._info(obs, active=active)
         info.update(score=score, fixation_xy=fix_xy, fixation_norm=fix_norm, reward_anticipation=reward.anticipation,
-                    reward_fixation=reward.fixation, time_s=time_s, toa_s=ep.toa_s, is_accident=ep.is_accident,
+                    reward_fixation=reward.fixation, time_s=time_s, toa_s=ep.toa_s, committed_s=ep.committed_s,
+                    is_accident=ep.is_accident,
                     next_fixation_norm=next_gt)
         terminated = last | ~active
         return obs.state, reward.total, terminated, torch.zeros_like(terminated), info

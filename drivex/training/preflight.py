@@ -6,6 +6,7 @@ training loop) it would leave a folder holding a recipe and nothing else.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 from drivex.errors import DrivexError
@@ -24,6 +25,11 @@ def check_training_inputs(recipe: Recipe, data: Path, out: Path) -> None:
 
     train, held, _ = training_and_validation(data, recipe, recipe.env.interval)  # every phase line and video
     require_one_step_rate([*train, *held])  # validation scores them at one rate: fail now, not after epoch 1
+    asked = [name for name, on in ((f"{recipe.learner}.aux.committed", recipe.learner_config.aux.committed),
+                                   ("reward.committed", recipe.reward.committed)) if on]
+    if asked and not any(c.committed_s > 0 for c in train):
+        warnings.warn(f"{' and '.join(asked)}: no training clip of {data} says when its accident is committed "
+                      "(drivex synth's distinct_frame): every clip trains with the horizon's labels", stacklevel=2)
     s, h = recipe.saliency, recipe.hazard
     if not s.weights and not (out / SALIENCY).exists():  # G is to be trained first (a resumed run has its G)
         g_training_clips(recipe, train, data)

@@ -66,7 +66,8 @@ def train_episode(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], buff
                 done=terminated[rows].float(), lstm_h=lstm.h[rows], lstm_c=lstm.c[rows],
                 next_lstm_h=next_lstm.h[rows], next_lstm_c=next_lstm.c[rows],
                 time_s=info["time_s"][rows], toa_s=info["toa_s"][rows],
-                is_accident=info["is_accident"][rows].float(), next_fixation_xy=info["next_fixation_norm"][rows]))
+                is_accident=info["is_accident"][rows].float(), next_fixation_xy=info["next_fixation_norm"][rows],
+                committed_s=info["committed_s"][rows]))
             log.reward += float(reward[rows].sum()) / max(1, int(rows.sum()))
         if dist.all_true(len(buffer) >= replay.batch_size):
             for _ in range(replay.updates_per_step):
