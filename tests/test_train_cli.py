@@ -285,7 +285,9 @@ def test_state_bounds_fit_apply_and_refuse_what_does_not_fit(trained, tiny_data,
     np.savez(copy / "state_bounds.npz", **dict(wrong, lo=wrong["lo"][:10], hi=wrong["hi"][:10]))
     res = drivex("eval", copy, "--data", tiny_data, "--out", tmp_path / "ev2")
     assert res.returncode == 2 and "drivex state-bounds" in res.stderr and "Traceback" not in res.stderr
-    res = drivex("state-bounds", copy, "--data", tiny_data, "--remove")
+    res = drivex("state-bounds", copy, "--data", tiny_data, "--remove")  # fits nothing: --data is a mistake
+    assert res.returncode == 2 and "give it no --data" in res.stderr and (copy / "state_bounds.npz").exists()
+    res = drivex("state-bounds", copy, "--remove")
     assert res.returncode == 0 and not (copy / "state_bounds.npz").exists()
     res = drivex("state-bounds", copy, "--data", tiny_data, "--percentile", "50")
     assert res.returncode == 2 and "Traceback" not in res.stderr

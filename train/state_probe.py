@@ -221,7 +221,7 @@ def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: 
     drive = drive_protocol(scores, labels, toa, fps)
     scale = (DRIVE_INPUT_HW[1] / w_in, DRIVE_INPUT_HW[0] / h)
     row = {"state": variant, "centred": centre, "clip": clip, "dim": int(len(cols)), "drive_ap": drive.ap,
-           "f_auc": drive.f_auc,
+           "f_auc": drive.f_auc, "recall_at_05": drive.recall_at_05, "mtta_at_05": drive.mtta_at_05,
            "strict_recall": strict_protocol(scores, labels, toa, fps).recall,
            "fixation_distance_480x640": fixation_distance(pred_fix, gt_fix, scale)}
     if real is not None:

@@ -1,6 +1,6 @@
 # td3_lite with committed labels (drivex, beyond DRIVE): an accident clip's steps before the accident is committed
-# (the synthetic annotation's distinct_frame, where it stops moving as its near-miss twin does) are trained as a
-# normal clip's, as the near miss's same steps are. Data without that annotation trains as td3_lite.
+# (the synthetic annotation's distinct_frame, where it stops moving as its near-miss twin does) are trained and
+# rewarded as a normal clip's, as the near miss's same steps are. Data without that annotation trains as td3_lite.
 # drivex train --config train/td3_committed.yaml --data BENCH --out runs/td3_committed
 learner: td3
 seed: 0
@@ -21,6 +21,8 @@ reward:
   lambda_fp: 0.0
   negative_weight: one # correct negatives earn 1 per step; DRIVE's 0 ("drive") leaves false alarms unpunished
                        # by the RL reward, and on the synthetic benchmark TD3 then alarms on every clip
+  committed: true      # committed labels in the reward too: before the accident is committed, quiet earns what a
+                       # correct negative earns (docs/experiments.md, "Committed labels")
 replay:
   batch_size: 64
   updates_per_step: 4
@@ -42,5 +44,5 @@ td3:
     horizon_s: 1.5     # drivex's anticipation horizon for the supervised score loss: an accident clip's steps more
                        # than 1.5 s before it are trained as a normal clip's (null: DRIVE's exp_loss). Fresh seeds
                        # 7 / 8, three training seeds: drive AP 0.76 / 0.76 -> 0.80 / 0.83, mTTA@0.5 0.88 / 0.77 s
-    committed: true    # committed labels (above); the linear and tree probes of the drivex state on fresh seeds 21 / 22:
-                       # drive AP +0.03 to +0.06, strict recall +0.04 to +0.17 (docs/experiments.md)
+    committed: true    # committed labels (above). Two training seeds, fresh seeds 7 / 8 / 21 / 22: drive AP 0.89 / 0.86 /
+                       # 0.90 / 0.92 against td3_lite's 0.79 / 0.81 / 0.835 / 0.88, strict recall 0.25 against 0.19

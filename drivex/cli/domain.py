@@ -84,6 +84,8 @@ def state_bounds(run: Path, data: Path | None, percentile: float, remove: bool, 
     refuse_bundled(agent.path, f"{'removing' if remove else 'writing'} {STATE_BOUNDS}",
                    f"copy it first (cp -r {agent.path} my_run) and {'change' if remove else 'fit'} that copy")
     if remove:
+        if data is not None:
+            raise click.UsageError("--remove deletes the bounds the run has and fits none: give it no --data")
         had = target.exists()
         target.unlink(missing_ok=True)
         click.echo(json.dumps({"state_bounds": None}) if as_json
@@ -106,8 +108,8 @@ def state_bounds(run: Path, data: Path | None, percentile: float, remove: bool, 
         click.echo(json.dumps({"state_bounds": str(target), "percentile": percentile, "n_states": bounds.n_states,
                                "clips": len(train), "dim": bounds.dim}))
     else:
-        click.echo(f"wrote {target}: {bounds.dim} dimensions clipped to their {percentile:g}th-{100 - percentile:g}th "
-                   f"percentiles over {bounds.n_states} steps of {len(train)} training clips")
+        click.echo(f"wrote {target}: {bounds.dim} dimensions clipped to their percentiles {percentile:g} to "
+                   f"{100 - percentile:g} over {bounds.n_states} steps of {len(train)} training clips")
 
 
 def _warn_if_other_data(run: Path, meta: dict, data: Path, consequence: str) -> None:
