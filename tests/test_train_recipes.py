@@ -121,6 +121,8 @@ def test_committed_labels_on_data_that_cannot_say_warn(tiny_data, tmp_path):
 
     recipe = load_recipe(Path(__file__).parents[1] / "train" / "td3_committed.yaml",
                          ["saliency.input_shape=[96,160]"])
-    assert recipe.td3.aux.committed and not load_recipe(None).td3.aux.committed
-    with pytest.warns(UserWarning, match="td3.aux.committed: no training clip .* says when its accident is committed"):
+    assert recipe.td3.aux.committed and recipe.reward.committed
+    assert not load_recipe(None).td3.aux.committed and not load_recipe(None).reward.committed
+    with pytest.warns(UserWarning, match="td3.aux.committed and reward.committed: no training clip .* says when its "
+                                         "accident is committed"):
         check_training_inputs(recipe, tiny_data, tmp_path / "run")

@@ -159,7 +159,7 @@ def design(clips: list, cols: np.ndarray, horizon: float | None = None, centre: 
         weight = np.ones(len(y))
     if onsets is not None:  # committed labels: an accident's steps before its committed phase are negatives
         onset = np.concatenate([np.full(len(c[0]), o) for c, o in zip(clips, onsets, strict=True)])
-        y = np.where(t >= onset, y, 0)
+        y = np.where(t >= onset - 1e-3, y, 0)  # within float error, as step_labels
     weight = weight * np.where(accident_clip, 1.0, negative) * np.where(accident_clip & (t >= toa), after_contact, 1.0)
     return x, y.astype(int), weight, fix
 
