@@ -44,5 +44,5 @@ td3:
     horizon_s: 1.5     # drivex's anticipation horizon for the supervised score loss: an accident clip's steps more
                        # than 1.5 s before it are trained as a normal clip's (null: DRIVE's exp_loss). Fresh seeds
                        # 7 / 8, three training seeds: drive AP 0.76 / 0.76 -> 0.80 / 0.83, mTTA@0.5 0.88 / 0.77 s
-    committed: true    # committed labels (above). Two training seeds, fresh seeds 7 / 8 / 21 / 22: drive AP 0.89 / 0.86 /
-                       # 0.90 / 0.92 against td3_lite's 0.79 / 0.81 / 0.835 / 0.88, strict recall 0.25 against 0.19
+    committed: true    # committed labels (above). Three training seeds, fresh seeds 7 / 8 / 21 / 22: drive AP 0.87 / 0.87
+                       # / 0.89 / 0.91 against td3_lite's 0.79 / 0.81 / 0.835 / 0.88, strict recall 0.25 against 0.19
