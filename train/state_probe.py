@@ -151,15 +151,14 @@ def design(clips: list, cols: np.ndarray, horizon: float | None = None, centre: 
     t = np.concatenate([np.arange(len(c[0])) / c[3] for c in clips])
     toa = np.concatenate([np.full(len(c[0]), c[2]) for c in clips])
     fix = np.concatenate([c[4] for c in clips])
-    accident_clip = y > 0  # the clip's label; the horizon relabels y per step
+    accident_clip = y > 0  # the clip's label; the horizon and committed labels relabel y per step
     if horizon is None:  # DRIVE's exp_loss
         weight = np.where(accident_clip, np.exp(-np.maximum(0.0, toa - t - 1.0)), 1.0)
     else:  # drivex's horizon labels
-        y = step_labels(torch.from_numpy(t), torch.from_numpy(toa), torch.from_numpy(y), horizon).numpy()
         weight = np.ones(len(y))
-    if onsets is not None:  # committed labels: an accident's steps before its committed phase are negatives
-        onset = np.concatenate([np.full(len(c[0]), o) for c, o in zip(clips, onsets, strict=True)])
-        y = np.where(t >= onset - 1e-3, y, 0)  # within float error, as step_labels
+    committed = None if onsets is None else torch.from_numpy(
+        np.concatenate([np.full(len(c[0]), o) for c, o in zip(clips, onsets, strict=True)]))
+    y = step_labels(torch.from_numpy(t), torch.from_numpy(toa), torch.from_numpy(y), horizon, committed).numpy()
     weight = weight * np.where(accident_clip, 1.0, negative) * np.where(accident_clip & (t >= toa), after_contact, 1.0)
     return x, y.astype(int), weight, fix
 
