@@ -108,14 +108,20 @@ class Clip:
         return self.toa_step / self.step_fps if self.toa_step >= 0 else -1.0 / self.step_fps
 
     @property
+    def distinct_step(self) -> int | None:
+        """First step whose frame is at or after the synthetic annotation's ``distinct_frame`` (from there an
+        accident and its near-miss twin move apart: ``drivex oracle``'s committed and aborted phases); None
+        where the annotation does not give it."""
+        frame = (self.annotation or {}).get("distinct_frame")
+        return None if frame is None else max(0, -(-(int(frame) - self.start) // self.interval))
+
+    @property
     def committed_s(self) -> float:
-        """Step time (s) of the first step from which this accident can no longer turn out a near miss: the
-        synthetic annotation's ``distinct_frame`` (where ``drivex oracle``'s committed phase begins). 0 where
-        that is not known (a non-accident clip, or data without the annotation, e.g. DADA-2000 or DAD)."""
-        frame = (self.annotation or {}).get("distinct_frame") if self.label == 1 else None
-        if frame is None:
-            return 0.0
-        return max(0, -(-(int(frame) - self.start) // self.interval)) / self.step_fps
+        """Step time (s) of the first step from which this accident can no longer turn out a near miss
+        (:attr:`distinct_step`). 0 where that is not known (a non-accident clip, or data without the
+        annotation, e.g. DADA-2000 or DAD)."""
+        step = self.distinct_step if self.label == 1 else None
+        return 0.0 if step is None else step / self.step_fps
 
     @property
     def video_size(self) -> tuple[int, int]:

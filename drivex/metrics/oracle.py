@@ -103,9 +103,8 @@ def clip_phases(clip: Clip) -> np.ndarray:
     if ann.get("distinct_frame") is None:
         raise DataError("annotation has no distinct_frame: regenerate the benchmark with this drivex's "
                         "`drivex synth`", where)
-    frames = np.asarray(clip.frame_indices)
-    phases[frames >= onset] = AMBIGUOUS
-    later = frames >= ann["distinct_frame"]
+    phases[np.asarray(clip.frame_indices) >= onset] = AMBIGUOUS
+    later = np.arange(clip.num_steps) >= clip.distinct_step
     if clip.label == 1:
         phases[later] = COMMITTED
         phases[np.arange(clip.num_steps) >= clip.toa_step] = CONTACT  # the protocols' accident step
