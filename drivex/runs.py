@@ -104,6 +104,12 @@ class LoadedRun:
     def input_shape(self) -> tuple[int, int]:
         return self.observer.input_shape
 
+    @property
+    def image_hw(self) -> tuple[int, int]:
+        """(H, W) of the footage the agent was trained on (DADA-2000's 330x792 for runs that do not say)."""
+        h, w = self.meta.get("image_hw", (330, 792))
+        return int(h), int(w)
+
 
 def epoch_checkpoint(epoch: int) -> str:
     """File name of epoch ``epoch``'s agent in a run trained with ``train.keep_epochs``."""

@@ -70,3 +70,18 @@ def test_normalise_round_trip():
     assert x.shape == (3, 8, 10) and x.dtype == np.float32
     assert np.array_equal(denormalise(x), img)
     assert prepare_frame(np.zeros((330, 792, 3), np.uint8), DRIVE_INPUT).shape == (3, 480, 640)
+
+
+def test_crop_to_aspect_cuts_the_excess_centred():
+    from drivex.data.preprocess import crop_to_aspect
+
+    c = crop_to_aspect(720, 1280, (330, 792))  # a 16:9 dashcam for a model trained on DADA's 2.4:1
+    assert (c.h, c.w, c.x0) == (533, 1280, 0) and c.y0 == (720 - 533) // 2
+    frame = np.arange(720 * 1280).reshape(720, 1280)
+    assert np.array_equal(c.apply(frame), frame[c.y0:c.y0 + 533])
+    assert c.to_crop((640.0, 360.0)) == (640.0, 360.0 - c.y0) and c.to_crop(None) is None
+    assert c.to_crop((5.0, 2.0)) == (5.0, 0.0)  # above the crop: onto its edge
+    assert c.box_to_crop((10.0, 0.0, 20.0, 719.0)) == (10.0, 0.0, 20.0, 532.0)
+    wide = crop_to_aspect(330, 792, (720, 1280))  # the other way: columns go
+    assert (wide.h, wide.y0) == (330, 0) and wide.w == round(330 * 1280 / 720) and wide.x0 == (792 - wide.w) // 2
+    assert crop_to_aspect(330, 792, (330, 792)) is None and crop_to_aspect(331, 792, (330, 792)) is None

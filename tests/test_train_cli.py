@@ -546,3 +546,35 @@ def test_an_ensemble_shares_the_bottom_up_pass_between_members_with_the_same_g(t
         np.testing.assert_allclose(rec.bottom_up, np.mean([a[step].bottom_up for a in alone], axis=0), atol=1e-6)
         np.testing.assert_allclose(rec.fixation_input_xy, np.mean([a[step].fixation_input_xy for a in alone], 0),
                                    atol=1e-4)
+
+
+def test_explain_crops_footage_of_another_aspect_to_the_training_one(trained, tiny_data, tmp_path):
+    """A clip taller than the training footage (16 rows of black above and below a 2.4:1 frame) is cut back
+    to the training aspect by default (``fit: crop``): the agent sees, and the records hold, the original
+    picture, and ground-truth points move with the crop; ``fit: pad`` keeps the whole frame."""
+    import cv2
+
+    from drivex.explain.ground_truth import ClipAnnotations
+    from drivex.explain.runner import VideoExplainer
+    from drivex.io.video import VideoReader
+
+    src = tiny_data / "training" / "rgb_videos" / "2" / "001.avi"
+    frames = [f.rgb for f in VideoReader(src)]
+    h, w = frames[0].shape[:2]
+    tall = tmp_path / "tall.avi"
+    writer = cv2.VideoWriter(str(tall), cv2.VideoWriter_fourcc(*"MJPG"), 30, (w, h + 32))
+    for f in frames:
+        writer.write(cv2.cvtColor(np.pad(f, ((16, 16), (0, 0), (0, 0))), cv2.COLOR_RGB2BGR))
+    writer.release()
+    run = load_run(trained)
+    ann = ClipAnnotations(label=1, toa_frame=20, fixations=np.full((30, 2), [60.0, 40.0]),
+                          hazard_boxes=[[10, 20, 50, 60]] * 30)
+    cropped = VideoExplainer(run, tall, interval=5, annotations=ann)
+    assert cropped.frame_crop is not None and (cropped.frame_crop.y0, cropped.frame_crop.h) == (16, h)
+    records = list(cropped)
+    assert records[0].frame.shape[:2] == (h, w) and records[0].fused.shape[1] > 0
+    assert np.abs(records[2].frame.astype(float) - frames[10].astype(float)).mean() < 4.0  # the original picture
+    assert records[0].gt_fixation_video_xy == (60.0, 24.0) and records[0].hazard_box == (10.0, 4.0, 50.0, 44.0)
+    padded = list(VideoExplainer(run, tall, interval=5, annotations=ann, fit="pad"))
+    assert padded[0].frame.shape[:2] == (h + 32, w) and padded[0].gt_fixation_video_xy == (60.0, 40.0)
+    assert VideoExplainer(run, src, interval=5).frame_crop is None  # the training aspect: nothing cut

@@ -27,8 +27,9 @@ def fake_runner(monkeypatch):
     mod.__spec__ = importlib.machinery.ModuleSpec(cli.RUNNER, loader=None)
     mod.calls = []
 
-    def explain_video(video_path, run=None, interval=None, annotations=None, precision="auto", device="cpu"):
-        mod.calls.append((video_path, run, interval, annotations, precision))
+    def explain_video(video_path, run=None, interval=None, annotations=None, precision="auto", device="cpu",
+                      fit="crop"):
+        mod.calls.append((video_path, run, interval, annotations, precision, fit))
         yield from make_records(12, hazard=True)
 
     mod.explain_video = explain_video
@@ -56,6 +57,16 @@ def test_explain_passes_precision(fake_runner, tmp_path):
     assert fake_runner.calls[-1][4] == "fp32"
     res = CliRunner().invoke(cli.explain, args + ["half"])
     assert res.exit_code == 2 and "half" in res.output
+
+
+def test_explain_fits_by_crop_unless_told(fake_runner, tmp_path):
+    args = [str(VIDEO), "--rrd", str(tmp_path / "o.rrd")]
+    assert CliRunner().invoke(cli.explain, args).exit_code == 0
+    assert fake_runner.calls[-1][5] == "crop"
+    assert CliRunner().invoke(cli.explain, args + ["--fit", "pad"]).exit_code == 0
+    assert fake_runner.calls[-1][5] == "pad"
+    res = CliRunner().invoke(cli.explain, args + ["--fit", "stretch"])
+    assert res.exit_code == 2 and "stretch" in res.output
 
 
 def test_explain_text_summary(fake_runner, tmp_path):

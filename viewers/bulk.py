@@ -31,6 +31,8 @@ class BulkOptions:
     """Explain every K-th frame (None: keep the run's step rate)."""
     threshold: float = 0.5
     """Alarm threshold for the first alarm and the timeline."""
+    fit: str = "crop"
+    """How a video of another aspect ratio than the training footage is fitted (drivex.explain.records.FITS)."""
 
 
 def prepare_out(out: Path, force: bool) -> None:
@@ -40,7 +42,7 @@ def prepare_out(out: Path, force: bool) -> None:
         # interrupted before its first clip) do not count
         raise DrivexError(f"{out}: exists and is not empty; pass --force to write into it (the clips explained "
                           "again are replaced; the others' recordings stay, and their rows too where the same "
-                          "run, threshold and --interval made them)")
+                          "run, threshold, --interval and --fit made them)")
     (out / CLIPS).mkdir(parents=True, exist_ok=True)
 
 
@@ -50,7 +52,8 @@ def explain_clip(agents, video: Path, name: str, out: Path, options: BulkOptions
     from drivex.report.footage import thumbnail_jpg, timeline_png
     from viewers.rerun_log import ExplanationLogger
 
-    explainer = EnsembleExplainer(agents, video, options.interval)  # probes the video: bad files fail here
+    # probes the video: bad files fail here
+    explainer = EnsembleExplainer(agents, video, options.interval, fit=options.fit)
     row = ClipSummary(clip=name, video=str(video), duration_s=float(explainer.info.duration_s))
     rrd = out / CLIPS / f"{name}.rrd"
     tracker = PeakTracker()
@@ -93,7 +96,7 @@ def explain_many(videos: Sequence[Path], out: Path, options: BulkOptions, progre
     agents = resolve_runs(options.runs or None)  # once for all clips; a bad run fails here, before any clip
     rows: list[ClipSummary] = []
     meta = {"run": ", ".join(map(str, options.runs)) or "bundled model", "threshold": options.threshold,
-            "interval": options.interval}
+            "interval": options.interval, "fit": options.fit}
     names = clip_names(videos)
     kept = earlier_rows(out, meta, names)  # an earlier explanation into OUT (with --force) keeps its other clips
     bar = Progress(list(zip(videos, names, strict=True)), "explain", enabled=progress)

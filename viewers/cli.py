@@ -17,7 +17,7 @@ import click
 
 from drivex.cli.types import FiniteFloat
 from drivex.errors import DrivexError
-from drivex.explain.records import DOMAIN_SHIFT_WARN
+from drivex.explain.records import DOMAIN_SHIFT_WARN, FITS
 from drivex.precision import PRECISIONS, check_device
 from drivex.proc import process_age_s
 
@@ -64,6 +64,12 @@ def format_summary(s: dict) -> str:
 RRD_MAGIC = b"RRF"
 
 
+FIT_HELP = ("How a video of another aspect ratio than the run's training footage is fitted into the model: crop "
+            "cuts it, centred, to the training aspect (a 16:9 dashcam clip loses rows above and below for a model "
+            "trained on 2.4:1 footage such as the synthetic benchmark's or DADA-2000's), so the agent sees the "
+            "geometry it was trained on, and the recording shows that part; pad letterboxes the whole frame.")
+
+
 @click.command("explain")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path),
                 metavar="VIDEO | DIR_OR_FILES...")
@@ -74,7 +80,7 @@ RRD_MAGIC = b"RRF"
               help="Bulk: explain every video given or found in the folders (recursively) into DIR: one recording "
                    "per clip, summary.csv, summary.json and index.html sorted by max score.")
 @click.option("--force", is_flag=True, help="With --out: write into a DIR that is not empty (clips given again are "
-              "replaced, the others' rows kept if the same run, threshold and interval made them); with --rrd: "
+              "replaced, the others' rows kept if the same run, threshold, interval and fit made them); with --rrd: "
               "replace a file that is not a Rerun recording.")
 @click.option("--quiet", is_flag=True, help="With --out: no progress bar.")
 @click.option("--run", "run", type=click.Path(exists=True, path_type=Path), multiple=True,
@@ -97,11 +103,12 @@ RRD_MAGIC = b"RRF"
               help="What the saliency model runs in: auto = bf16 where the CPU (AMX / AVX512-BF16) or GPU has it, "
                    "else fp32.")
 @click.option("--device", default="cpu", show_default=True, help="cpu or cuda[:N].")
+@click.option("--fit", type=click.Choice(FITS), default="crop", show_default=True, help=FIT_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
 def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force: bool, quiet: bool,
             run: tuple[Path, ...],
             interval: int | None, annotations: Path | None, spawn: bool, connect: str | None, threshold: float,
-            precision: str, device: str, as_json: bool) -> None:
+            precision: str, device: str, fit: str, as_json: bool) -> None:
     """Run the agent over VIDEO and record its attention maps, fixations and accident score.
 
     Open the recording with `rerun OUT.rrd` (or `drivex app VIDEO` for the interactive what-if app).
@@ -116,7 +123,8 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     still run; the exit status is then 2.
     """
     if out is not None or len(inputs) > 1 or inputs[0].is_dir():
-        _explain_bulk(inputs, out, force, quiet, run, interval, annotations, rrd, spawn, connect, threshold, as_json)
+        _explain_bulk(inputs, out, force, quiet, run, interval, annotations, rrd, spawn, connect, threshold, fit,
+                      as_json)
         return
     video = inputs[0]
     if spawn and connect is not None:
@@ -145,7 +153,7 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     from viewers.rerun_log import ExplanationLogger
 
     records = runner.explain_video(video, run=run or None, interval=interval, annotations=annotations,
-                                   precision=precision, device=device)
+                                   precision=precision, device=device, fit=fit)
     # any iterable of records will do (the tests stand one in); only the explainers say they carry a detector map
     with ExplanationLogger(rrd, spawn=spawn, connect=connect, ground_truth=ground_truth, threshold=threshold,
                            recording_name=video.stem, detector=getattr(records, "has_detector", False)) as logger:
@@ -166,7 +174,7 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
 
 def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet: bool, run: tuple[Path, ...],
                   interval: int | None, annotations: Path | None, rrd: Path | None, spawn: bool, connect: str | None,
-                  threshold: float, as_json: bool) -> None:
+                  threshold: float, fit: str, as_json: bool) -> None:
     if out is None:
         raise click.UsageError("several videos or a folder need --out DIR (--rrd takes one video)")
     for given, name in ((rrd, "--rrd"), (annotations, "--annotations"), (connect, "--connect")):
@@ -181,7 +189,8 @@ def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet
     prepare_out(out, force)
     if not quiet:
         click.echo(f"explaining {len(videos)} video(s) into {out}", err=True)
-    rows = explain_many(videos, out, BulkOptions(runs=run, interval=interval, threshold=threshold), progress=not quiet)
+    options = BulkOptions(runs=run, interval=interval, threshold=threshold, fit=fit)
+    rows = explain_many(videos, out, options, progress=not quiet)
     failed = [r for r in rows if r.status != "ok"]
     if as_json:
         click.echo(json.dumps({"out": str(out), "clips": [r.row() for r in rows]}))
@@ -264,8 +273,9 @@ def _require_bindable(host: str, port: int) -> None:
 @click.option("--precision", type=click.Choice(PRECISIONS), default="auto", show_default=True,
               help="What the saliency model runs in: auto = bf16 where the CPU (AMX / AVX512-BF16) or GPU has it, "
                    "else fp32.")
+@click.option("--fit", type=click.Choice(FITS), default="crop", show_default=True, help=FIT_HELP)
 def app(source: Path | None, host: str, port: int, run: tuple[Path, ...], annotations: Path | None,
-        interval: int | None, precision: str) -> None:
+        interval: int | None, precision: str, fit: str) -> None:
     """Interactive browser app: play an explained video, switch attention layers, click to ask
     "what if it had looked here?".
 
@@ -286,9 +296,10 @@ def app(source: Path | None, host: str, port: int, run: tuple[Path, ...], annota
     runner = _runner()
     if source is None or source.is_file():
         session = runner.make_session(video_path=source, run=run or None, annotations=annotations, interval=interval,
-                                      precision=precision)
+                                      precision=precision, fit=fit)
     else:  # a run folder: its own example clip (with any --run beside it, as an ensemble)
-        session = runner.make_session(video_path=None, run=(source, *run), interval=interval, precision=precision)
+        session = runner.make_session(video_path=None, run=(source, *run), interval=interval, precision=precision,
+                                      fit=fit)
     shifts = [r.domain_shift for r in session.records if r.domain_shift is not None]
     _warn_if_far_outside(session.title, sum(shifts) / len(shifts) if shifts else None)  # the panel: each step's
     if host not in ("127.0.0.1", "localhost", "::1"):

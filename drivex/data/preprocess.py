@@ -122,6 +122,54 @@ class Letterbox:
         return np.clip(np.stack([sx, sy], axis=-1), -1.0, 1.0)
 
 
+#: How far a video's aspect ratio may differ from the training footage's (relatively) before
+#: :func:`crop_to_aspect` crops it.
+ASPECT_TOLERANCE = 0.02
+
+
+@dataclass(frozen=True)
+class FrameCrop:
+    """A centred window of a ``(src_h, src_w)`` frame: rows ``y0:y0 + h``, columns ``x0:x0 + w``."""
+
+    y0: int
+    x0: int
+    h: int
+    w: int
+
+    def apply(self, image: np.ndarray) -> np.ndarray:
+        """(src_h, src_w[, C]) -> (h, w[, C]), contiguous."""
+        return np.ascontiguousarray(image[self.y0:self.y0 + self.h, self.x0:self.x0 + self.w])
+
+    def to_crop(self, point_xy: tuple[float, float] | None) -> tuple[float, float] | None:
+        """A point in the whole frame's pixels -> the crop's (None stays None), clipped to the crop."""
+        if point_xy is None:
+            return None
+        return (float(np.clip(point_xy[0] - self.x0, 0, self.w - 1)),
+                float(np.clip(point_xy[1] - self.y0, 0, self.h - 1)))
+
+    def box_to_crop(self, box: tuple[float, float, float, float] | None) -> tuple[float, float, float, float] | None:
+        """An (x0, y0, x1, y1) box in the whole frame's pixels -> the crop's, clipped to it."""
+        if box is None:
+            return None
+        (ax, ay), (bx, by) = self.to_crop(box[:2]), self.to_crop(box[2:])
+        return ax, ay, bx, by
+
+
+def crop_to_aspect(src_h: int, src_w: int, aspect_hw: tuple[int, int]) -> FrameCrop | None:
+    """The centred crop that gives a ``(src_h, src_w)`` frame the aspect ratio of ``aspect_hw`` (e.g. the
+    training footage's (330, 792)): rows cut above and below a frame that is relatively taller (a 16:9
+    dashcam against DADA's 2.4:1), columns left and right of one that is wider. None when the two aspects
+    already agree within :data:`ASPECT_TOLERANCE`."""
+    target = aspect_hw[1] / aspect_hw[0]
+    if abs(src_w / src_h - target) <= ASPECT_TOLERANCE * target:
+        return None
+    if src_w / src_h < target:  # taller: keep the full width
+        h = max(1, min(src_h, round(src_w / target)))
+        return FrameCrop((src_h - h) // 2, 0, h, src_w)
+    w = max(1, min(src_w, round(src_h * target)))
+    return FrameCrop(0, (src_w - w) // 2, src_h, w)
+
+
 def has_fixation(points_xy: np.ndarray) -> np.ndarray:
     """(..., 2) -> (...) bool: a fixation exists where x > 0 and y > 0 ((0, 0) means none)."""
     p = np.asarray(points_xy)

@@ -145,7 +145,8 @@ def _csv_value(v: Any) -> str:
 def earlier_rows(out: Path, meta: dict[str, Any], again: Iterable[str]) -> list[ClipSummary]:
     """The rows an earlier explanation into ``out`` left that this one keeps: those of clips not explained
     ``again`` whose recording is still there (failed ones too), when ``summary.json`` says the same ``meta``
-    (run, threshold and frame interval). Nothing when there is no summary, it cannot be read, or another model made it:
+    (run, threshold, frame interval and fit). Nothing when there is no summary, it cannot be read, or another
+    model made it:
     rows of two models in one table would read as one model's."""
     try:
         doc = json.loads((out / SUMMARY_JSON).read_text(encoding="utf-8"))

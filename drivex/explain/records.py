@@ -13,6 +13,11 @@ import numpy as np
 
 #: A clip whose mean domain shift exceeds this is far outside what its model was trained on.
 DOMAIN_SHIFT_WARN = 1.5
+#: How a video whose aspect ratio is not the training footage's is fitted into the model input
+#: (:class:`drivex.explain.runner.VideoExplainer`): ``crop`` (the default) cuts it, centred, to the training
+#: aspect first, so the agent sees the geometry it was trained on (a 16:9 dashcam loses rows above and
+#: below for a model trained on DADA's 2.4:1); ``pad`` letterboxes the whole frame as it is.
+FITS = ("crop", "pad")
 
 
 @dataclass(frozen=True)

@@ -20,12 +20,12 @@ import torch
 
 import drivex
 from drivex.agents import LSTMState, zero_lstm_state
-from drivex.data.preprocess import Letterbox
+from drivex.data.preprocess import FrameCrop, Letterbox, crop_to_aspect
 from drivex.env.observer import BottomUp, model_input, split_motion
 from drivex.errors import DrivexError
 from drivex.explain.domain import domain_features
 from drivex.explain.ground_truth import ClipAnnotations, load_clip_annotations
-from drivex.explain.records import ExplanationRecord, GroundTruth
+from drivex.explain.records import FITS, ExplanationRecord, GroundTruth
 from drivex.io.prefetch import prefetch
 from drivex.io.video import VideoReader, probe
 from drivex.precision import check_device
@@ -95,6 +95,8 @@ class VideoExplainer:
     annotations: ClipAnnotations | None = None
     on_step: Callable[[int, StepContext], None] | None = None
     chunk: int = CHUNK
+    fit: str = "crop"
+    """How the frame is fitted to the run's training aspect (:data:`FITS`)."""
     info: object = field(init=False)
     first_frame_age_s: float | None = field(init=False, default=None)
     """Age of the process when the first frame was decoded (start-up: imports, loading the run)."""
@@ -102,7 +104,14 @@ class VideoExplainer:
     def __post_init__(self) -> None:
         self.info = probe(self.video)
         self.interval = self.interval or default_interval(self.agent, self.info.fps)
-        self.letterbox = Letterbox(self.info.height, self.info.width, *self.agent.input_shape)
+        if self.fit not in FITS:
+            raise DrivexError(f"fit must be one of {', '.join(FITS)}, not {self.fit!r}")
+        self.frame_crop: FrameCrop | None = (crop_to_aspect(self.info.height, self.info.width, self.agent.image_hw)
+                                             if self.fit == "crop" else None)
+        """The part of each frame the agent sees (None: the whole frame); records hold that part."""
+        c = self.frame_crop
+        h, w = (c.h, c.w) if c is not None else (self.info.height, self.info.width)
+        self.letterbox = Letterbox(h, w, *self.agent.input_shape)
 
     @property
     def has_detector(self) -> bool:
@@ -121,6 +130,8 @@ class VideoExplainer:
         for frame in VideoReader(self.video, interval=self.interval, partial_ok=True):
             if self.first_frame_age_s is None:
                 self.first_frame_age_s = process_age_s()
+            if self.frame_crop is not None:
+                frame = frame._replace(rgb=self.frame_crop.apply(frame.rgb))
             chunk.append(frame)
             if len(chunk) == self.chunk:
                 yield chunk, np.stack([self.letterbox.pad_image(f.rgb) for f in chunk])
@@ -173,14 +184,17 @@ class _Walk:
         maps = ex.crop(torch.cat([obs.bottom_up, obs.top_down, obs.fused]))
         hazard = split_motion(flow)[1]  # the hazard part's map, for the record
         detector = None if hazard is None else ex.crop(hazard)[0]
-        ann = ex.annotations
+        ann, c = ex.annotations, ex.frame_crop
+        gt_fix = None if ann is None else ann.fixation_at(frame.index)
+        box = None if ann is None else ann.box_at(frame.index)
+        if c is not None:  # the annotations are in the whole frame's pixels, the record in the crop's
+            gt_fix, box = c.to_crop(gt_fix), c.box_to_crop(box)
         record = ExplanationRecord(
             step=self.count, frame_index=frame.index, time_s=frame.time_s, frame=frame.rgb,
             bottom_up=maps[0], top_down=maps[1], fused=maps[2], fusion_weight=float(obs.fusion_weight[0]),
             fixation_input_xy=(float(fix_in[0]), float(fix_in[1])),
             fixation_video_xy=(float(fix_video[0]), float(fix_video[1])), score=score,
-            gt_fixation_video_xy=None if ann is None else ann.fixation_at(frame.index),
-            hazard_box=None if ann is None else ann.box_at(frame.index), domain_shift=shift,
+            gt_fixation_video_xy=gt_fix, hazard_box=box, domain_shift=shift,
             detector=detector)
         if ex.on_step is not None:
             ex.on_step(self.count, StepContext(padded, self.lstm, score, obs.history))
@@ -278,17 +292,24 @@ class EnsembleExplainer:
 
     def __init__(self, agents: Sequence[LoadedRun], video: Path, interval: int | None = None,
                  annotations: ClipAnnotations | None = None,
-                 on_step: Callable[[int, int, StepContext], None] | None = None, chunk: int = CHUNK):
+                 on_step: Callable[[int, int, StepContext], None] | None = None, chunk: int = CHUNK,
+                 fit: str = "crop"):
         if not agents:
             raise DrivexError("an ensemble needs at least one run")
 
         def hook(k: int) -> Callable[[int, StepContext], None] | None:
             return None if on_step is None else lambda step, ctx: on_step(k, step, ctx)
 
-        first = VideoExplainer(agents[0], video, interval, annotations, hook(0), chunk)
-        self.members = [first] + [VideoExplainer(a, video, first.interval, annotations, hook(k), chunk)
+        first = VideoExplainer(agents[0], video, interval, annotations, hook(0), chunk, fit)
+        self.members = [first] + [VideoExplainer(a, video, first.interval, annotations, hook(k), chunk, fit)
                                   for k, a in enumerate(agents[1:], start=1)]
+        for m in self.members[1:]:  # the video is decoded (and cropped) once, for all of them
+            if m.frame_crop != first.frame_crop:
+                raise DrivexError(f"{m.agent.checkpoint} was trained on footage of another aspect ratio than "
+                                  f"{first.agent.checkpoint}, so they would crop {video.name} differently; "
+                                  "explain it with fit pad (--fit pad) or with runs of one kind of footage")
         self.info, self.interval, self.letterbox = first.info, first.interval, first.letterbox
+        self.frame_crop = first.frame_crop
         self.crop = first.crop
 
     @property
@@ -308,17 +329,19 @@ class EnsembleExplainer:
 
 def explain_video(video: str | Path, run: str | Path | Sequence[str | Path] | None = None,
                   interval: int | None = None, annotations: str | Path | None = None,
-                  precision: str | None = "auto", device: str = "cpu") -> VideoExplainer | EnsembleExplainer:
+                  precision: str | None = "auto", device: str = "cpu",
+                  fit: str = "crop") -> VideoExplainer | EnsembleExplainer:
     """Records of every ``interval``-th frame of ``video`` under ``run`` (default: the bundled model).
 
     ``run`` may be several runs or checkpoints: an ensemble (:class:`EnsembleExplainer`). The explainer
     is returned (iterate over it once); after the first record its ``first_frame_age_s`` tells how long
-    the process took to get to the first decoded frame."""
+    the process took to get to the first decoded frame. ``fit`` (:data:`FITS`) says how a video of another
+    aspect ratio than the training footage is fitted."""
     ann = load_clip_annotations(annotations, video) if annotations is not None else None
     agents = resolve_runs(run, precision, device)
     if len(agents) == 1:
-        return VideoExplainer(agents[0], Path(video), interval, ann)
-    return EnsembleExplainer(agents, Path(video), interval, ann)
+        return VideoExplainer(agents[0], Path(video), interval, ann, fit=fit)
+    return EnsembleExplainer(agents, Path(video), interval, ann, fit=fit)
 
 
 def load_ground_truth(video: str | Path, annotations: str | Path) -> GroundTruth:
@@ -346,13 +369,13 @@ class ExplainSession:
     """
 
     def __init__(self, agent: LoadedRun | Sequence[LoadedRun], video: Path, interval: int | None = None,
-                 annotations: ClipAnnotations | None = None, threshold: float = 0.5):
+                 annotations: ClipAnnotations | None = None, threshold: float = 0.5, fit: str = "crop"):
         self.agents = [agent] if isinstance(agent, LoadedRun) else list(agent)
         self.threshold = threshold
         self.title = video.name
         self._contexts: list[list[StepContext]] = [[] for _ in self.agents]
         explainer = EnsembleExplainer(self.agents, video, interval, annotations,
-                                      on_step=lambda k, step, ctx: self._contexts[k].append(ctx))
+                                      on_step=lambda k, step, ctx: self._contexts[k].append(ctx), fit=fit)
         self.letterbox = explainer.letterbox
         self._crop = explainer.crop
         self.records: list[ExplanationRecord] = list(explainer)
@@ -403,7 +426,7 @@ def _example_video(agent: LoadedRun) -> tuple[Path, ClipAnnotations | None]:
 
 def make_session(video_path: str | Path | None = None, run: str | Path | Sequence[str | Path] | None = None,
                  annotations: str | Path | None = None, interval: int | None = None,
-                 precision: str | None = "auto") -> ExplainSession:
+                 precision: str | None = "auto", fit: str = "crop") -> ExplainSession:
     """A session for the app: a video under a run or an ensemble of runs (default: bundled), or the
     (first) run's own example clip."""
     agents = resolve_runs(run, precision)
@@ -412,4 +435,4 @@ def make_session(video_path: str | Path | None = None, run: str | Path | Sequenc
         video, ann = _example_video(agents[0])
     else:
         video = Path(video_path)
-    return ExplainSession(agents, video, interval, ann)
+    return ExplainSession(agents, video, interval, ann, fit=fit)
