@@ -13,7 +13,9 @@ import numpy as np
 
 from drivex.data.clip import Clip, check_hazard_boxes
 from drivex.data.datasets import detect_kind, open_dataset
+from drivex.data.preprocess import crop_to_aspect
 from drivex.errors import DrivexError
+from drivex.explain.records import FITS
 from drivex.io.atomic import write_json
 from drivex.metrics.accident import NEGATIVE_KINDS, negative_alarms
 from drivex.metrics.baselines import DEFAULT_SEED
@@ -140,7 +142,8 @@ def evaluated_data(folder: Path) -> str | None:
 def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split: str = "testing",
                  out: str | Path | None = None, progress: bool = True, extra_sections: tuple[ExtraSection, ...] = (),
                  faithfulness_clips: int = 0, precision: str | None = None,
-                 protocols: Sequence[str] = tuple(PROTOCOLS), seed: int = DEFAULT_SEED) -> RunEvaluation:
+                 protocols: Sequence[str] = tuple(PROTOCOLS), seed: int = DEFAULT_SEED,
+                 fit: str = "crop") -> RunEvaluation:
     """Run ``run`` deterministically over ``data``'s ``split``; write results.npz, metrics.json, report.md.
 
     ``run`` may be several runs: an ensemble (:func:`~drivex.training.rollout.ensemble_predictions`), each
@@ -148,7 +151,9 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
     the report goes to :func:`default_out`'s folder (the first run's, for an ensemble). With
     ``faithfulness_clips`` > 0 (one run only) the report also gets deletion / insertion curves on that many
     accident clips (:mod:`drivex.explain.faithfulness`). ``precision`` is G's (None: each run's own);
-    ``protocols`` are the protocols to score, ``seed`` the random baseline's.
+    ``protocols`` are the protocols to score, ``seed`` the random baseline's. ``fit`` (``crop`` or ``pad``)
+    says how clips of another aspect ratio than a run's training footage are fitted into its input, as
+    for `drivex explain` (clips of the training aspect are never cut).
     """
     runs = [run] if isinstance(run, (str, Path)) else list(run)
     if not runs:
@@ -171,16 +176,24 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
         raise DrivexError(f"{data}/{split}: no accident clip, so AP and TTA are undefined")
     check_hazard_boxes(clips)  # a synthetic annotation whose boxes do not cover its clip fails before the rollout
     has_fix = detect_kind(data) == "dada"
+    if fit not in FITS:
+        raise DrivexError(f"fit must be one of {', '.join(FITS)}, not {fit!r}")
+    aspects = {m.image_hw for m in agents} if fit == "crop" else set()
+    width, height = clips[0].video_size
+    if len({crop_to_aspect(height, width, a) for a in aspects}) > 1:
+        raise DrivexError(f"the runs were trained on footage of different aspect ratios, so they would cut {data}'s "
+                          "clips differently; evaluate them with --fit pad or apart")
     members = []
     for k, member in enumerate(agents):
-        env = make_env(member.recipe, clips, member.observer, None, has_fix)
+        env = make_env(member.recipe, clips, member.observer, None, has_fix,
+                       aspect_hw=member.image_hw if fit == "crop" else None)
         members.append(predict(env, member.learner, clips, member.recipe.env.batch_size, progress=progress,
                                label="evaluating" if len(agents) == 1 else f"member {k + 1}/{len(agents)}"))
     pred = members[0] if len(members) == 1 else ensemble_predictions(members)
     out.mkdir(parents=True, exist_ok=True)
     save_results(out / "results.npz", pred.results)
     write_json(out / SOURCE, {"data": str(Path(data).resolve()), "split": split,
-                              "runs": [str(Path(m.checkpoint).resolve()) for m in agents]})
+                              "runs": [str(Path(m.checkpoint).resolve()) for m in agents], "fit": fit})
     evaluation = evaluate(pred.results, pred.step_fps, protocols, seed=seed)
     extra = synthetic_figures(pred.results.scores, clips)
     if pred.hazard_ratio is not None:

@@ -85,3 +85,20 @@ def test_crop_to_aspect_cuts_the_excess_centred():
     wide = crop_to_aspect(330, 792, (720, 1280))  # the other way: columns go
     assert (wide.h, wide.y0) == (330, 0) and wide.w == round(330 * 1280 / 720) and wide.x0 == (792 - wide.w) // 2
     assert crop_to_aspect(330, 792, (330, 792)) is None and crop_to_aspect(331, 792, (330, 792)) is None
+
+
+def test_a_cropping_letterbox_fits_its_window_as_a_plain_one_fits_that_picture():
+    from drivex.data.preprocess import crop_to_aspect
+
+    pic = Letterbox(55, 132, 240, 320)
+    tall = Letterbox(87, 132, 240, 320, crop=crop_to_aspect(87, 132, (55, 132)))  # 16 rows above and below
+    geometry = ("new_h", "new_w", "offset_y", "offset_x", "scale_x", "scale_y")
+    assert [getattr(tall, g) for g in geometry] == [getattr(pic, g) for g in geometry]
+    img = np.random.default_rng(0).integers(0, 256, (55, 132, 3), dtype=np.uint8)
+    assert np.array_equal(tall.pad_image(np.pad(img, ((16, 16), (0, 0), (0, 0)))), pic.pad_image(img))
+    pts = np.array([[10.0, 5.0], [100.0, 50.0]])
+    assert np.array_equal(tall.to_input(pts + [0, 16]), pic.to_input(pts))
+    inp = pic.to_input(pts)
+    np.testing.assert_allclose(tall.to_source(inp), pic.to_source(inp) + [0, 16])
+    assert tall.view_box((10, 20, 50, 60)) == (10.0, 4.0, 50.0, 44.0) and tall.view_wh == (132, 55)
+    assert pic.view_box((10, 20, 50, 60)) == (10, 20, 50, 60) and pic.view_wh == (132, 55)

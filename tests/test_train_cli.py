@@ -67,6 +67,16 @@ def test_eval_run_writes_report_and_results(trained, tiny_data, tmp_path):
     assert json.loads((tmp_path / "ev" / "metrics.json").read_text()) == metrics
 
 
+def test_eval_cuts_only_clips_of_another_aspect(trained, tiny_data, tmp_path):
+    """The tiny benchmark is the run's own aspect: --fit crop (the default) and --fit pad score it alike."""
+    for fit in ("crop", "pad"):
+        res = drivex("eval", trained, "--data", tiny_data, "--out", tmp_path / fit, "--fit", fit)
+        assert res.returncode == 0, res.stderr
+    crop, pad = (np.load(tmp_path / f / "results.npz") for f in ("crop", "pad"))
+    np.testing.assert_array_equal(crop["pred_scores"], pad["pred_scores"])
+    assert json.loads((tmp_path / "pad" / "source.json").read_text())["fit"] == "pad"
+
+
 def test_eval_run_scores_only_the_protocol_asked_for(trained, tiny_data, tmp_path):
     res = drivex("eval", trained, "--data", tiny_data, "--out", tmp_path / "ev", "--protocol", "strict", "--json")
     assert res.returncode == 0, res.stderr

@@ -16,6 +16,7 @@ import numpy as np
 
 from drivex.cli.types import FiniteFloat
 from drivex.errors import DataError, DrivexError
+from drivex.explain.records import FITS
 from drivex.precision import PRECISIONS
 
 if TYPE_CHECKING:
@@ -46,9 +47,14 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
                    "report (about a minute per clip on CPU with the lite model).")
 @click.option("--precision", type=click.Choice(PRECISIONS), default=None,
               help="What the saliency model runs in (auto, fp32, bf16, fp16); default: the run's train.precision.")
+@click.option("--fit", type=click.Choice(FITS), default="crop", show_default=True,
+              help="With RUN: how clips of another aspect ratio than the run's training footage are fitted into "
+                   "the model, as for `drivex explain`: crop cuts them, centred, to the training aspect (fixations "
+                   "and hazard boxes move with the cut), pad letterboxes the whole frame. Clips of the training "
+                   "aspect are never cut; --faithfulness always letterboxes.")
 def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path: Path | None, fps: float | None,
              protocol: str, as_json: bool, out_dir: Path | None, seed: int, faithfulness_clips: int,
-             precision: str | None) -> None:
+             precision: str | None, fit: str) -> None:
     """Evaluate saved predictions, or a trained RUN on a dataset split, with the protocols of SPEC §7.
 
     \b
@@ -84,7 +90,7 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
 
         done = evaluate_run(list(runs), data, split, out_dir, progress=not as_json,
                             faithfulness_clips=faithfulness_clips, precision=precision,
-                            protocols=resolve_protocols(protocol), seed=seed)
+                            protocols=resolve_protocols(protocol), seed=seed, fit=fit)
         if as_json:
             click.echo(json.dumps(done.evaluation.metrics_dict()))
             return

@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from drivex.data.preprocess import Letterbox, has_fixation
+from drivex.data.preprocess import Letterbox, crop_to_aspect, has_fixation
 from drivex.errors import DataError
 from drivex.io.video import Frame, VideoInfo, read_frames
 
@@ -139,10 +139,12 @@ class Clip:
         frames = read_frames(self.video.path, indices)
         return (f._replace(rgb=np.ascontiguousarray(f.rgb[:, ::-1])) for f in frames) if self.mirrored else frames
 
-    def letterbox(self, input_hw: tuple[int, int]) -> Letterbox:
-        """The geometry that fits this clip's video into an (H, W) model input."""
+    def letterbox(self, input_hw: tuple[int, int], aspect_hw: tuple[int, int] | None = None) -> Letterbox:
+        """The geometry that fits this clip's video into an (H, W) model input; with ``aspect_hw`` a video of
+        another aspect ratio is cut, centred, to that one first (:func:`crop_to_aspect`)."""
         width, height = self.video_size
-        return Letterbox(height, width, *input_hw)
+        crop = None if aspect_hw is None else crop_to_aspect(height, width, aspect_hw)
+        return Letterbox(height, width, *input_hw, crop=crop)
 
     def letterboxed_frames(self, letterbox: Letterbox) -> np.ndarray:
         """(T, H, W, 3) uint8: every sampled frame decoded and fitted into the input by ``letterbox``."""

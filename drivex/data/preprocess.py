@@ -18,110 +18,6 @@ DRIVE_MEAN = (0.218, 0.220, 0.209)
 DRIVE_STD = (0.277, 0.280, 0.277)
 
 
-@dataclass(frozen=True)
-class Letterbox:
-    """Aspect-preserving resize of a ``(src_h, src_w)`` image into an ``(in_h, in_w)`` input.
-
-    The image fills the input's width when it is relatively wider (rows padded above and below),
-    else its height (columns padded left and right). Sizes follow DRIVE's integer arithmetic.
-    """
-
-    src_h: int
-    src_w: int
-    in_h: int
-    in_w: int
-
-    def __post_init__(self) -> None:
-        if min(self.src_h, self.src_w, self.in_h, self.in_w) <= 0:
-            raise ValueError(f"sizes must be positive: source {self.src_h}x{self.src_w}, "
-                             f"input {self.in_h}x{self.in_w}")
-
-    @property
-    def fills_width(self) -> bool:
-        """True when padding goes above and below (the usual dashcam case)."""
-        return self.src_w * self.in_h >= self.src_h * self.in_w
-
-    @property
-    def new_h(self) -> int:
-        """Rows of image inside the input."""
-        return self.src_h * self.in_w // self.src_w if self.fills_width else self.in_h
-
-    @property
-    def new_w(self) -> int:
-        """Columns of image inside the input."""
-        return self.in_w if self.fills_width else self.src_w * self.in_h // self.src_h
-
-    @property
-    def offset_y(self) -> int:
-        return (self.in_h - self.new_h) // 2
-
-    @property
-    def offset_x(self) -> int:
-        return (self.in_w - self.new_w) // 2
-
-    @property
-    def scale_x(self) -> float:
-        return self.new_w / self.src_w
-
-    @property
-    def scale_y(self) -> float:
-        return self.new_h / self.src_h
-
-    # -- images ----------------------------------------------------------------------------------
-    def pad_image(self, image: np.ndarray) -> np.ndarray:
-        """(src_h, src_w, C) or (src_h, src_w) -> same dtype at (in_h, in_w[, C]), bilinear, zero-padded."""
-        if image.shape[:2] != (self.src_h, self.src_w):
-            raise ValueError(f"image is {image.shape[1]}x{image.shape[0]}, letterbox expects "
-                             f"{self.src_w}x{self.src_h}")
-        resized = cv2.resize(image, (self.new_w, self.new_h), interpolation=cv2.INTER_LINEAR)
-        out = np.zeros((self.in_h, self.in_w) + image.shape[2:], dtype=image.dtype)
-        out[self.offset_y:self.offset_y + self.new_h, self.offset_x:self.offset_x + self.new_w] = resized
-        return out
-
-    def image_region(self, map_hw: tuple[int, int]) -> tuple[int, int, int, int]:
-        """(y0, y1, x0, x1) of the unpadded image inside a map of ``map_hw`` that covers the whole input
-        (e.g. a 1/8-resolution saliency map), so maps can be cropped to the video's own frame."""
-        sy, sx = map_hw[0] / self.in_h, map_hw[1] / self.in_w
-        y0, x0 = int(round(self.offset_y * sy)), int(round(self.offset_x * sx))
-        y1, x1 = int(round((self.offset_y + self.new_h) * sy)), int(round((self.offset_x + self.new_w) * sx))
-        return y0, max(y1, y0 + 1), x0, max(x1, x0 + 1)
-
-    # -- points ----------------------------------------------------------------------------------
-    def to_input(self, points_xy: np.ndarray) -> np.ndarray:
-        """Source pixels (..., 2) -> input pixels, rounded to int and clipped; (0, 0) stays (0, 0)."""
-        p = np.asarray(points_xy, dtype=np.float64)
-        x = np.clip(np.rint(p[..., 0] * self.scale_x + self.offset_x), 0, self.in_w - 1)
-        y = np.clip(np.rint(p[..., 1] * self.scale_y + self.offset_y), 0, self.in_h - 1)
-        out = np.stack([x, y], axis=-1)
-        out[~has_fixation(p)] = 0
-        return out
-
-    def to_source(self, points_xy: np.ndarray) -> np.ndarray:
-        """Input pixels (..., 2) -> source-video pixels (float), clipped to the source frame."""
-        p = np.asarray(points_xy, dtype=np.float64)
-        x = np.clip((p[..., 0] - self.offset_x) / self.scale_x, 0, self.src_w - 1)
-        y = np.clip((p[..., 1] - self.offset_y) / self.scale_y, 0, self.src_h - 1)
-        return np.stack([x, y], axis=-1)
-
-    def action_to_point(self, scales: np.ndarray) -> np.ndarray:
-        """Fixation action (..., 2) in [-1, 1]^2 (x right, y up) -> input pixels (float).
-
-        SPEC §2: ``x = clip(new_w/2 (1 + sx), max new_w - 1) + off_x`` and
-        ``y = clip(new_h/2 (1 - sy), max new_h - 1) + off_y``.
-        """
-        s = np.asarray(scales, dtype=np.float64)
-        x = np.clip(self.new_w / 2 * (1 + s[..., 0]), 0, self.new_w - 1) + self.offset_x
-        y = np.clip(self.new_h / 2 * (1 - s[..., 1]), 0, self.new_h - 1) + self.offset_y
-        return np.stack([x, y], axis=-1)
-
-    def point_to_action(self, points_xy: np.ndarray) -> np.ndarray:
-        """Inverse of :meth:`action_to_point` (input pixels -> action in [-1, 1]^2)."""
-        p = np.asarray(points_xy, dtype=np.float64)
-        sx = (p[..., 0] - self.offset_x) / (self.new_w / 2) - 1
-        sy = 1 - (p[..., 1] - self.offset_y) / (self.new_h / 2)
-        return np.clip(np.stack([sx, sy], axis=-1), -1.0, 1.0)
-
-
 #: How far a video's aspect ratio may differ from the training footage's (relatively) before
 #: :func:`crop_to_aspect` crops it.
 ASPECT_TOLERANCE = 0.02
@@ -168,6 +64,133 @@ def crop_to_aspect(src_h: int, src_w: int, aspect_hw: tuple[int, int]) -> FrameC
         return FrameCrop((src_h - h) // 2, 0, h, src_w)
     w = max(1, min(src_w, round(src_h * target)))
     return FrameCrop(0, (src_w - w) // 2, src_h, w)
+
+
+@dataclass(frozen=True)
+class Letterbox:
+    """Aspect-preserving resize of a ``(src_h, src_w)`` image into an ``(in_h, in_w)`` input.
+
+    The image fills the input's width when it is relatively wider (rows padded above and below),
+    else its height (columns padded left and right). Sizes follow DRIVE's integer arithmetic. With
+    ``crop`` only that window of the source frame is fitted (:func:`crop_to_aspect`: footage of another
+    aspect than the training footage's); points still come and go in the whole frame's pixels.
+    """
+
+    src_h: int
+    src_w: int
+    in_h: int
+    in_w: int
+    crop: FrameCrop | None = None
+
+    def __post_init__(self) -> None:
+        if min(self.src_h, self.src_w, self.in_h, self.in_w) <= 0:
+            raise ValueError(f"sizes must be positive: source {self.src_h}x{self.src_w}, "
+                             f"input {self.in_h}x{self.in_w}")
+
+    @property
+    def view_wh(self) -> tuple[int, int]:
+        """(W, H) of the part of the source frame that is fitted: the crop, or the whole frame."""
+        return (self.crop.w, self.crop.h) if self.crop is not None else (self.src_w, self.src_h)
+
+    @property
+    def _origin(self) -> tuple[int, int]:
+        return (self.crop.x0, self.crop.y0) if self.crop is not None else (0, 0)
+
+    @property
+    def fills_width(self) -> bool:
+        """True when padding goes above and below (the usual dashcam case)."""
+        w, h = self.view_wh
+        return w * self.in_h >= h * self.in_w
+
+    @property
+    def new_h(self) -> int:
+        """Rows of image inside the input."""
+        w, h = self.view_wh
+        return h * self.in_w // w if self.fills_width else self.in_h
+
+    @property
+    def new_w(self) -> int:
+        """Columns of image inside the input."""
+        w, h = self.view_wh
+        return self.in_w if self.fills_width else w * self.in_h // h
+
+    @property
+    def offset_y(self) -> int:
+        return (self.in_h - self.new_h) // 2
+
+    @property
+    def offset_x(self) -> int:
+        return (self.in_w - self.new_w) // 2
+
+    @property
+    def scale_x(self) -> float:
+        return self.new_w / self.view_wh[0]
+
+    @property
+    def scale_y(self) -> float:
+        return self.new_h / self.view_wh[1]
+
+    # -- images ----------------------------------------------------------------------------------
+    def pad_image(self, image: np.ndarray) -> np.ndarray:
+        """(src_h, src_w, C) or (src_h, src_w) -> same dtype at (in_h, in_w[, C]), bilinear, zero-padded."""
+        if image.shape[:2] != (self.src_h, self.src_w):
+            raise ValueError(f"image is {image.shape[1]}x{image.shape[0]}, letterbox expects "
+                             f"{self.src_w}x{self.src_h}")
+        if self.crop is not None:
+            image = self.crop.apply(image)
+        resized = cv2.resize(image, (self.new_w, self.new_h), interpolation=cv2.INTER_LINEAR)
+        out = np.zeros((self.in_h, self.in_w) + image.shape[2:], dtype=image.dtype)
+        out[self.offset_y:self.offset_y + self.new_h, self.offset_x:self.offset_x + self.new_w] = resized
+        return out
+
+    def image_region(self, map_hw: tuple[int, int]) -> tuple[int, int, int, int]:
+        """(y0, y1, x0, x1) of the unpadded image inside a map of ``map_hw`` that covers the whole input
+        (e.g. a 1/8-resolution saliency map), so maps can be cropped to the video's own frame."""
+        sy, sx = map_hw[0] / self.in_h, map_hw[1] / self.in_w
+        y0, x0 = int(round(self.offset_y * sy)), int(round(self.offset_x * sx))
+        y1, x1 = int(round((self.offset_y + self.new_h) * sy)), int(round((self.offset_x + self.new_w) * sx))
+        return y0, max(y1, y0 + 1), x0, max(x1, x0 + 1)
+
+    # -- points ----------------------------------------------------------------------------------
+    def to_input(self, points_xy: np.ndarray) -> np.ndarray:
+        """Source pixels (..., 2) -> input pixels, rounded to int and clipped; (0, 0) stays (0, 0)."""
+        p = np.asarray(points_xy, dtype=np.float64)
+        ox, oy = self._origin
+        x = np.clip(np.rint((p[..., 0] - ox) * self.scale_x + self.offset_x), 0, self.in_w - 1)
+        y = np.clip(np.rint((p[..., 1] - oy) * self.scale_y + self.offset_y), 0, self.in_h - 1)
+        out = np.stack([x, y], axis=-1)
+        out[~has_fixation(p)] = 0
+        return out
+
+    def to_source(self, points_xy: np.ndarray) -> np.ndarray:
+        """Input pixels (..., 2) -> source-video pixels (float), clipped to the part of the frame fitted."""
+        p = np.asarray(points_xy, dtype=np.float64)
+        (ox, oy), (w, h) = self._origin, self.view_wh
+        x = ox + np.clip((p[..., 0] - self.offset_x) / self.scale_x, 0, w - 1)
+        y = oy + np.clip((p[..., 1] - self.offset_y) / self.scale_y, 0, h - 1)
+        return np.stack([x, y], axis=-1)
+
+    def view_box(self, box):
+        """An (x0, y0, x1, y1) box (or None) in the whole frame's pixels -> in those of :attr:`view_wh`."""
+        return box if self.crop is None or box is None else self.crop.box_to_crop(tuple(box))
+
+    def action_to_point(self, scales: np.ndarray) -> np.ndarray:
+        """Fixation action (..., 2) in [-1, 1]^2 (x right, y up) -> input pixels (float).
+
+        SPEC §2: ``x = clip(new_w/2 (1 + sx), max new_w - 1) + off_x`` and
+        ``y = clip(new_h/2 (1 - sy), max new_h - 1) + off_y``.
+        """
+        s = np.asarray(scales, dtype=np.float64)
+        x = np.clip(self.new_w / 2 * (1 + s[..., 0]), 0, self.new_w - 1) + self.offset_x
+        y = np.clip(self.new_h / 2 * (1 - s[..., 1]), 0, self.new_h - 1) + self.offset_y
+        return np.stack([x, y], axis=-1)
+
+    def point_to_action(self, points_xy: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`action_to_point` (input pixels -> action in [-1, 1]^2)."""
+        p = np.asarray(points_xy, dtype=np.float64)
+        sx = (p[..., 0] - self.offset_x) / (self.new_w / 2) - 1
+        sy = 1 - (p[..., 1] - self.offset_y) / (self.new_h / 2)
+        return np.clip(np.stack([sx, sy], axis=-1), -1.0, 1.0)
 
 
 def has_fixation(points_xy: np.ndarray) -> np.ndarray:

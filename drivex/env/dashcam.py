@@ -84,6 +84,10 @@ class DashcamEnv:
     bottom_up_cache: BottomUpCache | None = None
     frame_cache: FrameCache | None = None
     device: str | torch.device = "cpu"
+    aspect_hw: tuple[int, int] | None = None
+    """Footage of another aspect ratio than this (H, W) is cut, centred, to it before it is letterboxed
+    (``drivex eval --fit crop``: the training footage's shape); None fits every frame whole. The caches
+    must not be shared with an environment that fits otherwise."""
 
     def __post_init__(self) -> None:
         self.input_shape = self.observer.input_shape
@@ -102,7 +106,7 @@ class DashcamEnv:
     # -- data --------------------------------------------------------------------------------------
     def letterbox(self, clip: Clip) -> Letterbox:
         if clip.video_size not in self._letterboxes:
-            self._letterboxes[clip.video_size] = clip.letterbox(self.input_shape)
+            self._letterboxes[clip.video_size] = clip.letterbox(self.input_shape, self.aspect_hw)
         return self._letterboxes[clip.video_size]
 
     def _load_frames(self, clip: Clip) -> np.ndarray:

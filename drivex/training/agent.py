@@ -209,7 +209,7 @@ def _hazard_detector(recipe: Recipe, data: Path, out: Path, progress: bool) -> N
 
 
 def make_env(recipe: Recipe, clips: Sequence[Clip], observer: AttentionObserver, out: Path | None,
-             has_fixations: bool, device: str | None = None) -> DashcamEnv:
+             has_fixations: bool, device: str | None = None, aspect_hw: tuple[int, int] | None = None) -> DashcamEnv:
     budget = int(recipe.env.cache_gb * (1 << 30))
     cache = None
     if recipe.env.cache != "none":
@@ -218,7 +218,7 @@ def make_env(recipe: Recipe, clips: Sequence[Clip], observer: AttentionObserver,
     reward = replace(recipe.reward, use_fixation_reward=recipe.reward.use_fixation_reward and has_fixations)
     return DashcamEnv(list(clips), observer, EnvConfig(batch_size=recipe.env.batch_size), reward_config=reward,
                       bottom_up_cache=cache, frame_cache=FrameCache(budget) if cache is not None else None,
-                      device=device or recipe.train.device)
+                      device=device or recipe.train.device, aspect_hw=aspect_hw)
 
 
 def validation_row(pred: Predictions) -> dict[str, float | None]:

@@ -171,7 +171,9 @@ def predict(env: DashcamEnv, learner: Learner, clips: Sequence[Clip], batch_size
             gt_fix[i, T - 1:] = 0.0
             boxes = clip.hazard_boxes()
             if boxes is not None and any(b is not None for b in boxes):
-                ha = hazard_attention(_hazard_maps(env, clip, fused_steps[k, :T]), boxes[:T], clip.video_size)
+                lb = env.letterbox(clip)  # boxes in the video's pixels, maps over the part of it fitted
+                ha = hazard_attention(_hazard_maps(env, clip, fused_steps[k, :T]), [lb.view_box(b) for b in boxes[:T]],
+                                      lb.view_wh)
                 if ha.n_scored:
                     ratios.append(ha.mean)
     toas = np.array([c.toa_s for c in clips], np.float64)
