@@ -588,3 +588,17 @@ def test_explain_crops_footage_of_another_aspect_to_the_training_one(trained, ti
     padded = list(VideoExplainer(run, tall, interval=5, annotations=ann, fit="pad"))
     assert padded[0].frame.shape[:2] == (h + 32, w) and padded[0].gt_fixation_video_xy == (60.0, 40.0)
     assert VideoExplainer(run, src, interval=5).frame_crop is None  # the training aspect: nothing cut
+
+
+def test_an_ensemble_that_would_cut_a_video_two_ways_is_refused(trained, tiny_data):
+    import dataclasses
+
+    from drivex.errors import DrivexError
+    from drivex.explain.runner import EnsembleExplainer
+
+    video = tiny_data / "training" / "rgb_videos" / "2" / "001.avi"
+    run = load_run(trained)
+    wide = dataclasses.replace(run, meta={**run.meta, "image_hw": [720, 1280]})  # trained on 16:9 footage
+    with pytest.raises(DrivexError, match="--fit pad"):
+        EnsembleExplainer([run, wide], video)
+    assert len(list(EnsembleExplainer([run, wide], video, fit="pad"))) > 0

@@ -155,6 +155,8 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     records = runner.explain_video(video, run=run or None, interval=interval, annotations=annotations,
                                    precision=precision, device=device, fit=fit)
     # any iterable of records will do (the tests stand one in); only the explainers say they carry a detector map
+    # and what they cut
+    cut = getattr(records, "frame_crop", None)
     with ExplanationLogger(rrd, spawn=spawn, connect=connect, ground_truth=ground_truth, threshold=threshold,
                            recording_name=video.stem, detector=getattr(records, "has_detector", False)) as logger:
         for rec in records:
@@ -165,10 +167,15 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     _warn_if_far_outside(video.name, s["domain_shift"])
     if as_json:
         timing = {"first_frame_s": getattr(records, "first_frame_age_s", None), "process_s": process_age_s()}
-        click.echo(json.dumps({"video": str(video), "rrd": None if rrd is None else str(rrd), **s, **timing}))
+        crop = None if cut is None else {"x": cut.x0, "y": cut.y0, "width": cut.w, "height": cut.h}
+        click.echo(json.dumps({"video": str(video), "rrd": None if rrd is None else str(rrd), "fit": fit,
+                               "crop": crop, **s, **timing}))
     else:
         where = f" -> {rrd} ({rrd.stat().st_size / 1e6:.1f} MB)" if rrd is not None else ""
         click.echo(f"{video.name}: {s['steps']} steps{where}")
+        if cut is not None:
+            click.echo(f"  frame: {info.width}x{info.height} cut to its middle {cut.w}x{cut.h}, the shape the model "
+                       "was trained on (--fit pad keeps the whole frame)")
         click.echo(format_summary(s))
 
 
