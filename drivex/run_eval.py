@@ -13,7 +13,6 @@ import numpy as np
 
 from drivex.data.clip import Clip, check_hazard_boxes
 from drivex.data.datasets import detect_kind, open_dataset
-from drivex.data.preprocess import crop_to_aspect
 from drivex.errors import DrivexError
 from drivex.explain.records import FITS
 from drivex.io.atomic import write_json
@@ -23,7 +22,7 @@ from drivex.metrics.evaluation import PROTOCOLS, Evaluation, evaluate
 from drivex.metrics.oracle import PHASES, clip_phases, phase_peaks
 from drivex.metrics.results import EvalResults, save_results
 from drivex.report.report import ExtraSection, ReportFiles, write_report
-from drivex.runs import load_ensemble
+from drivex.runs import load_ensemble, shared_crop
 from drivex.training.agent import make_env
 from drivex.training.rollout import ensemble_predictions, predict
 
@@ -178,11 +177,9 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
     has_fix = detect_kind(data) == "dada"
     if fit not in FITS:
         raise DrivexError(f"fit must be one of {', '.join(FITS)}, not {fit!r}")
-    aspects = {m.image_hw for m in agents} if fit == "crop" else set()
-    width, height = clips[0].video_size
-    if len({crop_to_aspect(height, width, a) for a in aspects}) > 1:
-        raise DrivexError(f"the runs were trained on footage of different aspect ratios, so they would cut {data}'s "
-                          "clips differently; evaluate them with --fit pad or apart")
+    if fit == "crop":
+        width, height = clips[0].video_size
+        shared_crop(agents, height, width, f"{data}'s clips")
     members = []
     for k, member in enumerate(agents):
         env = make_env(member.recipe, clips, member.observer, None, has_fix,

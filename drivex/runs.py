@@ -31,6 +31,7 @@ from drivex.attention.fusion import FusionConfig
 from drivex.attention.saliency import build_saliency_model, load_saliency_weights
 from drivex.attention.state import StateSpec
 from drivex.config_io import to_dict
+from drivex.data.preprocess import FrameCrop, crop_to_aspect
 from drivex.env.observer import AttentionObserver
 from drivex.errors import DrivexError, WeightsError
 from drivex.explain.domain import DOMAIN, DomainModel, load_domain
@@ -106,8 +107,8 @@ class LoadedRun:
 
     @property
     def image_hw(self) -> tuple[int, int]:
-        """(H, W) of the footage the agent was trained on (DADA-2000's 330x792 for runs that do not say)."""
-        h, w = self.meta.get("image_hw", (330, 792))
+        """(H, W) of the footage the agent was trained on (every checkpoint says: :func:`load_run` needs it)."""
+        h, w = self.meta["image_hw"]
         return int(h), int(w)
 
 
@@ -188,6 +189,16 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
         raise WeightsError(f"{folder / DOMAIN}: has {domain_model.mean.shape[0]} features, not what this run's G "
                            f"gives; refit it with: drivex domain-fit {folder} --data DATA")
     return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta), domain_model)
+
+
+def shared_crop(agents: Sequence[LoadedRun], height: int, width: int, what: str | Path) -> FrameCrop | None:
+    """The one cut (:func:`crop_to_aspect`) that fits a ``height`` x ``width`` video to every agent's training
+    footage; :class:`DrivexError` when agents trained on footage of different shapes would cut it differently."""
+    crops = {crop_to_aspect(height, width, a.image_hw) for a in agents}
+    if len(crops) > 1:
+        raise DrivexError(f"the runs were trained on footage of different aspect ratios, so they would cut {what} "
+                          "differently; use --fit pad, or runs trained on one kind of footage")
+    return crops.pop()
 
 
 def load_ensemble(runs: Sequence[str | Path], device: str = "cpu", precision: str | None = None) -> list[LoadedRun]:

@@ -30,7 +30,7 @@ from drivex.io.prefetch import prefetch
 from drivex.io.video import VideoReader, probe
 from drivex.precision import check_device
 from drivex.proc import process_age_s
-from drivex.runs import LoadedRun, load_ensemble, load_run
+from drivex.runs import LoadedRun, load_ensemble, load_run, shared_crop
 
 #: The model that ships inside the package (trained on drivex's synthetic benchmark).
 BUNDLED_RUN = Path(drivex.__file__).parent / "assets" / "default_run"
@@ -303,11 +303,8 @@ class EnsembleExplainer:
         first = VideoExplainer(agents[0], video, interval, annotations, hook(0), chunk, fit)
         self.members = [first] + [VideoExplainer(a, video, first.interval, annotations, hook(k), chunk, fit)
                                   for k, a in enumerate(agents[1:], start=1)]
-        for m in self.members[1:]:  # the video is decoded (and cropped) once, for all of them
-            if m.frame_crop != first.frame_crop:
-                raise DrivexError(f"{m.agent.checkpoint} was trained on footage of another aspect ratio than "
-                                  f"{first.agent.checkpoint}, so they would crop {video.name} differently; "
-                                  "explain it with fit pad (--fit pad) or with runs of one kind of footage")
+        if fit == "crop":  # the video is decoded (and cut) once, for all of them
+            shared_crop(agents, first.info.height, first.info.width, video.name)
         self.info, self.interval, self.letterbox = first.info, first.interval, first.letterbox
         self.frame_crop = first.frame_crop
         self.crop = first.crop
