@@ -9,7 +9,7 @@
     RUN/state_last.pt      everything needed to resume exactly (learner, replay, RNGs, epoch)
     RUN/metrics.jsonl      one JSON line per epoch
     RUN/train.rrd          training curves (Rerun)
-    RUN/domain.npz         what G's features looked like in training, for the domain-shift score
+    RUN/domain.npz         what the training frames looked like, for the domain-shift score
 
 A checkpoint file ``agent_*.pt`` may be given instead of a folder: its run is the folder it is in.
 """
@@ -94,7 +94,7 @@ class LoadedRun:
     checkpoint: Path
     meta: dict
     domain: DomainModel | None = None
-    """What G's features looked like in training (RUN/domain.npz), for the domain-shift score; None if absent."""
+    """What the training frames looked like (RUN/domain.npz), for the domain-shift score; None if absent."""
 
     @property
     def step_fps(self) -> float:
@@ -186,8 +186,9 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
                                f"state-bounds {folder} --data DATA")
     domain_model = load_domain(folder / DOMAIN) if domain else None
     if domain_model is not None and not domain_model.fits(VOLUME_CHANNELS):
-        raise WeightsError(f"{folder / DOMAIN}: has {domain_model.mean.shape[0]} features, not what this run's G "
-                           f"gives; refit it with: drivex domain-fit {folder} --data DATA")
+        raise WeightsError(f"{folder / DOMAIN}: has {domain_model.mean.shape[0]} features, its "
+                           f"{domain_model.features!r} features are {domain_model.expected_size(VOLUME_CHANNELS)} "
+                           f"long here; refit it with: drivex domain-fit {folder} --data DATA")
     return LoadedRun(folder, recipe, observer, learner, ckpt, dict(meta), domain_model)
 
 

@@ -26,6 +26,9 @@ def test_bundled_model_explains_the_real_clip(tmp_path):
     assert summary["steps"] == 56 and summary["toa_s"] is None  # 221 frames at 25 fps, every 4th
     # 960x540 is taller than the bundled model's 2.4:1 training footage: its middle 960x400 rows are explained
     assert summary["fit"] == "crop" and summary["crop"] == {"x": 0, "y": 70, "width": 960, "height": 400}
+    # real footage reads as outside the synthetic training: past the 99th percentile of held-out synthetic
+    # frames on average (1.3 measured; the held-out synthetic clips of fresh seeds stay below 1.24)
+    assert summary["domain_shift"] > 1.0
     verify = subprocess.run(["rerun", "rrd", "verify", str(out)], capture_output=True, text=True)
     assert verify.returncode == 0, verify.stderr
     from rerun.chunk import RrdReader

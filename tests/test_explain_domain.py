@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from drivex.errors import WeightsError
-from drivex.explain.domain import domain_features, fit_domain, load_domain
+from drivex.explain.domain import domain_features, fit_domain, load_domain, texture_statistics
 
 
 def gaussian(n, d=8, shift=0.0, seed=0):
@@ -29,12 +29,16 @@ def test_calibration_puts_the_held_out_99th_percentile_at_one():
 
 
 def test_save_load_round_trip_and_bad_files(tmp_path):
-    model = fit_domain(gaussian(500), gaussian(200, seed=1))
+    model = fit_domain(gaussian(500), gaussian(200, seed=1), features="g")
     model.save(tmp_path / "domain.npz")
     loaded = load_domain(tmp_path / "domain.npz")
     x = gaussian(10, seed=4)
     np.testing.assert_allclose(loaded.score(x), model.score(x))
     assert loaded.features == "g" and loaded.fits(4) and not loaded.fits(3)
+    texture = fit_domain(gaussian(500, d=30), gaussian(200, d=30, seed=1))  # the default: G's size does not matter
+    texture.save(tmp_path / "texture.npz")
+    loaded = load_domain(tmp_path / "texture.npz")
+    assert loaded.features == "texture" and loaded.fits(64) and loaded.fits(3) and not model.fits(15)
     # a file from before the feature set was recorded holds G's features and the 17 image statistics
     legacy = {k: v for k, v in np.load(tmp_path / "domain.npz").items() if k != "features"}
     np.savez(tmp_path / "legacy.npz", **legacy)
@@ -53,13 +57,13 @@ def test_save_load_round_trip_and_bad_files(tmp_path):
         load_domain(tmp_path / "nan.npz")
 
 
-def test_features_are_channel_means_and_maxima_and_legacy_ones_add_image_statistics():
+def test_g_features_are_channel_means_and_maxima_and_legacy_ones_add_image_statistics():
     v = torch.zeros(2, 3, 4, 5)
     v[0, 1, 2, 3] = 10.0
     frames = np.zeros((2, 40, 64, 3), np.uint8)
     frames[0, 10:30, :] = 255  # white inside the region (rows 10-30), black padding around it
     frames[1, 10:30, ::2] = 255  # stripes: the same mean, much more texture
-    g = domain_features(v, frames, (10, 30, 0, 64))
+    g = domain_features(v, frames, (10, 30, 0, 64), "g")
     assert g.shape == (2, 6) and g[0].tolist() == [0, 0.5, 0, 0, 10, 0] and not g[1].any()
     f = domain_features(v, frames, (10, 30, 0, 64), "g+image")
     assert f.shape == (2, 6 + 17)
@@ -67,3 +71,25 @@ def test_features_are_channel_means_and_maxima_and_legacy_ones_add_image_statist
     stats = f[:, 6:]
     assert stats[0, :3].tolist() == pytest.approx([1, 1, 1]) and stats[0, 13] == pytest.approx(0)  # flat white
     assert stats[1, :3].tolist() == pytest.approx([0.5, 0.5, 0.5], abs=0.02) and stats[1, 13] > 0.5
+
+
+def test_texture_statistics_read_the_picture_s_patterns_whatever_its_brightness():
+    rng = np.random.default_rng(0)
+    flat = np.full((1, 40, 96, 3), 90, np.uint8)
+    t = texture_statistics(flat)
+    assert t.shape == (1, 30)
+    np.testing.assert_allclose(t.reshape(3, 10).sum(axis=1), 1.0)  # each scale's shares sum to 1
+    np.testing.assert_allclose(t.reshape(3, 10)[:, 8], 1.0)  # flat: every neighbour is as bright as the centre
+    grey = rng.integers(0, 128, size=(1, 40, 96), dtype=np.uint8)
+    noise = np.repeat(grey[..., None], 3, axis=-1)
+    brighter = (2 * noise.astype(np.int16) + 1).astype(np.uint8)  # a strictly increasing change of brightness
+    a, b = texture_statistics(noise), texture_statistics(brighter)
+    np.testing.assert_allclose(a[:, :10], b[:, :10])  # full resolution: the very same patterns
+    np.testing.assert_allclose(a, b, atol=0.05)  # the area-averaged scales round a little differently
+    assert np.abs(a - t).sum() > 1.0 and a[0, 9] > 0.2  # noise is mostly non-uniform patterns, flat none
+    # domain_features reads only the picture inside the region, not the letterbox bars around it
+    padded = np.zeros((1, 60, 96, 3), np.uint8)
+    padded[:, 10:50] = noise
+    np.testing.assert_allclose(domain_features(None, padded, (10, 50, 0, 96)), a)
+    with pytest.raises(ValueError, match="at least 3 x 3"):
+        texture_statistics(np.zeros((1, 2, 20, 3), np.uint8))

@@ -262,7 +262,7 @@ def test_domain_shift_reaches_explain_and_domain_fit_refits(trained, tiny_data, 
             assert str(after[key]) == str(value)
         else:
             np.testing.assert_allclose(after[key], value, rtol=1e-6)
-    assert str(after["features"]) == "g" and after["mean"].shape == (128,)  # G's channel means and maxima
+    assert str(after["features"]) == "texture" and after["mean"].shape == (30,)  # 3 scales x 10 patterns
 
 
 def test_a_domain_model_that_does_not_fit_the_run_is_refused_with_the_fix(trained, tiny_data, tmp_path):

@@ -18,11 +18,12 @@ from drivex.errors import DrivexError
                    "held-out tenth of the training clips without one, calibrates).")
 @click.option("--json", "as_json", is_flag=True, help="Print the calibration as one JSON object.")
 def domain_fit(run: Path, data: Path, as_json: bool) -> None:
-    """Fit RUN/domain.npz: the mean and covariance of G's features on the training clips, calibrated so that
-    99 % of the held-out clips' frames score a domain shift below 1.
+    """Fit RUN/domain.npz: the mean and covariance of the frames' texture statistics (local binary patterns of
+    the picture at three scales) on the training clips, calibrated so that 99 % of the held-out clips' frames
+    score a domain shift below 1.
 
-    `drivex train` writes it at the end of training; this command is for runs made before it did, or
-    imported from DRIVE. The file is replaced atomically.
+    `drivex train` writes it at the end of training; this command is for runs made before it did (or with
+    G's features, as earlier versions did), or imported from DRIVE. The file is replaced atomically.
     """
     from drivex.explain.domain import DOMAIN, clip_features, fit_domain
     from drivex.explain.runner import refuse_bundled

@@ -8,16 +8,22 @@ Every explained step is then scored by its Mahalanobis distance from them, divid
     domain_shift = mahalanobis(features) / q99(held-out distances)
 
 So about 1 % of held-out training-like steps score above 1; a clip whose steps score well above 1 on
-average is outside what the model was trained on, and its scores deserve little trust. The features are
-the spatial mean and maximum of each channel of G's feature volume V (2 x 64 numbers: what the scene
-looks like to G, not where the agent looked).
+average is outside what the model was trained on, and its scores deserve little trust.
 
-Domain models fitted by earlier drivex versions also held 17 colour, contrast and texture statistics of the
-frame (``features = "g+image"``); they are still read and scored as fitted. The statistics were dropped
-because they measure what the synthetic world itself varies (night, rain, fog, exposure): on the bundled
-model's benchmark they put two held-out *synthetic* clips at 6.7 and 13 while the real clips of
-``../shared/data/real`` stayed below 1 on them, so the clip-level AUROC of real against held-out
-synthetic clips was 0.92 with them and 1.0 with G's features alone (1.0 either way on the current world).
+The features (``texture``, the default) describe the frame's micro-texture: histograms of rotation-invariant
+uniform local binary patterns (Ojala, Pietikainen and Maenpaa, 2002; 8 neighbours at radius 1) of the grey
+picture at three scales, 3 x 10 numbers (:func:`texture_statistics`). A pattern records only which
+neighbours are at least as bright as the centre, so the histograms do not change with exposure, contrast
+or any other monotonic change of brightness (what the synthetic world's night, rain and fog mostly are),
+while rendered flat shading and the fine clutter of real scenes (foliage, asphalt, signs) differ in them
+strongly.
+
+Earlier feature sets are still read and scored as fitted: ``g``, the spatial mean and maximum of each channel
+of G's feature volume (2 x 64 numbers), and ``g+image``, those and 17 colour, contrast and texture statistics
+(:func:`image_statistics`). G's features told real from synthetic footage mostly by the frame's shape (bars
+of a 16:9 frame letterboxed into a 2.4:1 input); once footage is cut to the training aspect they put the real
+clips of ``../shared/data/real`` inside the held-out synthetic range (AUROC 0.67 to 0.80). The 17 statistics
+measured what the synthetic world itself varies (two held-out synthetic clips at 6.7 and 13).
 """
 
 from __future__ import annotations
@@ -35,29 +41,74 @@ from drivex.explain.records import DOMAIN_SHIFT_WARN  # noqa: F401  (re-exported
 from drivex.io.atomic import atomic_path
 
 DOMAIN = "domain.npz"
-#: What a domain model is fitted on: G's channel means and maxima (``g``, the default), or those and the
-#: 17 :func:`image_statistics` (``g+image``, domain models fitted by earlier versions).
-FEATURE_SETS = ("g", "g+image")
+#: What a domain model is fitted on: the frame's :func:`texture_statistics` (``texture``, the default), G's
+#: channel means and maxima (``g``) or those and the 17 :func:`image_statistics` (``g+image``); the last two
+#: are domain models fitted by earlier versions.
+FEATURE_SETS = ("texture", "g", "g+image")
+DEFAULT_FEATURES = "texture"
 #: How many numbers :func:`image_statistics` gives a frame.
 IMAGE_STATISTICS = 17
+#: The scales (downsampling factors of the grey picture) :func:`texture_statistics` reads patterns at.
+TEXTURE_SCALES = (1, 2, 4)
+#: Labels of a rotation-invariant uniform pattern of 8 neighbours: 0-8 (how many neighbours are at least as
+#: bright as the centre, for the patterns with at most two 0/1 transitions around the circle) and 9 (the rest).
+PATTERN_LABELS = 10
+TEXTURE_STATISTICS = PATTERN_LABELS * len(TEXTURE_SCALES)
 #: Held-out quantile the distances are divided by.
 CALIBRATION_QUANTILE = 0.99
 
 
-def domain_features(volume: torch.Tensor, frames: np.ndarray, region: tuple[int, int, int, int],
-                    features: str = "g") -> np.ndarray:
-    """What a frame looks like, (B, 2C) float64: G's feature volume (B, C, h, w) summarised by each
-    channel's spatial mean and max. With ``features="g+image"`` (B, 2C + 17): also the
-    :func:`image_statistics` of the letterboxed frames (B, H, W, 3) uint8 inside ``region``
-    (y0, y1, x0, x1), the unpadded image."""
+def domain_features(volume: torch.Tensor | None, frames: np.ndarray, region: tuple[int, int, int, int],
+                    features: str = DEFAULT_FEATURES) -> np.ndarray:
+    """What a frame looks like, float64 rows, one per frame of the letterboxed frames (B, H, W, 3) uint8
+    (``region``, (y0, y1, x0, x1), is the unpadded picture in them) and G's feature volume (B, C, h, w)
+    (not read for ``texture``: it may be None there):
+
+    - ``texture`` (B, 30): the :func:`texture_statistics` of the picture;
+    - ``g`` (B, 2C): each channel of the volume summarised by its spatial mean and max;
+    - ``g+image`` (B, 2C + 17): those and the :func:`image_statistics` of the picture.
+    """
     if features not in FEATURE_SETS:
         raise ValueError(f"domain features must be one of {', '.join(FEATURE_SETS)}, got {features!r}")
+    y0, y1, x0, x1 = region
+    if features == "texture":
+        return texture_statistics(np.asarray(frames)[:, y0:y1, x0:x1])
     v = volume.float()
     g = torch.cat([v.mean(dim=(2, 3)), v.amax(dim=(2, 3))], dim=1).cpu().double().numpy()
     if features == "g":
         return g
-    y0, y1, x0, x1 = region
     return np.concatenate([g, image_statistics(np.asarray(frames)[:, y0:y1, x0:x1])], axis=1)
+
+
+def texture_statistics(frames: np.ndarray) -> np.ndarray:
+    """(B, H, W, 3) uint8 RGB -> (B, 30): the share of each rotation-invariant uniform local binary pattern
+    (:data:`PATTERN_LABELS` labels, 8 neighbours at radius 1, a neighbour as bright as the centre counts as
+    brighter) in the grey picture at full, half and quarter resolution (area-averaged). Each scale's 10
+    numbers sum to 1. Any monotonic change of brightness (exposure, contrast, gamma) leaves them as they are."""
+    frames = np.asarray(frames)
+    out = np.zeros((len(frames), TEXTURE_STATISTICS))
+    for i, f in enumerate(frames):
+        grey = cv2.cvtColor(np.ascontiguousarray(f), cv2.COLOR_RGB2GRAY)
+        h, w = grey.shape
+        for j, k in enumerate(TEXTURE_SCALES):
+            g = grey if k == 1 else cv2.resize(grey, (max(3, w // k), max(3, h // k)), interpolation=cv2.INTER_AREA)
+            out[i, j * PATTERN_LABELS:(j + 1) * PATTERN_LABELS] = _pattern_shares(g)
+    return out
+
+
+def _pattern_shares(grey: np.ndarray) -> np.ndarray:
+    """(H, W) uint8 -> (10,) shares of the uniform pattern labels over the pixels with 8 neighbours."""
+    g = grey.astype(np.int16)
+    if min(g.shape) < 3:
+        raise ValueError(f"texture statistics need a picture of at least 3 x 3 pixels, got {g.shape}")
+    centre = g[1:-1, 1:-1]
+    h, w = g.shape
+    # the 8 neighbours in circular order, starting top-left and going clockwise
+    offsets = ((0, 0), (0, 1), (0, 2), (1, 2), (2, 2), (2, 1), (2, 0), (1, 0))
+    bits = np.stack([g[dy:h - 2 + dy, dx:w - 2 + dx] >= centre for dy, dx in offsets])
+    transitions = (bits != np.roll(bits, 1, axis=0)).sum(axis=0)
+    labels = np.where(transitions <= 2, bits.sum(axis=0), PATTERN_LABELS - 1)
+    return np.bincount(labels.ravel(), minlength=PATTERN_LABELS) / labels.size
 
 
 def image_statistics(frames: np.ndarray) -> np.ndarray:
@@ -103,12 +154,18 @@ class DomainModel:
     """(3,) domain shift of held-out steps at the 50th, 95th and 99th percentile (the last is 1)."""
     n_train: int
     n_held_out: int
-    features: str = "g"
+    features: str = DEFAULT_FEATURES
     """Which :data:`FEATURE_SETS` entry the model was fitted on (what :func:`domain_features` must compute)."""
 
+    def expected_size(self, channels: int) -> int:
+        """How many numbers :func:`domain_features` gives a frame for the model's feature set and a G with
+        ``channels`` feature channels (the texture statistics do not depend on G)."""
+        return {"texture": TEXTURE_STATISTICS, "g": 2 * channels, "g+image": 2 * channels + IMAGE_STATISTICS}[
+            self.features]
+
     def fits(self, channels: int) -> bool:
-        """Whether the model was fitted on the features of a G with ``channels`` feature channels."""
-        return self.mean.shape[0] == 2 * channels + (IMAGE_STATISTICS if self.features == "g+image" else 0)
+        """Whether the model was fitted on features as long as :meth:`expected_size`."""
+        return self.mean.shape[0] == self.expected_size(channels)
 
     def distance(self, features: np.ndarray) -> np.ndarray:
         """(N, D) -> (N,) Mahalanobis distances."""
@@ -126,7 +183,7 @@ class DomainModel:
                      features=np.str_(self.features))
 
 
-def fit_domain(train: np.ndarray, held_out: np.ndarray, features: str = "g") -> DomainModel:
+def fit_domain(train: np.ndarray, held_out: np.ndarray, features: str = DEFAULT_FEATURES) -> DomainModel:
     """Fit on training features (N, D) and calibrate on held-out ones (M, D), both from ``features``."""
     from sklearn.covariance import LedoitWolf
 
@@ -168,11 +225,12 @@ def load_domain(path: str | Path) -> DomainModel | None:
     return model
 
 
-def clip_features(env, clips: Iterable, features: str = "g") -> np.ndarray:
+def clip_features(env, clips: Iterable, features: str = DEFAULT_FEATURES) -> np.ndarray:
     """Domain features of every step of ``clips``, through ``env``'s frame and bottom-up caches."""
     rows = []
     for clip in clips:
         frames = env.frames_of(clip)
         region = env.letterbox(clip).image_region(frames.shape[1:3])
-        rows.append(domain_features(env.bottom_up_of(clip).volume, frames, region, features))
+        volume = None if features == "texture" else env.bottom_up_of(clip).volume  # no G pass where none is read
+        rows.append(domain_features(volume, frames, region, features))
     return np.concatenate(rows) if rows else np.zeros((0, 0))

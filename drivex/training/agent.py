@@ -450,8 +450,8 @@ def _across_ranks(ctx: DistContext, row: dict, learner) -> dict:
 
 def write_domain_model(out: Path, env: DashcamEnv, train: Sequence[Clip], held_env: DashcamEnv,
                        held: Sequence[Clip]) -> None:
-    """RUN/domain.npz: what G's features looked like in training, calibrated on the held-out clips, so
-    `drivex explain` can say how far a video is from them (:mod:`drivex.explain.domain`)."""
+    """RUN/domain.npz: what the training frames looked like (their texture statistics), calibrated on the
+    held-out clips, so `drivex explain` can say how far a video is from them (:mod:`drivex.explain.domain`)."""
     from drivex.explain.domain import DOMAIN, clip_features, fit_domain
 
     fit_domain(clip_features(env, train), clip_features(held_env, held)).save(out / DOMAIN)
