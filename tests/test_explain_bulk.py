@@ -67,8 +67,12 @@ def test_a_further_value_becomes_a_column_without_other_changes(tmp_path):
     assert list(table[0])[-1] == "domain_shift"
     assert {r["clip"]: r["domain_shift"] for r in table} == {"high": "", "low": "0.31", "bad": ""}
     assert json.loads((tmp_path / "summary.json").read_text())["columns"][-1] == "domain_shift"
+    rows[0].extra["crop"] = {"x": 0, "y": 70, "width": 960, "height": 400}
+    write_summaries(tmp_path, rows)
+    table = {r["clip"]: r for r in csv.DictReader((tmp_path / "summary.csv").open())}
+    assert table["low"]["crop"] == "x=0 y=70 width=960 height=400" and table["high"]["crop"] == ""
     page = write_index(tmp_path, rows, "t", 0.5).read_text()
-    assert "domain_shift: 0.310" in page
+    assert "domain_shift: 0.310" in page and "crop: x=0 y=70 width=960 height=400" in page
 
 
 def test_index_lists_clips_by_max_score_with_the_open_command(tmp_path):
@@ -92,7 +96,9 @@ def test_bulk_explain_end_to_end(footage, tmp_path):
     # One clip failed: reported, the others explained, exit status 2 with one line naming it.
     assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr[-2000:]
     err = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert len(err) == 1 and "1 of 3 clips failed" in err[0] and "broken" in err[0]
+    assert len(err) == 2 and "1 of 3 clips failed" in err[1] and "broken" in err[1]
+    # and one warning for the clips unlike anything the model was trained on (these test patterns are)
+    assert "2 of 3 clips are far outside what the model was trained on" in err[0] and "a, b" in err[0]
     assert "2 of 3 clips explained" in res.stdout and str(out / "index.html") in res.stdout
     table = list(csv.DictReader((out / "summary.csv").open()))
     assert sorted(r["clip"] for r in table) == ["a", "b", "broken"]
@@ -102,6 +108,11 @@ def test_bulk_explain_end_to_end(footage, tmp_path):
     assert by_clip["a"]["steps"] == "8" and by_clip["b"]["steps"] == "6"
     assert float(by_clip["a"]["duration_s"]) == pytest.approx(8 / 6, abs=0.01)
     assert by_clip["broken"]["status"] == "failed" and "cannot decode" in by_clip["broken"]["error"]
+    # a is 16:9, cut to the bundled model's 2.4:1 (its middle 96x40 rows); b is 2.4:1 already, so uncut
+    assert by_clip["a"]["crop"] == "x=0 y=7 width=96 height=40" and by_clip["b"]["crop"] == ""
+    rows = {r["clip"]: r for r in json.loads((out / "summary.json").read_text())["rows"]}
+    assert rows["a"]["crop"] == {"x": 0, "y": 7, "width": 96, "height": 40} and rows["b"].get("crop") is None
+    assert all(float(r["domain_shift"]) > 1.5 for r in ok)
     for r in ok:
         for name in ("recording", "timeline", "thumbnail"):
             assert (out / r[name]).stat().st_size > 0, (r["clip"], name)

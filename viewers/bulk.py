@@ -55,6 +55,8 @@ def explain_clip(agents, video: Path, name: str, out: Path, options: BulkOptions
     # probes the video: bad files fail here
     explainer = EnsembleExplainer(agents, video, options.interval, fit=options.fit)
     row = ClipSummary(clip=name, video=str(video), duration_s=float(explainer.info.duration_s))
+    if explainer.frame_crop is not None:  # the window of each frame the model saw (--fit crop)
+        row.extra["crop"] = explainer.frame_crop.as_dict()
     rrd = out / CLIPS / f"{name}.rrd"
     tracker = PeakTracker()
     with ExplanationLogger(rrd, threshold=options.threshold, recording_name=name,

@@ -40,6 +40,16 @@ def _warn_if_far_outside(name: str, mean_shift: float | None) -> None:
                    f"shift {mean_shift:.1f}, above {DOMAIN_SHIFT_WARN:g}); its scores deserve little trust", err=True)
 
 
+def _warn_if_many_far_outside(rows) -> None:
+    """One stderr warning for the clips of a bulk explanation whose mean domain shift is above the warning level."""
+    far = [r for r in rows if (r.extra.get("domain_shift") or 0.0) > DOMAIN_SHIFT_WARN]
+    if far:
+        names = ", ".join(r.clip for r in far[:3]) + (" ..." if len(far) > 3 else "")
+        click.echo(f"drivex: warning: {len(far)} of {len(rows)} clips are far outside what the model was trained on "
+                   f"(mean domain shift above {DOMAIN_SHIFT_WARN:g}: {names}); their scores deserve little trust",
+                   err=True)
+
+
 def format_summary(s: dict) -> str:
     """Human-readable lines: first alarm, max score, TTA (and the domain shift when the run measures it)."""
     alarm = "none" if s["first_alarm_s"] is None else f"{s['first_alarm_s']:.2f} s (step {s['first_alarm_step']})"
@@ -167,7 +177,7 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     _warn_if_far_outside(video.name, s["domain_shift"])
     if as_json:
         timing = {"first_frame_s": getattr(records, "first_frame_age_s", None), "process_s": process_age_s()}
-        crop = None if cut is None else {"x": cut.x0, "y": cut.y0, "width": cut.w, "height": cut.h}
+        crop = None if cut is None else cut.as_dict()
         click.echo(json.dumps({"video": str(video), "rrd": None if rrd is None else str(rrd), "fit": fit,
                                "crop": crop, **s, **timing}))
     else:
@@ -199,6 +209,7 @@ def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet
     options = BulkOptions(runs=run, interval=interval, threshold=threshold, fit=fit)
     rows = explain_many(videos, out, options, progress=not quiet)
     failed = [r for r in rows if r.status != "ok"]
+    _warn_if_many_far_outside(rows)
     if as_json:
         click.echo(json.dumps({"out": str(out), "clips": [r.row() for r in rows]}))
     else:

@@ -32,6 +32,10 @@ class FrameCrop:
     h: int
     w: int
 
+    def as_dict(self) -> dict[str, int]:
+        """``{"x", "y", "width", "height"}`` of the window in the whole frame's pixels, as the CLI's JSON says it."""
+        return {"x": self.x0, "y": self.y0, "width": self.w, "height": self.h}
+
     def apply(self, image: np.ndarray) -> np.ndarray:
         """(src_h, src_w[, C]) -> (h, w[, C]), contiguous."""
         return np.ascontiguousarray(image[self.y0:self.y0 + self.h, self.x0:self.x0 + self.w])

@@ -134,12 +134,19 @@ def columns_of(rows: Iterable[ClipSummary]) -> list[str]:
     return [*COLUMNS, *extra]
 
 
+def describe(v: Any) -> str:
+    """A further value as one line of text: a mapping (e.g. a crop) as ``key=value`` pairs, anything else as is."""
+    if isinstance(v, dict):
+        return " ".join(f"{k}={describe(x)}" for k, x in v.items())
+    return str(v)
+
+
 def _csv_value(v: Any) -> str:
     if v is None:
         return ""
     if isinstance(v, float):
         return "" if not math.isfinite(v) else f"{v:.6g}"
-    return str(v)
+    return describe(v)
 
 
 def earlier_rows(out: Path, meta: dict[str, Any], again: Iterable[str]) -> list[ClipSummary]:

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from drivex.explain.bulk import INDEX_HTML, ClipSummary
+from drivex.explain.bulk import INDEX_HTML, ClipSummary, describe
 from drivex.explain.records import ExplanationRecord
 from drivex.io.atomic import atomic_open, atomic_path
 
@@ -74,7 +74,7 @@ def _entry(r: ClipSummary) -> str:
     if r.status != "ok":
         return (f'<tr class="failed"><td>{e(r.clip)}</td><td colspan="3">failed: {e(r.error or "unknown error")}'
                 f'</td></tr>')
-    extras = "".join(f"<br>{e(k)}: {e(_fmt(v, digits=3) if isinstance(v, float) else str(v))}"
+    extras = "".join(f"<br>{e(k)}: {e(_fmt(v, digits=3) if isinstance(v, float) else describe(v))}"
                      for k, v in r.extra.items())
     figures = "".join(f'<img src="{e(src)}" alt="{e(alt)}">' for src, alt in
                       ((r.thumbnail, "peak frame"), (r.timeline, "score timeline")) if src)
