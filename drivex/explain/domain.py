@@ -22,7 +22,7 @@ Earlier feature sets are still read and scored as fitted: ``g``, the spatial mea
 of G's feature volume (2 x 64 numbers), and ``g+image``, those and 17 colour, contrast and texture statistics
 (:func:`image_statistics`). G's features told real from synthetic footage mostly by the frame's shape (bars
 of a 16:9 frame letterboxed into a 2.4:1 input); once footage is cut to the training aspect they put the real
-clips of ``../shared/data/real`` inside the held-out synthetic range (AUROC 0.67 to 0.80). The 17 statistics
+clips of ``../shared/data/real`` among the held-out synthetic ones (AUROC 0.75 to 0.86). The 17 statistics
 measured what the synthetic world itself varies (two held-out synthetic clips at 6.7 and 13).
 """
 
