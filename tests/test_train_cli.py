@@ -587,6 +587,11 @@ def test_explain_crops_footage_of_another_aspect_to_the_training_one(trained, ti
     assert records[0].gt_fixation_video_xy == (60.0, 24.0) and records[0].hazard_box == (10.0, 4.0, 50.0, 44.0)
     padded = list(VideoExplainer(run, tall, interval=5, annotations=ann, fit="pad"))
     assert padded[0].frame.shape[:2] == (h + 32, w) and padded[0].gt_fixation_video_xy == (60.0, 40.0)
+    # mirrored as well (--mirror): the cut picture flipped, the annotations with it (x -> width - x)
+    flipped = list(VideoExplainer(run, tall, interval=5, annotations=ann, mirror=True))
+    np.testing.assert_array_equal(flipped[0].frame, records[0].frame[:, ::-1])
+    assert flipped[0].gt_fixation_video_xy == (w - 60.0, 24.0)
+    assert flipped[0].hazard_box == (w - 50.0, 4.0, w - 10.0, 44.0)
     assert VideoExplainer(run, src, interval=5).frame_crop is None  # the training aspect: nothing cut
 
 

@@ -28,8 +28,8 @@ def fake_runner(monkeypatch):
     mod.calls = []
 
     def explain_video(video_path, run=None, interval=None, annotations=None, precision="auto", device="cpu",
-                      fit="crop"):
-        mod.calls.append((video_path, run, interval, annotations, precision, fit))
+                      fit="crop", mirror=False):
+        mod.calls.append((video_path, run, interval, annotations, precision, fit, mirror))
         yield from make_records(12, hazard=True)
 
     mod.explain_video = explain_video
@@ -67,6 +67,9 @@ def test_explain_fits_by_crop_unless_told(fake_runner, tmp_path):
     assert fake_runner.calls[-1][5] == "pad"
     res = CliRunner().invoke(cli.explain, args + ["--fit", "stretch"])
     assert res.exit_code == 2 and "stretch" in res.output
+    assert fake_runner.calls[-1][6] is False  # frames are flipped only when asked
+    res = CliRunner().invoke(cli.explain, args + ["--mirror", "--json"])
+    assert res.exit_code == 0 and fake_runner.calls[-1][6] is True and json.loads(res.output)["mirror"] is True
 
 
 def test_explain_text_summary(fake_runner, tmp_path):

@@ -33,6 +33,8 @@ class BulkOptions:
     """Alarm threshold for the first alarm and the timeline."""
     fit: str = "crop"
     """How a video of another aspect ratio than the training footage is fitted (drivex.explain.records.FITS)."""
+    mirror: bool = False
+    """Flip every frame left-right before the model sees it (footage from left-hand traffic)."""
 
 
 def prepare_out(out: Path, force: bool) -> None:
@@ -42,7 +44,7 @@ def prepare_out(out: Path, force: bool) -> None:
         # interrupted before its first clip) do not count
         raise DrivexError(f"{out}: exists and is not empty; pass --force to write into it (the clips explained "
                           "again are replaced; the others' recordings stay, and their rows too where the same "
-                          "run, threshold, --interval and --fit made them)")
+                          "run, threshold, --interval, --fit and --mirror made them)")
     (out / CLIPS).mkdir(parents=True, exist_ok=True)
 
 
@@ -53,7 +55,7 @@ def explain_clip(agents, video: Path, name: str, out: Path, options: BulkOptions
     from viewers.rerun_log import ExplanationLogger
 
     # probes the video: bad files fail here
-    explainer = EnsembleExplainer(agents, video, options.interval, fit=options.fit)
+    explainer = EnsembleExplainer(agents, video, options.interval, fit=options.fit, mirror=options.mirror)
     row = ClipSummary(clip=name, video=str(video), duration_s=float(explainer.info.duration_s))
     if explainer.frame_crop is not None:  # the window of each frame the model saw (--fit crop)
         row.extra["crop"] = explainer.frame_crop.as_dict()
@@ -98,7 +100,7 @@ def explain_many(videos: Sequence[Path], out: Path, options: BulkOptions, progre
     agents = resolve_runs(options.runs or None)  # once for all clips; a bad run fails here, before any clip
     rows: list[ClipSummary] = []
     meta = {"run": ", ".join(map(str, options.runs)) or "bundled model", "threshold": options.threshold,
-            "interval": options.interval, "fit": options.fit}
+            "interval": options.interval, "fit": options.fit, "mirror": options.mirror}
     names = clip_names(videos)
     kept = earlier_rows(out, meta, names)  # an earlier explanation into OUT (with --force) keeps its other clips
     bar = Progress(list(zip(videos, names, strict=True)), "explain", enabled=progress)

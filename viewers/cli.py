@@ -74,6 +74,9 @@ def format_summary(s: dict) -> str:
 RRD_MAGIC = b"RRF"
 
 
+MIRROR_HELP = ("Flip every frame left-right before the model sees it: footage from left-hand traffic for a run "
+               "trained on right-hand traffic (the bundled model, DADA-2000, DAD). Maps, fixations and "
+               "annotations are then of the flipped picture.")
 FIT_HELP = ("How a video of another aspect ratio than the run's training footage is fitted into the model: crop "
             "cuts it, centred, to the training aspect (a 16:9 dashcam clip loses rows above and below for a model "
             "trained on 2.4:1 footage such as the synthetic benchmark's or DADA-2000's), so the agent sees the "
@@ -90,8 +93,8 @@ FIT_HELP = ("How a video of another aspect ratio than the run's training footage
               help="Bulk: explain every video given or found in the folders (recursively) into DIR: one recording "
                    "per clip, summary.csv, summary.json and index.html sorted by max score.")
 @click.option("--force", is_flag=True, help="With --out: write into a DIR that is not empty (clips given again are "
-              "replaced, the others' rows kept if the same run, threshold, interval and fit made them); with --rrd: "
-              "replace a file that is not a Rerun recording.")
+              "replaced, the others' rows kept if the same run, threshold, interval, fit and mirror made them); "
+              "with --rrd: replace a file that is not a Rerun recording.")
 @click.option("--quiet", is_flag=True, help="With --out: no progress bar.")
 @click.option("--run", "run", type=click.Path(exists=True, path_type=Path), multiple=True,
               help="Trained run folder, or one of its agent_*.pt checkpoints (default: the bundled model, trained "
@@ -114,11 +117,12 @@ FIT_HELP = ("How a video of another aspect ratio than the run's training footage
                    "else fp32.")
 @click.option("--device", default="cpu", show_default=True, help="cpu or cuda[:N].")
 @click.option("--fit", type=click.Choice(FITS), default="crop", show_default=True, help=FIT_HELP)
+@click.option("--mirror", is_flag=True, help=MIRROR_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
 def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force: bool, quiet: bool,
             run: tuple[Path, ...],
             interval: int | None, annotations: Path | None, spawn: bool, connect: str | None, threshold: float,
-            precision: str, device: str, fit: str, as_json: bool) -> None:
+            precision: str, device: str, fit: str, mirror: bool, as_json: bool) -> None:
     """Run the agent over VIDEO and record its attention maps, fixations and accident score.
 
     Open the recording with `rerun OUT.rrd` (or `drivex app VIDEO` for the interactive what-if app).
@@ -134,7 +138,7 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     """
     if out is not None or len(inputs) > 1 or inputs[0].is_dir():
         _explain_bulk(inputs, out, force, quiet, run, interval, annotations, rrd, spawn, connect, threshold, fit,
-                      as_json)
+                      mirror, as_json)
         return
     video = inputs[0]
     if spawn and connect is not None:
@@ -163,7 +167,7 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     from viewers.rerun_log import ExplanationLogger
 
     records = runner.explain_video(video, run=run or None, interval=interval, annotations=annotations,
-                                   precision=precision, device=device, fit=fit)
+                                   precision=precision, device=device, fit=fit, mirror=mirror)
     # any iterable of records will do (the tests stand one in); only the explainers say they carry a detector map
     # and what they cut
     cut = getattr(records, "frame_crop", None)
@@ -179,19 +183,21 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
         timing = {"first_frame_s": getattr(records, "first_frame_age_s", None), "process_s": process_age_s()}
         crop = None if cut is None else cut.as_dict()
         click.echo(json.dumps({"video": str(video), "rrd": None if rrd is None else str(rrd), "fit": fit,
-                               "crop": crop, **s, **timing}))
+                               "crop": crop, "mirror": mirror, **s, **timing}))
     else:
         where = f" -> {rrd} ({rrd.stat().st_size / 1e6:.1f} MB)" if rrd is not None else ""
         click.echo(f"{video.name}: {s['steps']} steps{where}")
         if cut is not None:
             click.echo(f"  frame: {info.width}x{info.height} cut to its middle {cut.w}x{cut.h}, the shape the model "
                        "was trained on (--fit pad keeps the whole frame)")
+        if mirror:
+            click.echo("  frames flipped left-right (--mirror): the maps and fixations are of the mirrored picture")
         click.echo(format_summary(s))
 
 
 def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet: bool, run: tuple[Path, ...],
                   interval: int | None, annotations: Path | None, rrd: Path | None, spawn: bool, connect: str | None,
-                  threshold: float, fit: str, as_json: bool) -> None:
+                  threshold: float, fit: str, mirror: bool, as_json: bool) -> None:
     if out is None:
         raise click.UsageError("several videos or a folder need --out DIR (--rrd takes one video)")
     for given, name in ((rrd, "--rrd"), (annotations, "--annotations"), (connect, "--connect")):
@@ -206,7 +212,7 @@ def _explain_bulk(inputs: tuple[Path, ...], out: Path | None, force: bool, quiet
     prepare_out(out, force)
     if not quiet:
         click.echo(f"explaining {len(videos)} video(s) into {out}", err=True)
-    options = BulkOptions(runs=run, interval=interval, threshold=threshold, fit=fit)
+    options = BulkOptions(runs=run, interval=interval, threshold=threshold, fit=fit, mirror=mirror)
     rows = explain_many(videos, out, options, progress=not quiet)
     failed = [r for r in rows if r.status != "ok"]
     _warn_if_many_far_outside(rows)
@@ -292,8 +298,9 @@ def _require_bindable(host: str, port: int) -> None:
               help="What the saliency model runs in: auto = bf16 where the CPU (AMX / AVX512-BF16) or GPU has it, "
                    "else fp32.")
 @click.option("--fit", type=click.Choice(FITS), default="crop", show_default=True, help=FIT_HELP)
+@click.option("--mirror", is_flag=True, help=MIRROR_HELP)
 def app(source: Path | None, host: str, port: int, run: tuple[Path, ...], annotations: Path | None,
-        interval: int | None, precision: str, fit: str) -> None:
+        interval: int | None, precision: str, fit: str, mirror: bool) -> None:
     """Interactive browser app: play an explained video, switch attention layers, click to ask
     "what if it had looked here?".
 
@@ -314,10 +321,10 @@ def app(source: Path | None, host: str, port: int, run: tuple[Path, ...], annota
     runner = _runner()
     if source is None or source.is_file():
         session = runner.make_session(video_path=source, run=run or None, annotations=annotations, interval=interval,
-                                      precision=precision, fit=fit)
+                                      precision=precision, fit=fit, mirror=mirror)
     else:  # a run folder: its own example clip (with any --run beside it, as an ensemble)
         session = runner.make_session(video_path=None, run=(source, *run), interval=interval, precision=precision,
-                                      fit=fit)
+                                      fit=fit, mirror=mirror)
     shifts = [r.domain_shift for r in session.records if r.domain_shift is not None]
     _warn_if_far_outside(session.title, sum(shifts) / len(shifts) if shifts else None)  # the panel: each step's
     if host not in ("127.0.0.1", "localhost", "::1"):

@@ -23,6 +23,21 @@ DRIVE_STD = (0.277, 0.280, 0.277)
 ASPECT_TOLERANCE = 0.02
 
 
+def mirror_point(point_xy: tuple[float, float] | None, width: int) -> tuple[float, float] | None:
+    """A point in a ``width``-pixel-wide frame -> the same point in the frame flipped left-right (None stays
+    None): ``x -> width - x``, as :meth:`drivex.data.clip.Clip.mirror` moves fixations."""
+    if point_xy is None:
+        return None
+    return float(np.clip(width - point_xy[0], 0, width - 1)), float(point_xy[1])
+
+
+def mirror_box(box: tuple[float, float, float, float] | None, width: int) -> tuple[float, float, float, float] | None:
+    """An (x0, y0, x1, y1) box -> the same box in the frame flipped left-right (None stays None)."""
+    if box is None:
+        return None
+    return float(width - box[2]), float(box[1]), float(width - box[0]), float(box[3])
+
+
 @dataclass(frozen=True)
 class FrameCrop:
     """A centred window of a ``(src_h, src_w)`` frame: rows ``y0:y0 + h``, columns ``x0:x0 + w``."""

@@ -152,14 +152,16 @@ def _csv_value(v: Any) -> str:
 def earlier_rows(out: Path, meta: dict[str, Any], again: Iterable[str]) -> list[ClipSummary]:
     """The rows an earlier explanation into ``out`` left that this one keeps: those of clips not explained
     ``again`` whose recording is still there (failed ones too), when ``summary.json`` says the same ``meta``
-    (run, threshold, frame interval and fit). Nothing when there is no summary, it cannot be read, or another
-    model made it:
-    rows of two models in one table would read as one model's."""
+    (run, threshold, frame interval, fit and mirror). Nothing when there is no summary, it cannot be read, or
+    another model made it: rows of two models in one table would read as one model's."""
     try:
         doc = json.loads((out / SUMMARY_JSON).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return []
-    if not isinstance(doc, dict) or any(doc.get(k) != v for k, v in meta.items()):
+    if not isinstance(doc, dict):
+        return []
+    doc = {"mirror": False, **doc}  # summaries from before --mirror were of frames as they are
+    if any(doc.get(k) != v for k, v in meta.items()):
         return []
     skip, kept = set(again), []
     for item in doc.get("rows", []) if isinstance(doc.get("rows"), list) else []:

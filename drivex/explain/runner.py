@@ -20,7 +20,7 @@ import torch
 
 import drivex
 from drivex.agents import LSTMState, zero_lstm_state
-from drivex.data.preprocess import FrameCrop, Letterbox, crop_to_aspect
+from drivex.data.preprocess import FrameCrop, Letterbox, crop_to_aspect, mirror_box, mirror_point
 from drivex.env.observer import BottomUp, model_input, split_motion
 from drivex.errors import DrivexError
 from drivex.explain.domain import domain_features
@@ -97,6 +97,9 @@ class VideoExplainer:
     chunk: int = CHUNK
     fit: str = "crop"
     """How the frame is fitted to the run's training aspect (:data:`FITS`)."""
+    mirror: bool = False
+    """Flip every frame left-right before the agent sees it (after the crop): footage from left-hand traffic
+    for a run trained on right-hand traffic. Records, and annotations with them, are of the flipped frame."""
     info: object = field(init=False)
     first_frame_age_s: float | None = field(init=False, default=None)
     """Age of the process when the first frame was decoded (start-up: imports, loading the run)."""
@@ -132,6 +135,8 @@ class VideoExplainer:
                 self.first_frame_age_s = process_age_s()
             if self.frame_crop is not None:
                 frame = frame._replace(rgb=self.frame_crop.apply(frame.rgb))
+            if self.mirror:
+                frame = frame._replace(rgb=np.ascontiguousarray(frame.rgb[:, ::-1]))
             chunk.append(frame)
             if len(chunk) == self.chunk:
                 yield chunk, np.stack([self.letterbox.pad_image(f.rgb) for f in chunk])
@@ -189,6 +194,9 @@ class _Walk:
         box = None if ann is None else ann.box_at(frame.index)
         if c is not None:  # the annotations are in the whole frame's pixels, the record in the crop's
             gt_fix, box = c.to_crop(gt_fix), c.box_to_crop(box)
+        if ex.mirror:  # ... and of the flipped frame
+            width = frame.rgb.shape[1]
+            gt_fix, box = mirror_point(gt_fix, width), mirror_box(box, width)
         record = ExplanationRecord(
             step=self.count, frame_index=frame.index, time_s=frame.time_s, frame=frame.rgb,
             bottom_up=maps[0], top_down=maps[1], fused=maps[2], fusion_weight=float(obs.fusion_weight[0]),
@@ -293,20 +301,20 @@ class EnsembleExplainer:
     def __init__(self, agents: Sequence[LoadedRun], video: Path, interval: int | None = None,
                  annotations: ClipAnnotations | None = None,
                  on_step: Callable[[int, int, StepContext], None] | None = None, chunk: int = CHUNK,
-                 fit: str = "crop"):
+                 fit: str = "crop", mirror: bool = False):
         if not agents:
             raise DrivexError("an ensemble needs at least one run")
 
         def hook(k: int) -> Callable[[int, StepContext], None] | None:
             return None if on_step is None else lambda step, ctx: on_step(k, step, ctx)
 
-        first = VideoExplainer(agents[0], video, interval, annotations, hook(0), chunk, fit)
-        self.members = [first] + [VideoExplainer(a, video, first.interval, annotations, hook(k), chunk, fit)
+        first = VideoExplainer(agents[0], video, interval, annotations, hook(0), chunk, fit, mirror)
+        self.members = [first] + [VideoExplainer(a, video, first.interval, annotations, hook(k), chunk, fit, mirror)
                                   for k, a in enumerate(agents[1:], start=1)]
         if fit == "crop":  # the video is decoded (and cut) once, for all of them
             shared_crop(agents, first.info.height, first.info.width, video.name)
         self.info, self.interval, self.letterbox = first.info, first.interval, first.letterbox
-        self.frame_crop = first.frame_crop
+        self.frame_crop, self.mirror = first.frame_crop, mirror
         self.crop = first.crop
 
     @property
@@ -327,18 +335,18 @@ class EnsembleExplainer:
 def explain_video(video: str | Path, run: str | Path | Sequence[str | Path] | None = None,
                   interval: int | None = None, annotations: str | Path | None = None,
                   precision: str | None = "auto", device: str = "cpu",
-                  fit: str = "crop") -> VideoExplainer | EnsembleExplainer:
+                  fit: str = "crop", mirror: bool = False) -> VideoExplainer | EnsembleExplainer:
     """Records of every ``interval``-th frame of ``video`` under ``run`` (default: the bundled model).
 
     ``run`` may be several runs or checkpoints: an ensemble (:class:`EnsembleExplainer`). The explainer
     is returned (iterate over it once); after the first record its ``first_frame_age_s`` tells how long
     the process took to get to the first decoded frame. ``fit`` (:data:`FITS`) says how a video of another
-    aspect ratio than the training footage is fitted."""
+    aspect ratio than the training footage is fitted, ``mirror`` whether its frames are flipped left-right."""
     ann = load_clip_annotations(annotations, video) if annotations is not None else None
     agents = resolve_runs(run, precision, device)
     if len(agents) == 1:
-        return VideoExplainer(agents[0], Path(video), interval, ann, fit=fit)
-    return EnsembleExplainer(agents, Path(video), interval, ann, fit=fit)
+        return VideoExplainer(agents[0], Path(video), interval, ann, fit=fit, mirror=mirror)
+    return EnsembleExplainer(agents, Path(video), interval, ann, fit=fit, mirror=mirror)
 
 
 def load_ground_truth(video: str | Path, annotations: str | Path) -> GroundTruth:
@@ -366,13 +374,15 @@ class ExplainSession:
     """
 
     def __init__(self, agent: LoadedRun | Sequence[LoadedRun], video: Path, interval: int | None = None,
-                 annotations: ClipAnnotations | None = None, threshold: float = 0.5, fit: str = "crop"):
+                 annotations: ClipAnnotations | None = None, threshold: float = 0.5, fit: str = "crop",
+                 mirror: bool = False):
         self.agents = [agent] if isinstance(agent, LoadedRun) else list(agent)
         self.threshold = threshold
         self.title = video.name
         self._contexts: list[list[StepContext]] = [[] for _ in self.agents]
         explainer = EnsembleExplainer(self.agents, video, interval, annotations,
-                                      on_step=lambda k, step, ctx: self._contexts[k].append(ctx), fit=fit)
+                                      on_step=lambda k, step, ctx: self._contexts[k].append(ctx), fit=fit,
+                                      mirror=mirror)
         self.letterbox = explainer.letterbox
         self._crop = explainer.crop
         self.records: list[ExplanationRecord] = list(explainer)
@@ -423,7 +433,7 @@ def _example_video(agent: LoadedRun) -> tuple[Path, ClipAnnotations | None]:
 
 def make_session(video_path: str | Path | None = None, run: str | Path | Sequence[str | Path] | None = None,
                  annotations: str | Path | None = None, interval: int | None = None,
-                 precision: str | None = "auto", fit: str = "crop") -> ExplainSession:
+                 precision: str | None = "auto", fit: str = "crop", mirror: bool = False) -> ExplainSession:
     """A session for the app: a video under a run or an ensemble of runs (default: bundled), or the
     (first) run's own example clip."""
     agents = resolve_runs(run, precision)
@@ -432,4 +442,4 @@ def make_session(video_path: str | Path | None = None, run: str | Path | Sequenc
         video, ann = _example_video(agents[0])
     else:
         video = Path(video_path)
-    return ExplainSession(agents, video, interval, ann, fit=fit)
+    return ExplainSession(agents, video, interval, ann, fit=fit, mirror=mirror)
