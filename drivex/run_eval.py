@@ -142,7 +142,7 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
                  out: str | Path | None = None, progress: bool = True, extra_sections: tuple[ExtraSection, ...] = (),
                  faithfulness_clips: int = 0, precision: str | None = None,
                  protocols: Sequence[str] = tuple(PROTOCOLS), seed: int = DEFAULT_SEED,
-                 fit: str = "crop") -> RunEvaluation:
+                 fit: str = "crop", mirror: bool = False) -> RunEvaluation:
     """Run ``run`` deterministically over ``data``'s ``split``; write results.npz, metrics.json, report.md.
 
     ``run`` may be several runs: an ensemble (:func:`~drivex.training.rollout.ensemble_predictions`), each
@@ -152,7 +152,9 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
     accident clips (:mod:`drivex.explain.faithfulness`). ``precision`` is G's (None: each run's own);
     ``protocols`` are the protocols to score, ``seed`` the random baseline's. ``fit`` (``crop`` or ``pad``)
     says how clips of another aspect ratio than a run's training footage are fitted into its input, as
-    for `drivex explain` (clips of the training aspect are never cut).
+    for `drivex explain` (clips of the training aspect are never cut). ``mirror`` plays every clip flipped
+    left-right (:meth:`~drivex.data.clip.Clip.mirror`: frames, attention maps, fixations and hazard boxes), as
+    `drivex explain --mirror` shows footage.
     """
     runs = [run] if isinstance(run, (str, Path)) else list(run)
     if not runs:
@@ -174,6 +176,8 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
     if not any(c.label == 1 for c in clips):
         raise DrivexError(f"{data}/{split}: no accident clip, so AP and TTA are undefined")
     check_hazard_boxes(clips)  # a synthetic annotation whose boxes do not cover its clip fails before the rollout
+    if mirror:
+        clips = [c.mirror() for c in clips]
     has_fix = detect_kind(data) == "dada"
     if fit not in FITS:
         raise DrivexError(f"fit must be one of {', '.join(FITS)}, not {fit!r}")
@@ -190,7 +194,8 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
     out.mkdir(parents=True, exist_ok=True)
     save_results(out / "results.npz", pred.results)
     write_json(out / SOURCE, {"data": str(Path(data).resolve()), "split": split,
-                              "runs": [str(Path(m.checkpoint).resolve()) for m in agents], "fit": fit})
+                              "runs": [str(Path(m.checkpoint).resolve()) for m in agents], "fit": fit,
+                              "mirror": mirror})
     evaluation = evaluate(pred.results, pred.step_fps, protocols, seed=seed)
     extra = synthetic_figures(pred.results.scores, clips)
     if pred.hazard_ratio is not None:
@@ -210,5 +215,5 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
     source = agent.checkpoint if len(agents) == 1 else ", ".join(str(m.checkpoint) for m in agents)
     report = write_report(out, pred.results, evaluation, extra_sections=sections, faithfulness=faithfulness,
                           title=f"drivex evaluation: {name} on {Path(data).name}/{split}",
-                          source=f"{source} on {data} ({split}, {len(clips)} clips)")
+                          source=f"{source} on {data} ({split}, {len(clips)} clips{', mirrored' if mirror else ''})")
     return RunEvaluation(pred.results, evaluation, pred.hazard_ratio, report)

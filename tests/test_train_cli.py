@@ -75,6 +75,16 @@ def test_eval_cuts_only_clips_of_another_aspect(trained, tiny_data, tmp_path):
     crop, pad = (np.load(tmp_path / f / "results.npz") for f in ("crop", "pad"))
     np.testing.assert_array_equal(crop["pred_scores"], pad["pred_scores"])
     assert json.loads((tmp_path / "pad" / "source.json").read_text())["fit"] == "pad"
+    # --mirror plays the same clips flipped left-right: the same steps, the driver's fixations at width - x
+    res = drivex("eval", trained, "--data", tiny_data, "--out", tmp_path / "mirror", "--mirror")
+    assert res.returncode == 0, res.stderr
+    flipped = np.load(tmp_path / "mirror" / "results.npz")
+    assert flipped["pred_scores"].shape == crop["pred_scores"].shape
+    seen = crop["gt_fixations"][..., 0] > 0
+    width = 160  # the tiny benchmark's 160x96 input is its videos' own size
+    np.testing.assert_allclose(flipped["gt_fixations"][..., 0][seen], width - crop["gt_fixations"][..., 0][seen])
+    np.testing.assert_array_equal(flipped["gt_fixations"][..., 1], crop["gt_fixations"][..., 1])
+    assert json.loads((tmp_path / "mirror" / "source.json").read_text())["mirror"] is True
 
 
 def test_eval_run_scores_only_the_protocol_asked_for(trained, tiny_data, tmp_path):

@@ -52,9 +52,13 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
                    "the model, as for `drivex explain`: crop cuts them, centred, to the training aspect (fixations "
                    "and hazard boxes move with the cut), pad letterboxes the whole frame. Clips of the training "
                    "aspect are never cut; --faithfulness always letterboxes.")
+@click.option("--mirror", is_flag=True,
+              help="With RUN: play every clip flipped left-right (frames, maps, fixations and hazard boxes), as "
+                   "`drivex explain --mirror` shows footage: a benchmark of left-hand traffic for a run trained on "
+                   "right-hand traffic, or how a run does with the traffic on the other side.")
 def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path: Path | None, fps: float | None,
              protocol: str, as_json: bool, out_dir: Path | None, seed: int, faithfulness_clips: int,
-             precision: str | None, fit: str) -> None:
+             precision: str | None, fit: str, mirror: bool) -> None:
     """Evaluate saved predictions, or a trained RUN on a dataset split, with the protocols of SPEC §7.
 
     \b
@@ -90,7 +94,7 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
 
         done = evaluate_run(list(runs), data, split, out_dir, progress=not as_json,
                             faithfulness_clips=faithfulness_clips, precision=precision,
-                            protocols=resolve_protocols(protocol), seed=seed, fit=fit)
+                            protocols=resolve_protocols(protocol), seed=seed, fit=fit, mirror=mirror)
         if as_json:
             click.echo(json.dumps(done.evaluation.metrics_dict()))
             return
