@@ -122,6 +122,9 @@ class LiteSaliency(nn.Module):
             nn.init.kaiming_normal_(conv.weight, mode="fan_out", nonlinearity="relu")
             nn.init.zeros_(conv.bias)
         self.to(memory_format=torch.channels_last)
+        # the prior's two numbers are no image: channels_last gives them strides (2, 1, 2, 1) that their gradient
+        # (contiguous) does not share, which DistributedDataParallel warns about at every torchrun start
+        self.prior.data = self.prior.data.clone(memory_format=torch.contiguous_format)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``x`` (B, 3, H, W) -> ``(S (B, 1, H/8, W/8), V (B, 64, H/8, W/8))``; S is positive (softplus)."""
