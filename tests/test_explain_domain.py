@@ -91,5 +91,5 @@ def test_texture_statistics_read_the_picture_s_patterns_whatever_its_brightness(
     padded = np.zeros((1, 60, 96, 3), np.uint8)
     padded[:, 10:50] = noise
     np.testing.assert_allclose(domain_features(None, padded, (10, 50, 0, 96)), a)
-    with pytest.raises(ValueError, match="at least 3 x 3"):
-        texture_statistics(np.zeros((1, 2, 20, 3), np.uint8))
+    thin = texture_statistics(np.zeros((1, 2, 20, 3), np.uint8))  # a strip: its edge repeated, still 30 shares
+    assert np.isfinite(thin).all() and np.allclose(thin.reshape(3, 10).sum(axis=1), 1.0)

@@ -97,10 +97,11 @@ def texture_statistics(frames: np.ndarray) -> np.ndarray:
 
 
 def _pattern_shares(grey: np.ndarray) -> np.ndarray:
-    """(H, W) uint8 -> (10,) shares of the uniform pattern labels over the pixels with 8 neighbours."""
+    """(H, W) uint8 -> (10,) shares of the uniform pattern labels over the pixels with 8 neighbours (a picture
+    thinner than 3 pixels, e.g. a letterboxed strip of a very wide video, is extended by repeating its edge)."""
     g = grey.astype(np.int16)
     if min(g.shape) < 3:
-        raise ValueError(f"texture statistics need a picture of at least 3 x 3 pixels, got {g.shape}")
+        g = np.pad(g, ((0, max(0, 3 - g.shape[0])), (0, max(0, 3 - g.shape[1]))), mode="edge")
     centre = g[1:-1, 1:-1]
     h, w = g.shape
     # the 8 neighbours in circular order, starting top-left and going clockwise
