@@ -72,7 +72,8 @@ def state_bounds(run: Path, data: Path | None, percentile: float, remove: bool, 
     most extreme one training had. `eval`, `explain`, the app and `faithfulness` apply the file when the run
     has it; the networks are not changed, and without the file a run acts exactly as before. The file is
     replaced atomically. On the agents measured so far it lowers the peaks on benign real footage but
-    quiets few clips (docs/experiments.md, "Transfer to real footage").
+    quiets few clips (docs/experiments.md, "Transfer to real footage"); on the bundled model, whose real
+    clips are quiet without it, it makes two of the six alarm.
     """
     from drivex.agents.bounds import STATE_BOUNDS, fit_state_bounds
     from drivex.explain.runner import refuse_bundled
