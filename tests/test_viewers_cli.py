@@ -106,3 +106,15 @@ def test_app_warns_once_when_the_video_is_far_outside_training(fake_runner, monk
         assert len(said) == (1 if warned else 0) and (not warned or "3.0" in said[0])
     assert len(served) == 2
 
+
+
+def test_app_passes_fit_and_mirror_to_the_session(fake_runner, monkeypatch):
+    import viewers.app
+
+    monkeypatch.setattr(viewers.app, "serve", lambda session, host, port: None)
+    asked = []
+    fake_runner.make_session = lambda **kw: asked.append(kw) or FakeSession(make_records(5, video=False))
+    for args in ([], ["--mirror", "--fit", "pad"]):
+        res = CliRunner().invoke(cli.app, [str(VIDEO), "--port", "8131", *args])
+        assert res.exit_code == 0, res.output
+    assert [(kw["fit"], kw["mirror"]) for kw in asked] == [("crop", False), ("pad", True)]
