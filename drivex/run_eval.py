@@ -14,7 +14,7 @@ import numpy as np
 from drivex.data.clip import Clip, check_hazard_boxes
 from drivex.data.datasets import detect_kind, open_dataset
 from drivex.errors import DrivexError
-from drivex.explain.records import FITS
+from drivex.explain.records import require_fit
 from drivex.io.atomic import write_json
 from drivex.metrics.accident import NEGATIVE_KINDS, negative_alarms
 from drivex.metrics.baselines import DEFAULT_SEED
@@ -179,8 +179,7 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
     if mirror:
         clips = [c.mirror() for c in clips]
     has_fix = detect_kind(data) == "dada"
-    if fit not in FITS:
-        raise DrivexError(f"fit must be one of {', '.join(FITS)}, not {fit!r}")
+    require_fit(fit)
     if fit == "crop":
         width, height = clips[0].video_size
         shared_crop(agents, height, width, f"{data}'s clips")

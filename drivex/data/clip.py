@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from drivex.data.preprocess import Letterbox, crop_to_aspect, has_fixation
+from drivex.data.preprocess import Letterbox, crop_to_aspect, has_fixation, mirror_box
 from drivex.errors import DataError
 from drivex.io.video import Frame, VideoInfo, read_frames
 
@@ -197,7 +197,7 @@ class Clip:
         def step_box(b):
             if b is None or not self.mirrored:
                 return None if b is None else tuple(b)
-            return (width - b[2], b[1], width - b[0], b[3])
+            return mirror_box(b, width)
 
         frames = self.frame_indices
         if not isinstance(boxes, list) or (len(frames) and len(boxes) <= max(frames)):

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drivex.errors import DrivexError
+
 #: A clip whose mean domain shift exceeds this is far outside what its model was trained on.
 DOMAIN_SHIFT_WARN = 1.5
 #: How a video whose aspect ratio is not the training footage's is fitted into the model input
@@ -18,6 +20,12 @@ DOMAIN_SHIFT_WARN = 1.5
 #: aspect first, so the agent sees the geometry it was trained on (a 16:9 dashcam loses rows above and
 #: below for a model trained on DADA's 2.4:1); ``pad`` letterboxes the whole frame as it is.
 FITS = ("crop", "pad")
+
+
+def require_fit(fit: str) -> None:
+    """:class:`DrivexError` unless ``fit`` is one of :data:`FITS` (the CLI's choices check it before this)."""
+    if fit not in FITS:
+        raise DrivexError(f"fit must be one of {', '.join(FITS)}, not {fit!r}")
 
 
 @dataclass(frozen=True)

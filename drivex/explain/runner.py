@@ -25,7 +25,7 @@ from drivex.env.observer import BottomUp, model_input, split_motion
 from drivex.errors import DrivexError
 from drivex.explain.domain import domain_features
 from drivex.explain.ground_truth import ClipAnnotations, load_clip_annotations
-from drivex.explain.records import FITS, ExplanationRecord, GroundTruth
+from drivex.explain.records import ExplanationRecord, GroundTruth, require_fit
 from drivex.io.prefetch import prefetch
 from drivex.io.video import VideoReader, probe
 from drivex.precision import check_device
@@ -107,8 +107,7 @@ class VideoExplainer:
     def __post_init__(self) -> None:
         self.info = probe(self.video)
         self.interval = self.interval or default_interval(self.agent, self.info.fps)
-        if self.fit not in FITS:
-            raise DrivexError(f"fit must be one of {', '.join(FITS)}, not {self.fit!r}")
+        require_fit(self.fit)
         self.frame_crop: FrameCrop | None = (crop_to_aspect(self.info.height, self.info.width, self.agent.image_hw)
                                              if self.fit == "crop" else None)
         """The part of each frame the agent sees (None: the whole frame); records hold that part."""
