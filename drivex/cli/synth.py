@@ -61,6 +61,10 @@ def _shares(text: str) -> tuple[float, float, float]:
 @click.option("--shade", default=0.0, show_default=True,
               help="Shadows of trees and bridges cast across the road (on clear days and at dusk) and changes of "
                    "its surface (concrete, fresh asphalt), about this many per 100 m of road (0 = none, at most 10).")
+@click.option("--stops", default=0.0, show_default=True,
+              help="Share of the plain drives (no hazard) in which the ego car brakes hard with the traffic ahead "
+                   "(3-6 m/s^2; to a standstill in town), as in a queue (0-1): a stop that is not a crash; "
+                   "without it only crashes stop.")
 @click.option("--fixed-camera", is_flag=True,
               help="One camera for every clip (default: field of view, mount height and pitch vary per clip).")
 @click.option("--accident-ratio", default=0.5, show_default=True, help="Share of accident clips per split.")
@@ -68,25 +72,42 @@ def _shares(text: str) -> tuple[float, float, float]:
               help="Share of the non-accident clips that are near misses; the rest are plain drives with no hazard.")
 @click.option("--full-fixations", is_flag=True,
               help="Write a fixation for every frame (default: DADA's sparse window around the hazard).")
+@click.option("--backgrounds", type=click.Path(path_type=Path), default=None,
+              help="A real video, or a folder of them: cut every clip from a window of one (cropped to --size's "
+                   "aspect and resized; clips cycle through the videos) and draw only its hazard over it, lit by "
+                   "--light and hazed by --weather; road, traffic, weather and sensor are the footage's own, and it "
+                   "halts when a crash stops the simulated car. For testing a model on your own camera's footage "
+                   "(--splits 0,0,1).")
+@click.option("--horizon", type=FiniteFloat(), default=0.5, show_default=True,
+              help="With --backgrounds: the footage's horizon row as a share of the cropped picture's height "
+                   "(0.2-0.8), so that the hazard stands on its road.")
 @click.option("--force", is_flag=True, help="Replace a non-empty OUT.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: str, seed: int, weather: str,
           light: str, density: float, passing: float, shake: float, scene: str, sensor: float, ground: str,
-          shade: float, fixed_camera: bool, accident_ratio: float, near_miss_ratio: float, full_fixations: bool,
-          force: bool, quiet: bool) -> None:
+          shade: float, stops: float, fixed_camera: bool, accident_ratio: float, near_miss_ratio: float,
+          full_fixations: bool, backgrounds: Path | None, horizon: float, force: bool, quiet: bool) -> None:
     """Generate a synthetic dashcam accident benchmark in the DADA-2000-small layout under OUT.
 
     Scenario folders: 1 rear-end, 2 cut-in, 3 junction crossing, 4 pedestrian/cyclist crossing,
     5 oncoming drift. Non-accident clips share the distributions; most are near misses
     (--near-miss-ratio), the others plain drives without a hazard.
+
+    With --backgrounds the clips are real footage with a synthetic hazard drawn in (its annotations are the
+    simulated ones): e.g. `drivex synth composite --backgrounds my_drives/ --scene highway --light day
+    --weather clear --seconds 3 --fps 25 --splits 0,0,1`, then `drivex eval RUN --data composite`.
     """
     from drivex.synth import SynthConfig, generate
+    from drivex.synth.backdrop import find_backdrops
 
     width, height = _size(size)
     cfg = SynthConfig(clips=clips, seconds=seconds, fps=fps, width=width, height=height, splits=_shares(splits),
                       seed=seed, weather=weather, light=light, density=density, passing=passing, shake=shake,
-                      scene=scene, sensor=sensor, ground=ground, shade=shade, vary_camera=not fixed_camera,
-                      accident_ratio=accident_ratio, near_miss_ratio=near_miss_ratio, full_fixations=full_fixations)
+                      scene=scene, sensor=sensor, ground=ground, shade=shade, stops=stops,
+                      vary_camera=not fixed_camera,
+                      accident_ratio=accident_ratio, near_miss_ratio=near_miss_ratio, full_fixations=full_fixations,
+                      backgrounds=tuple(str(p) for p in find_backdrops(backgrounds)) if backgrounds else (),
+                      horizon=horizon)
     metas = generate(out, cfg, progress=not quiet, force=force)
     n_acc = sum(m.label for m in metas)
     n_near = sum(m.near_miss for m in metas)

@@ -1,8 +1,10 @@
 """Contact sheet of the generator: 4x4 frames across scenarios, weather and light
 (``docs/synth_contact_sheet.jpg``), and synthetic frames beside real dashcam frames (``docs/synth_vs_real.jpg``).
 
-Run ``python -m drivex.synth.contact_sheet [OUT.jpg]`` and
-``python -m drivex.synth.contact_sheet --vs-real REAL_DIR [OUT.jpg]``. The hazard box (red) and the gaze
+Run ``python -m drivex.synth.contact_sheet [OUT.jpg]``,
+``python -m drivex.synth.contact_sheet --vs-real REAL_DIR [OUT.jpg]`` and, for a benchmark made with
+``drivex synth --backgrounds``, ``python -m drivex.synth.contact_sheet --over-real BENCH [OUT.jpg]``
+(``docs/synth_over_real.jpg``). The hazard box (red) and the gaze
 point (green) are drawn on the tiles of the bottom two rows of the contact sheet.
 """
 
@@ -120,9 +122,51 @@ def synth_vs_real(real_dir: Path, out: Path, size: tuple[int, int] = (480, 270))
     return out
 
 
+def over_real(bench: Path, out: Path, rows: int = 4, width: int = 396) -> Path:
+    """Accident clips of a ``--backgrounds`` benchmark's testing split, one background each: a row of frames
+    1 s and 0.4 s before contact and 0.3 s after it."""
+    import json
+
+    from drivex.io.video import read_frames
+
+    clips = [(p, json.loads(p.read_text(encoding="utf-8")))
+             for p in sorted((Path(bench) / "testing" / "annotations").rglob("*.json"))]
+    clips = [(p, a) for p, a in clips if a["label"] == 1 and "background" in a]
+    picked, videos = [], set()
+    for _ in range(rows):  # one clip per background, taking the scenarios in turn
+        scenarios = [a["scenario"] for _, a in picked]
+        fresh = [c for c in clips if c[1]["background"]["video"] not in videos and c not in picked]
+        if not fresh:
+            break
+        choice = min(fresh, key=lambda c: scenarios.count(c[1]["scenario"]))
+        picked.append(choice)
+        videos.add(choice[1]["background"]["video"])
+    if not picked:
+        raise FileNotFoundError(f"{bench}: no accident clip made with --backgrounds in its testing split")
+    strips = []
+    for ann_path, ann in picked[:rows]:
+        fps, toa = ann["fps"], ann["toa_frame"]
+        rgb = ann_path.parents[2] / "rgb_videos" / ann_path.parent.name / f"{ann_path.stem}.avi"
+        moments = [(max(toa - fps, 0), "-1.0 s"), (max(toa - round(0.4 * fps), 0), "-0.4 s"),
+                   (min(toa + round(0.3 * fps), len(ann["hazard_boxes"]) - 1), "+0.3 s")]
+        frames = read_frames(rgb, [t for t, _ in moments])
+        tiles = []
+        for frame, (_, when) in zip(frames, moments, strict=True):
+            img = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR)
+            img = cv2.resize(img, (width, round(img.shape[0] * width / img.shape[1])), interpolation=cv2.INTER_AREA)
+            tiles.append(_label(img, f"{ann['scenario']} {when} | {ann['background']['video']}"[:52]))
+        strips.append(np.hstack(tiles))
+    sheet = np.vstack(strips)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(out), sheet, [cv2.IMWRITE_JPEG_QUALITY, 88])
+    return out
+
+
 if __name__ == "__main__":
     args = sys.argv[1:]
-    if args[:1] == ["--vs-real"]:
+    if args[:1] == ["--over-real"]:
+        over_real(Path(args[1]), Path(args[2] if len(args) > 2 else "docs/synth_over_real.jpg"))
+    elif args[:1] == ["--vs-real"]:
         synth_vs_real(Path(args[1]), Path(args[2] if len(args) > 2 else "docs/synth_vs_real.jpg"))
     else:
         contact_sheet(Path(args[0] if args else "docs/synth_contact_sheet.jpg"))

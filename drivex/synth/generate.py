@@ -16,6 +16,15 @@ import cv2
 import numpy as np
 
 from drivex.errors import DrivexError
+from drivex.synth.backdrop import (
+    BACKDROP_JPEG_QUALITY,
+    Backdrop,
+    BackdropRenderer,
+    backdrop_frames,
+    footage_frames,
+    footage_times,
+    probe_backdrops,
+)
 from drivex.synth.camera import actor_boxes, draw_camera
 from drivex.synth.config import LIGHT_MIX, SCENARIO_IDS, SPLITS, WEATHER_MIX, SynthConfig
 from drivex.synth.gaze import AttentionPainter, simulate_scanpath
@@ -114,16 +123,33 @@ def _draw_from(choice: str, mix: dict[str, float], rng: np.random.Generator) -> 
     return names[rng.choice(len(names), p=np.asarray(list(mix.values())))]
 
 
-def make_clip(cfg: SynthConfig, plan: ClipPlan, root: Path) -> ClipMeta:
-    """Simulate, render and write one clip under ``root``."""
+def draw_stop(cfg: SynthConfig, plan: ClipPlan) -> tuple[float, float] | None:
+    """(start s, deceleration m/s^2) of the ego car's braking in a plain drive, drawn with ``cfg.stops``
+    from the clip's own stream (so every other clip, and the default world, stay what they were)."""
+    if cfg.stops <= 0 or plan.label == 1 or plan.near_miss:
+        return None
+    rng = np.random.default_rng((cfg.seed, 6, plan.index))
+    if rng.random() >= cfg.stops:
+        return None
+    return float(rng.uniform(0.5, max(0.6, cfg.seconds - 3.0))), float(rng.uniform(3.0, 6.0))
+
+
+def make_clip(cfg: SynthConfig, plan: ClipPlan, root: Path, backdrops: list[Backdrop] | None = None) -> ClipMeta:
+    """Simulate, render and write one clip under ``root``; with ``backdrops`` (:mod:`drivex.synth.backdrop`)
+    only its hazard is drawn, over a window of backdrop ``plan.index % len(backdrops)``."""
     rng = np.random.default_rng((cfg.seed, 1, plan.index))
     weather, light = _draw_from(cfg.weather, WEATHER_MIX, rng), _draw_from(cfg.light, LIGHT_MIX, rng)
+    stop = draw_stop(cfg, plan)
     world = build_world(plan.scenario, plan.label, plan.near_miss, cfg.frames, cfg.fps, weather, light,
-                        cfg.density, cfg.shake, rng, cfg.scene)
-    if cfg.passing > 0:  # its own random stream: the rest of the clip is the one passing=0 gives
+                        cfg.density, cfg.shake, rng, cfg.scene, stop)
+    if backdrops:  # the footage holds the road, the traffic and the scenery
+        world = replace(world, actors=(world.actors[world.hazard],), hazard=0, props=())
+    elif cfg.passing > 0:  # its own random stream: the rest of the clip is the one passing=0 gives
         actors = passing_traffic(world, cfg.passing, np.random.default_rng((cfg.seed, 2, plan.index)))
         world = replace(world, actors=actors)
     camera = draw_camera((cfg.width, cfg.height), rng, cfg.vary_camera)
+    if backdrops:
+        camera = replace(camera, horizon=cfg.horizon, hood=0.0)
     boxes = actor_boxes(world, camera)
     offsets = camera_offsets(world, camera)
     vanishing = np.array([camera.cx, camera.cy]) + offsets
@@ -131,9 +157,15 @@ def make_clip(cfg: SynthConfig, plan: ClipPlan, root: Path) -> ClipMeta:
     ground_rng = np.random.default_rng((cfg.seed, 3, plan.index)) if cfg.ground == "moving" else None
     shade = (cfg.shade, np.random.default_rng((cfg.seed, 4, plan.index))) if cfg.shade > 0 else None
     renderer = Renderer(world, camera, rng, cfg.sensor, ground_rng, shade)
+    source, quality, extra = renderer, renderer.sensor.sensor.jpeg_quality, {}
+    if stop is not None:
+        extra["ego_stop"] = {"start_s": round(stop[0], 3), "decel_m_s2": round(stop[1], 3)}
+    if backdrops:
+        source, extra["background"] = _over_footage(cfg, plan, renderer, backdrops[plan.index % len(backdrops)])
+        quality = BACKDROP_JPEG_QUALITY
     acc = str(SCENARIO_IDS[plan.scenario])
     paths = ClipPaths(root, plan.split, acc, plan.vid)
-    write_videos(renderer, gaze.xy, paths, cfg)
+    write_videos(source, gaze.xy, paths, cfg, quality)
     recorded = np.ones(cfg.frames, bool) if cfg.full_fixations else gaze.recorded
     write_coordinates(paths.coordinate, gaze.xy, recorded)
     write_annotation(paths.annotation, {
@@ -145,16 +177,30 @@ def make_clip(cfg: SynthConfig, plan: ClipPlan, root: Path) -> ClipMeta:
         "scene": world.road.setting,
         "camera": {"hfov_deg": round(camera.hfov_deg, 2), "height_m": round(camera.height, 3),
                    "horizon": round(camera.horizon, 4)},
+        **extra,
     })
     return ClipMeta(plan.split, acc, plan.vid, plan.scenario, plan.label, plan.near_miss, cfg.frames,
                     world.onset, world.toa, weather, light)
 
 
-def write_videos(renderer: Renderer, xy: np.ndarray, paths: ClipPaths, cfg: SynthConfig) -> None:
-    """Render and encode the dashcam video and the attention video frame by frame."""
+def _over_footage(cfg: SynthConfig, plan: ClipPlan, renderer: Renderer,
+                  backdrop: Backdrop) -> tuple[BackdropRenderer, dict]:
+    """The clip's frames over a window of ``backdrop`` (drawn from the clip's own stream) played at the pace
+    its simulated car drives, and what its annotation says of them."""
+    world = renderer.world
+    times = footage_times(world.ego_s, world.ego_v)
+    start_s = float(np.random.default_rng((cfg.seed, 5, plan.index)).uniform(0, backdrop.seconds - times[-1]))
+    indices = footage_frames(backdrop, start_s + times)
+    source = BackdropRenderer(renderer, backdrop_frames(backdrop, indices, (cfg.width, cfg.height)))
+    return source, {"video": backdrop.path.name, "start_s": round(start_s, 3), "frames": indices}
+
+
+def write_videos(renderer: Renderer | BackdropRenderer, xy: np.ndarray, paths: ClipPaths, cfg: SynthConfig,
+                 quality: int) -> None:
+    """Render and encode the dashcam video (JPEG ``quality``) and the attention video frame by frame."""
     size = (cfg.width, cfg.height)
     painter = AttentionPainter(size)
-    rgb = open_video(paths.rgb, cfg.fps, size, colour=True, quality=renderer.sensor.sensor.jpeg_quality)
+    rgb = open_video(paths.rgb, cfg.fps, size, colour=True, quality=quality)
     sal = open_video(paths.salmap, cfg.fps, size, colour=False)
     gaze_px = xy.astype(np.int64)  # the painter draws at integer pixels
     try:
@@ -188,10 +234,11 @@ def generate(out: Path, config: SynthConfig, progress: bool = True, force: bool 
         raise DrivexError(f"{out} exists and is not empty (use --force to replace it)")
     out.parent.mkdir(parents=True, exist_ok=True)
     plans = plan_clips(config)
+    backdrops = probe_backdrops([Path(p) for p in config.backgrounds], config.seconds) if config.backgrounds else None
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     tmp.chmod(0o755)  # mkdtemp makes it private; the benchmark is an ordinary folder
     try:
-        metas = _make_all(config, plans, tmp, progress)
+        metas = _make_all(config, plans, tmp, progress, backdrops)
         write_split_lists(tmp, metas)
         _replace(tmp, out)
     finally:
@@ -199,12 +246,13 @@ def generate(out: Path, config: SynthConfig, progress: bool = True, force: bool 
     return metas
 
 
-def _make_all(cfg: SynthConfig, plans: list[ClipPlan], root: Path, progress: bool) -> list[ClipMeta]:
+def _make_all(cfg: SynthConfig, plans: list[ClipPlan], root: Path, progress: bool,
+              backdrops: list[Backdrop] | None) -> list[ClipMeta]:
     import click  # the progress bar; only needed here
 
     cv2.setNumThreads(1)  # clips are small; threads would only fight the other processes
     with click.progressbar(plans, label="generating clips", file=sys.stderr if progress else _Null()) as bar:
-        return [make_clip(cfg, plan, root) for plan in bar]
+        return [make_clip(cfg, plan, root, backdrops) for plan in bar]
 
 
 def _replace(tmp: Path, out: Path) -> None:

@@ -135,6 +135,11 @@ class Renderer:
         self._draw_weather(img, t)
         return self.sensor.apply(img, t)
 
+    def draw_actors(self, img: np.ndarray, t: int) -> None:
+        """Draw frame t's road users and props (not the buildings) into ``img`` in place, far to near, lit
+        as the clip's light lights them: what :mod:`drivex.synth.backdrop` lays over real footage."""
+        self._draw_objects(img, self.objects, t)
+
     def _draw_ground(self, img: np.ndarray, t: int) -> None:
         """Modulate the ground rows by the world-fixed texture at this frame's distance travelled: asphalt
         blotches, stains and grass that stream towards the camera, as real ground does (Farneback then sees

@@ -468,13 +468,16 @@ def sample_timing(frames: int, fps: int, rng: np.random.Generator, dangerous: bo
 
 
 def _ego_motion(frames: int, fps: int, toa: int, accident: bool, rng: np.random.Generator,
-                speed: tuple[float, float] = (9.0, 15.0)):
-    """(T,) distance and speed: constant cruise, and a hard stop within ~0.4 s of a crash."""
+                speed: tuple[float, float] = (9.0, 15.0), stop: tuple[float, float] | None = None):
+    """(T,) distance and speed: constant cruise, and a hard stop within ~0.4 s of a crash; ``stop`` (start
+    in seconds, deceleration in m/s^2) brakes a clip without a crash to a standstill instead."""
     v0 = rng.uniform(*speed)
     t = np.arange(frames)
     v = np.full(frames, v0)
     if accident:
         v = np.where(t > toa, v0 * np.exp(-(t - toa) / (0.12 * fps)), v0)
+    elif stop is not None:
+        v = np.maximum(v0 - stop[1] * np.clip(t / fps - stop[0], 0.0, None), 0.0)
     s = np.concatenate([[0.0], np.cumsum(v[:-1]) / fps])
     return s, v
 
@@ -724,17 +727,34 @@ def _shake(frames: int, fps: int, v: np.ndarray, toa: int, accident: bool, amoun
     return vib * amount
 
 
+def _dive(v: np.ndarray, fps: int) -> np.ndarray:
+    """(T, 2) camera offsets (px at 792 wide) of the nose dipping under braking and rising back after."""
+    decel = np.clip(-np.gradient(v) * fps, 0.0, None)  # m/s^2
+    pitch = np.zeros_like(decel)
+    keep = np.exp(-1.0 / (0.2 * fps))  # the suspension's lag
+    for i in range(1, len(decel)):
+        pitch[i] = keep * pitch[i - 1] + (1 - keep) * decel[i]
+    return np.stack([np.zeros_like(pitch), -1.2 * pitch], axis=1)
+
+
 def build_world(scenario: str, label: int, near_miss: bool, frames: int, fps: int, weather: str, light: str,
-                density: float, shake: float, rng: np.random.Generator, setting: str = "mix") -> ClipWorld:
+                density: float, shake: float, rng: np.random.Generator, setting: str = "mix",
+                stop: tuple[float, float] | None = None) -> ClipWorld:
     """Simulate one clip: road, ego motion, hazard (accident, near miss or harmless), traffic and props.
 
-    ``setting`` is city, suburb, highway, mix or weights (drawn among those that host the scenario)."""
+    ``setting`` is city, suburb, highway, mix or weights (drawn among those that host the scenario).
+    ``stop`` (start in seconds, deceleration in m/s^2; a clip without a hazard only) brakes the ego car
+    (to a standstill if the clip lasts), as in a queue: the hazard, which never manoeuvres, and the
+    same-direction traffic keep their distance, the road and everything fixed to it slow to a halt, and
+    the camera dips as the nose does."""
     accident = label == 1
+    if stop is not None and (accident or near_miss):
+        raise ValueError("only a clip without a hazard brakes to a stop")
     setting = draw_setting(scenario, setting, rng)
     if scenario not in SETTING_SCENARIOS[setting]:
         raise ValueError(f"a {setting} has no {scenario} scenario")
     timing = sample_timing(frames, fps, rng, dangerous=accident or near_miss, accident=accident)
-    ego_s, ego_v = _ego_motion(frames, fps, timing.toa, accident, rng, EGO_SPEED[setting])
+    ego_s, ego_v = _ego_motion(frames, fps, timing.toa, accident, rng, EGO_SPEED[setting], stop)
     road = make_road(scenario, rng, float(ego_s[timing.toa]), setting)
     path = HAZARDS[scenario](rng, road, timing, ego_s, ego_v, fps)
     f, closest, abort_s = progress_curve(frames, timing, fps, rng, path.retreat, path.clear_progress())
@@ -745,4 +765,5 @@ def build_world(scenario: str, label: int, near_miss: bool, frames: int, fps: in
     return ClipWorld(scenario, label, near_miss, timing.onset, timing.toa if accident else -1, closest,
                      distinct_frame(timing, abort_s), fps,
                      road, ego_s, ego_v, (hazard, *traffic), 0, tuple(props), weather, light,
-                     _shake(frames, fps, ego_v, timing.toa, accident, shake, rng))
+                     _shake(frames, fps, ego_v, timing.toa, accident, shake, rng)
+                     + (shake * _dive(ego_v, fps) if stop is not None else 0.0))
