@@ -72,6 +72,14 @@ def test_not_a_checkpoint(lite, tmp_path):
     assert "not a saliency checkpoint" in _load_error(lite, path)
 
 
+def test_a_training_state_is_not_taken_for_weights(lite, tmp_path):
+    path = tmp_path / "state.pt"  # what train-saliency writes for --resume: no meta, so no model name
+    optimiser = torch.optim.Adam(lite.parameters())
+    torch.save({"model": lite.state_dict(), "optimiser": optimiser.state_dict(), "epoch": 1, "best_cc": 0.2}, path)
+    message = _load_error(lite, path)
+    assert message.startswith("state.pt: a training state") and "best.pt or last.pt" in message
+
+
 def test_missing_keys_are_named_and_counted(tmp_path):
     mlnet = build_saliency_model("mlnet", SHAPE)
     state = mlnet.state_dict()

@@ -55,6 +55,9 @@ def _read(path: Path) -> Any:
 def _state_dict_of(obj: Any, name: str) -> tuple[dict[str, torch.Tensor], dict[str, Any], bool]:
     """Split a loaded file into (state dict, meta, whether it was a bare state dict)."""
     meta: dict[str, Any] = {}
+    if isinstance(obj, dict) and "model" in obj and "optimiser" in obj and "meta" not in obj:
+        raise WeightsError(f"{name}: a training state (what `train-saliency --resume` reads), not a weight file: "
+                           "give best.pt or last.pt from its folder")
     bare = not (isinstance(obj, dict) and "model" in obj)
     if not bare:
         meta = obj.get("meta") or {}
