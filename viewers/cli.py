@@ -118,7 +118,9 @@ FIT_HELP = ("How a video of another aspect ratio than the run's training footage
 @click.option("--device", default="cpu", show_default=True, help="cpu or cuda[:N].")
 @click.option("--fit", type=click.Choice(FITS), default="crop", show_default=True, help=FIT_HELP)
 @click.option("--mirror", is_flag=True, help=MIRROR_HELP)
-@click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print the summary as one JSON object (a folder's clips in the order read; summary.json sorts "
+                   "them by max score).")
 def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force: bool, quiet: bool,
             run: tuple[Path, ...],
             interval: int | None, annotations: Path | None, spawn: bool, connect: str | None, threshold: float,
