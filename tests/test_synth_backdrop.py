@@ -16,6 +16,7 @@ from drivex.errors import DrivexError
 from drivex.synth import SynthConfig, generate
 from drivex.synth.backdrop import (
     Backdrop,
+    BackdropRenderer,
     backdrop_frames,
     find_backdrops,
     footage_frames,
@@ -55,30 +56,32 @@ def read_all(path: Path) -> list[np.ndarray]:
 @pytest.fixture(scope="module")
 def composite(tmp_path_factory) -> tuple[Path, Path, SynthConfig]:
     root = tmp_path_factory.mktemp("backdrop")
-    video = write_video(root / "drive.avi", seconds=4.0)
-    cfg = SynthConfig(clips=4, seconds=3, fps=10, width=SIZE[0], height=SIZE[1], splits=(0, 0, 1), seed=3,
+    videos = [write_video(root / "drive.avi", seconds=6.0), write_video(root / "other.avi", seconds=5.5)]
+    cfg = SynthConfig(clips=4, seconds=5, fps=10, width=SIZE[0], height=SIZE[1], splits=(0, 0, 1), seed=3,
                       scene="highway", weather="clear", light="day", shake=0.0, near_miss_ratio=1.0,
-                      backgrounds=(str(video),), horizon=0.5)
+                      backgrounds=tuple(str(v) for v in videos), horizon=0.45, hfov=70.0)
     generate(root / "bench", cfg, progress=False)
-    return root / "bench", video, cfg
+    return root / "bench", videos, cfg
 
 
 def test_clips_are_the_footage_with_the_hazard_drawn_in(composite) -> None:
-    bench, video, cfg = composite
+    bench, videos, cfg = composite
     annotations = sorted((bench / "testing" / "annotations").rglob("*.json"))
     assert len(annotations) == 4
-    labels = set()
-    backdrop = probe_backdrops([video], cfg.seconds)[0]
+    labels, used = set(), []
+    backdrops = {b.path.name: b for b in probe_backdrops(videos, cfg.seconds)}
     for path in annotations:
         ann = json.loads(path.read_text())
         labels.add(ann["label"])
-        assert ann["background"]["video"] == "drive.avi"
-        assert ann["camera"]["horizon"] == 0.5
+        used.append(ann["background"]["video"])
+        backdrop = backdrops[ann["background"]["video"]]
+        assert ann["camera"]["horizon"] == 0.45 and ann["camera"]["hfov_deg"] == 70.0
         frames = read_all(bench / "testing" / "rgb_videos" / path.parent.name / f"{path.stem}.avi")
         assert len(frames) == cfg.frames and frames[0].shape == (SIZE[1], SIZE[0], 3)
         footage = backdrop_frames(backdrop, ann["background"]["frames"], SIZE)
         if ann["label"] == 1:  # the footage halts with the simulated car after contact
-            assert len(set(ann["background"]["frames"][ann["toa_frame"] + 8:])) <= 2
+            after = ann["background"]["frames"][ann["toa_frame"] + 4:]
+            assert len(after) >= 3 and len(set(after)) == 1, (path, ann["toa_frame"], after)
         for t, box in enumerate(ann["hazard_boxes"]):
             diff = np.abs(frames[t].astype(int) - footage[t].astype(int)).mean(axis=2)
             outside = np.ones(diff.shape, bool)
@@ -89,7 +92,29 @@ def test_clips_are_the_footage_with_the_hazard_drawn_in(composite) -> None:
                 if (x1 - x0) * (y1 - y0) > 200:  # a hazard of some size shows where its box says
                     assert inside.mean() > 8, (path, t)
             assert diff[outside].mean() < 4, (path, t)  # everything else is the footage (JPEG aside)
-    assert labels == {0, 1}
+    assert labels == {0, 1} and sorted(used) == ["drive.avi", "drive.avi", "other.avi", "other.avi"]
+
+
+class _StillRenderer:
+    """What BackdropRenderer needs of a Renderer: offsets, no actors, no dip."""
+
+    def __init__(self, offsets):
+        self.offsets = np.asarray(offsets)
+
+    def draw_actors(self, img, t) -> None:
+        pass
+
+    def dip(self, img, t):
+        return img
+
+
+def test_the_footage_shakes_with_the_clip() -> None:
+    picture = np.random.default_rng(0).integers(0, 255, (SIZE[1], SIZE[0], 3), dtype=np.uint8)
+    source = BackdropRenderer(_StillRenderer([[0, 0], [3, -2]]), [picture, picture])
+    assert np.array_equal(source.frame(0), picture)
+    moved = source.frame(1)  # 3 px right, 2 px up, edges repeated
+    assert np.array_equal(moved[:-2, 3:], picture[2:, :-3])
+    assert np.array_equal(moved[:, :3], moved[:, 3:4].repeat(3, axis=1))
 
 
 def test_same_config_same_bytes(composite, tmp_path) -> None:
@@ -134,7 +159,14 @@ def test_short_or_missing_footage_is_refused(tmp_path) -> None:
     (tmp_path / "empty").mkdir()
     with pytest.raises(DrivexError, match="no videos in it"):
         find_backdrops(tmp_path / "empty")
+    (tmp_path / "._long.avi").write_bytes(b"\x00\x05\x16\x07")  # what copying to a FAT card leaves
     assert [p.name for p in find_backdrops(tmp_path)] == ["long.avi", "short.avi"]
+    broken = tmp_path / "broken.mp4"
+    broken.write_text("not a video")
+    with pytest.warns(UserWarning, match="skipping 1 video that does not decode: .*broken.mp4"):
+        assert [b.path.name for b in probe_backdrops([broken, long], 3.0)] == ["long.avi"]
+    with pytest.raises(DrivexError, match="broken.mp4"):
+        probe_backdrops([broken], 3.0)
     with pytest.raises(DrivexError, match="horizon must be between"):
         SynthConfig(backgrounds=(str(long),), horizon=0.95)
 

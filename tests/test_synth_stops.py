@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 
@@ -24,8 +25,10 @@ def test_the_ego_car_brakes_from_the_start_at_the_deceleration() -> None:
     assert np.all(np.diff(braking.ego_s) >= 0) and braking.ego_s[-1] < cruise.ego_s[-1]
     hazard = braking.actors[braking.hazard]  # the lead car, which never manoeuvres, keeps its distance
     assert np.ptp(hazard.z) == 0 and np.ptp(hazard.x) == 0
-    pitch = braking.shake[:, 1]  # the nose dips while braking (the picture's rows move up)
-    assert pitch[45:75].mean() < pitch[:30].mean() - 2
+    assert np.array_equal(braking.shake[:31], cruise.shake[:31])  # the same vibration until the braking, which
+    assert np.abs(braking.shake[-20:]).max() < 1e-9  # dies with the speed, and a dip besides
+    pitch = braking.camera_motion[:, 1]  # the nose dips while braking (the picture's rows move up)
+    assert np.array_equal(pitch[:30], cruise.shake[:30, 1]) and braking.dive[45:75, 1].mean() < -2
 
 
 def test_only_a_clip_without_a_hazard_stops() -> None:
@@ -34,19 +37,33 @@ def test_only_a_clip_without_a_hazard_stops() -> None:
             world((1.0, 4.0), label, near)
 
 
+def first_frame(bench, path) -> np.ndarray:
+    cap = cv2.VideoCapture(str(bench / "testing" / "rgb_videos" / path.parent.name / f"{path.stem}.avi"))
+    ok, img = cap.read()
+    assert ok
+    return img
+
+
 def test_stops_reach_the_plain_drives_only_and_leave_the_rest_unchanged(tmp_path) -> None:
-    base = dict(clips=8, seconds=3, fps=10, width=160, height=68, splits=(0, 0, 1), seed=2, near_miss_ratio=0.0)
+    base = dict(clips=12, seconds=5, fps=10, width=160, height=68, splits=(0, 0, 1), seed=2, near_miss_ratio=0.5)
     generate(tmp_path / "plain", SynthConfig(**base), progress=False)
     generate(tmp_path / "stops", SynthConfig(**base, stops=1.0), progress=False)
     stopped = 0
     for path in sorted((tmp_path / "stops").rglob("annotations/*/*.json")):
         ann = json.loads(path.read_text())
-        before = (tmp_path / "plain" / path.relative_to(tmp_path / "stops")).read_bytes()
-        if ann["label"] == 1:
-            assert "ego_stop" not in ann and path.read_bytes() == before  # accidents are the clips they were
-        else:
-            stopped += 1
-            assert 0.5 <= ann["ego_stop"]["start_s"] and 3.0 <= ann["ego_stop"]["decel_m_s2"] <= 6.0
-    assert stopped == 4
+        twin_path = tmp_path / "plain" / path.relative_to(tmp_path / "stops")
+        twin = json.loads(twin_path.read_text())
+        if ann["label"] == 1 or ann["near_miss"]:  # accidents and near misses are the clips they were
+            assert "ego_stop" not in ann and path.read_bytes() == twin_path.read_bytes()
+            continue
+        stopped += 1
+        start = ann["ego_stop"]["start_s"]
+        assert 0.5 <= start <= 2.0 and 3.0 <= ann["ego_stop"]["decel_m_s2"] <= 6.0
+        # otherwise the same clip: its camera, picture and hazard as they were until the braking
+        assert ann["camera"] == twin["camera"] and ann["scene"] == twin["scene"]
+        braking = int(start * 10)
+        assert ann["hazard_boxes"][:braking] == twin["hazard_boxes"][:braking]
+        assert np.array_equal(first_frame(tmp_path / "stops", path), first_frame(tmp_path / "plain", path))
+    assert stopped == 3
     with pytest.raises(Exception, match="stops must be in"):
         SynthConfig(stops=1.5)

@@ -63,8 +63,8 @@ def _shares(text: str) -> tuple[float, float, float]:
                    "its surface (concrete, fresh asphalt), about this many per 100 m of road (0 = none, at most 10).")
 @click.option("--stops", default=0.0, show_default=True,
               help="Share of the plain drives (no hazard) in which the ego car brakes hard with the traffic ahead "
-                   "(3-6 m/s^2; to a standstill in town), as in a queue (0-1): a stop that is not a crash; "
-                   "without it only crashes stop.")
+                   "(3-6 m/s^2, the camera dipping with --shake; often to a standstill in town), as in a queue "
+                   "(0-1): a stop that is not a crash; without it only crashes stop.")
 @click.option("--fixed-camera", is_flag=True,
               help="One camera for every clip (default: field of view, mount height and pitch vary per clip).")
 @click.option("--accident-ratio", default=0.5, show_default=True, help="Share of accident clips per split.")
@@ -74,19 +74,26 @@ def _shares(text: str) -> tuple[float, float, float]:
               help="Write a fixation for every frame (default: DADA's sparse window around the hazard).")
 @click.option("--backgrounds", type=click.Path(path_type=Path), default=None,
               help="A real video, or a folder of them: cut every clip from a window of one (cropped to --size's "
-                   "aspect and resized; clips cycle through the videos) and draw only its hazard over it, lit by "
-                   "--light and hazed by --weather; road, traffic, weather and sensor are the footage's own, and it "
-                   "halts when a crash stops the simulated car. For testing a model on your own camera's footage "
-                   "(--splits 0,0,1).")
-@click.option("--horizon", type=FiniteFloat(), default=0.5, show_default=True,
-              help="With --backgrounds: the footage's horizon row as a share of the cropped picture's height "
-                   "(0.2-0.8), so that the hazard stands on its road.")
+                   "aspect and resized; clips cycle through the videos, in every split) and draw only its hazard "
+                   "over it, lit by --light and hazed by --weather (set them to match the footage); road, traffic, "
+                   "weather and sensor are the footage's own (--density and --sensor do not apply), and it halts "
+                   "when a crash stops the simulated car. Give the footage's --horizon and, if known, --hfov. For "
+                   "testing a model on your own camera's footage (--splits 0,0,1).")
+@click.option("--horizon", type=FiniteFloat(), default=None,
+              help="Horizon row of every clip's camera as a share of the picture's height (0.2-0.8); with "
+                   "--backgrounds the footage's, so that the hazard stands on its road (default 0.5 there, "
+                   "drawn per clip otherwise).")
+@click.option("--hfov", type=FiniteFloat(), default=None,
+              help="Horizontal field of view of every clip's camera in degrees (20-150); with --backgrounds the "
+                   "footage's lens, which sets the hazard's size and how fast it looms (default: drawn per clip, "
+                   "50-100).")
 @click.option("--force", is_flag=True, help="Replace a non-empty OUT.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: str, seed: int, weather: str,
           light: str, density: float, passing: float, shake: float, scene: str, sensor: float, ground: str,
           shade: float, stops: float, fixed_camera: bool, accident_ratio: float, near_miss_ratio: float,
-          full_fixations: bool, backgrounds: Path | None, horizon: float, force: bool, quiet: bool) -> None:
+          full_fixations: bool, backgrounds: Path | None, horizon: float | None, hfov: float | None, force: bool,
+          quiet: bool) -> None:
     """Generate a synthetic dashcam accident benchmark in the DADA-2000-small layout under OUT.
 
     Scenario folders: 1 rear-end, 2 cut-in, 3 junction crossing, 4 pedestrian/cyclist crossing,
@@ -107,7 +114,7 @@ def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: st
                       vary_camera=not fixed_camera,
                       accident_ratio=accident_ratio, near_miss_ratio=near_miss_ratio, full_fixations=full_fixations,
                       backgrounds=tuple(str(p) for p in find_backdrops(backgrounds)) if backgrounds else (),
-                      horizon=horizon)
+                      horizon=horizon, hfov=hfov)
     metas = generate(out, cfg, progress=not quiet, force=force)
     n_acc = sum(m.label for m in metas)
     n_near = sum(m.near_miss for m in metas)

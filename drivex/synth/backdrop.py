@@ -52,7 +52,8 @@ def find_backdrops(source: Path) -> list[Path]:
         return [source]
     if not source.is_dir():
         raise DrivexError(f"--backgrounds {source}: no such file or folder")
-    paths = sorted(p for p in source.iterdir() if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES)
+    paths = sorted(p for p in source.iterdir()  # not the ._name shadows that copying to a FAT card leaves
+                   if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES and not p.name.startswith("."))
     if not paths:
         raise DrivexError(f"--backgrounds {source}: no videos in it ({', '.join(sorted(VIDEO_SUFFIXES))})")
     return paths
@@ -60,8 +61,8 @@ def find_backdrops(source: Path) -> list[Path]:
 
 def probe_backdrops(paths: list[Path], seconds: float) -> list[Backdrop]:
     """The videos at least ``seconds`` long (decoded to the end, so a damaged file counts its good frames);
-    one warning names those that are shorter, and none long enough is an error."""
-    usable, short = [], []
+    one warning names those that are shorter, one those that do not decode, and none usable is an error."""
+    usable, short, broken = [], [], []
     for path in paths:
         try:
             info = probe(path)
@@ -69,13 +70,21 @@ def probe_backdrops(paths: list[Path], seconds: float) -> list[Backdrop]:
                 warnings.simplefilter("ignore", TruncatedVideoWarning)
                 decoded = sum(1 for _ in VideoReader(path, partial_ok=True))
         except VideoError as err:
-            raise DrivexError(f"--backgrounds: {err}") from None
+            broken.append(str(err))
+            continue
         backdrop = Backdrop(info.path, info.fps, decoded)
         (usable if backdrop.seconds >= seconds else short).append(backdrop)
     if short:
         names = ", ".join(f"{b.path.name} ({b.seconds:.1f} s)" for b in short)
         warnings.warn(f"--backgrounds: skipping {len(short)} video{'s' * (len(short) != 1)} shorter than a clip "
                       f"({seconds:g} s): {names}", stacklevel=2)
+    if broken and (usable or short):
+        one = len(broken) == 1
+        warnings.warn(f"--backgrounds: skipping {len(broken)} video{'' if one else 's'} that "
+                      f"{'does' if one else 'do'} not decode: "
+                      + "; ".join(broken), stacklevel=2)
+    elif broken:
+        raise DrivexError(f"--backgrounds: {broken[0]}" + (f" (and {len(broken) - 1} more)" if len(broken) > 1 else ""))
     if not usable:
         raise DrivexError(f"--backgrounds: no video is at least a clip long ({seconds:g} s); use a shorter --seconds")
     return usable
@@ -131,8 +140,8 @@ class BackdropRenderer:
         layer = picture.copy()
         self.renderer.draw_actors(layer, t)
         drawn = np.any(layer != picture, axis=2)
-        if not drawn.any():
-            return picture
-        alpha = cv2.GaussianBlur(drawn.astype(np.float32), (3, 3), 0)[..., None]
-        soft = cv2.GaussianBlur(layer, (3, 3), 0).astype(np.float32)
-        return (picture * (1 - alpha) + soft * alpha + 0.5).astype(np.uint8)
+        if drawn.any():
+            alpha = cv2.GaussianBlur(drawn.astype(np.float32), (3, 3), 0)[..., None]
+            soft = cv2.GaussianBlur(layer, (3, 3), 0).astype(np.float32)
+            picture = (picture * (1 - alpha) + soft * alpha + 0.5).astype(np.uint8)
+        return self.renderer.dip(picture, t)

@@ -123,5 +123,5 @@ def screen_boxes(camera: Camera, corners: np.ndarray, shake: np.ndarray) -> np.n
 
 def actor_boxes(world, camera: Camera) -> np.ndarray:
     """(N, T, 4) image boxes of all actors of a :class:`~drivex.synth.world.ClipWorld` (NaN = not visible)."""
-    shake = world.shake * camera.px_scale
+    shake = world.camera_motion * camera.px_scale
     return np.stack([screen_boxes(camera, box_corners(a.x, a.z, a.yaw, a.size), shake) for a in world.actors])

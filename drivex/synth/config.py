@@ -90,15 +90,20 @@ class SynthConfig:
     (0 = an ideal camera)."""
     stops: float = 0.0
     """Share of the clips without a hazard (plain drives) in which the ego car brakes hard, as in a queue
-    (3-6 m/s^2 from 0.5 s in, at the latest 3 s before the end: to a standstill in town, slowing hard on a
-    highway), with the traffic ahead: a stop that is not a crash, which no clip held before (only crashes
-    stopped). Drawn from its own random stream; 0 = none."""
+    (3-6 m/s^2 from 0.5 s in, and at the latest 3 s before the end where the clip is long enough: often to
+    a standstill in town, slowing hard on a highway), with the traffic ahead: a stop that is not a crash,
+    which no clip held before (only crashes stopped). Drawn from its own random stream, and the road, props
+    and walkers are laid out along the cruise, so a braking clip is otherwise the one without (the same
+    picture until the braking begins); 0 = none."""
     backgrounds: tuple[str, ...] = ()
     """Real videos to cut every clip from (:mod:`drivex.synth.backdrop`): only the hazard is drawn, over a
     window of one of them; empty = the fully synthetic world."""
-    horizon: float = 0.5
-    """With ``backgrounds``: the footage's horizon row as a share of the (cut) picture's height, where the
-    hazard's camera puts its horizon."""
+    horizon: float | None = None
+    """The horizon row of every clip's camera as a share of the picture's height (with ``backgrounds``: the
+    footage's, so that the hazard stands on its road; 0.5 when not given); None draws it per clip."""
+    hfov: float | None = None
+    """The horizontal field of view of every clip's camera in degrees (with ``backgrounds``: the footage's
+    lens, which sets the hazard's size and how fast it looms); None draws it per clip."""
     vary_camera: bool = True
     """Draw each clip's dashcam field of view, mount height, pitch and bonnet from real dashcam ranges;
     False keeps one fixed camera (64 degrees, 1.35 m)."""
@@ -123,7 +128,8 @@ class SynthConfig:
             "shake must be between 0 and 10": 0 <= self.shake <= 10,
             "accident-ratio must be in [0, 1]": 0 <= self.accident_ratio <= 1,
             "near-miss-ratio must be in [0, 1]": 0 <= self.near_miss_ratio <= 1,
-            "horizon must be between 0.2 and 0.8": 0.2 <= self.horizon <= 0.8,
+            "horizon must be between 0.2 and 0.8": self.horizon is None or 0.2 <= self.horizon <= 0.8,
+            "hfov must be between 20 and 150 degrees": self.hfov is None or 20 <= self.hfov <= 150,
             "stops must be in [0, 1]": 0 <= self.stops <= 1,
             "--passing, --ground moving and --shade draw what the footage of --backgrounds already holds":
                 not self.backgrounds or (self.passing == 0 and self.ground == "static" and self.shade == 0),

@@ -164,6 +164,9 @@ def over_real(bench: Path, out: Path, rows: int = 4, width: int = 396) -> Path:
 
 if __name__ == "__main__":
     args = sys.argv[1:]
+    if args[:1] in (["--over-real"], ["--vs-real"]) and len(args) < 2:
+        what = "BENCH" if args[0] == "--over-real" else "REAL_DIR"
+        sys.exit(f"usage: python -m drivex.synth.contact_sheet {args[0]} {what} [OUT.jpg]")
     if args[:1] == ["--over-real"]:
         over_real(Path(args[1]), Path(args[2] if len(args) > 2 else "docs/synth_over_real.jpg"))
     elif args[:1] == ["--vs-real"]:

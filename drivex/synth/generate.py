@@ -25,7 +25,7 @@ from drivex.synth.backdrop import (
     footage_times,
     probe_backdrops,
 )
-from drivex.synth.camera import actor_boxes, draw_camera
+from drivex.synth.camera import Camera, actor_boxes, draw_camera
 from drivex.synth.config import LIGHT_MIX, SCENARIO_IDS, SPLITS, WEATHER_MIX, SynthConfig
 from drivex.synth.gaze import AttentionPainter, simulate_scanpath
 from drivex.synth.render import Renderer, camera_offsets
@@ -123,6 +123,14 @@ def _draw_from(choice: str, mix: dict[str, float], rng: np.random.Generator) -> 
     return names[rng.choice(len(names), p=np.asarray(list(mix.values())))]
 
 
+def fix_camera(camera: Camera, cfg: SynthConfig, over_footage: bool) -> Camera:
+    """The clip's drawn camera with the configured horizon and field of view; over real footage no bonnet
+    (the footage shows its own) and the horizon 0.5 unless given."""
+    horizon = cfg.horizon if cfg.horizon is not None else 0.5 if over_footage else camera.horizon
+    camera = replace(camera, horizon=horizon, hfov_deg=cfg.hfov if cfg.hfov is not None else camera.hfov_deg)
+    return replace(camera, hood=0.0) if over_footage else camera
+
+
 def draw_stop(cfg: SynthConfig, plan: ClipPlan) -> tuple[float, float] | None:
     """(start s, deceleration m/s^2) of the ego car's braking in a plain drive, drawn with ``cfg.stops``
     from the clip's own stream (so every other clip, and the default world, stay what they were)."""
@@ -148,8 +156,8 @@ def make_clip(cfg: SynthConfig, plan: ClipPlan, root: Path, backdrops: list[Back
         actors = passing_traffic(world, cfg.passing, np.random.default_rng((cfg.seed, 2, plan.index)))
         world = replace(world, actors=actors)
     camera = draw_camera((cfg.width, cfg.height), rng, cfg.vary_camera)
-    if backdrops:
-        camera = replace(camera, horizon=cfg.horizon, hood=0.0)
+    if backdrops or cfg.horizon is not None or cfg.hfov is not None:
+        camera = fix_camera(camera, cfg, bool(backdrops))
     boxes = actor_boxes(world, camera)
     offsets = camera_offsets(world, camera)
     vanishing = np.array([camera.cx, camera.cy]) + offsets

@@ -47,9 +47,10 @@ GROUND_CONTRAST = 0.2
 SHADE_Z, SHADE_FADE = 120.0, 30.0
 
 
-def camera_offsets(world: ClipWorld, camera: Camera) -> np.ndarray:
-    """(T, 2) integer shake offsets in pixels, shared by the renderer and the annotations."""
-    return np.round(world.shake * camera.px_scale).astype(np.int64)
+def camera_offsets(world: ClipWorld, camera: Camera, dive: bool = True) -> np.ndarray:
+    """(T, 2) integer offsets in pixels of the shake and (``dive``) the braking dip, shared by the renderer
+    and the annotations."""
+    return np.round((world.camera_motion if dive else world.shake) * camera.px_scale).astype(np.int64)
 
 
 @dataclass
@@ -99,8 +100,9 @@ class Renderer:
                                      (camera.width, camera.height_px), rng)
         self.glare = sensor > 0 and world.light != "night" and world.weather == "clear" and rng.random() < 0.5
         self._palette()
-        self.offsets = camera_offsets(world, camera)
+        self.offsets = camera_offsets(world, camera, dive=False)  # the dip moves the finished picture
         self.margin = int(np.abs(self.offsets).max()) + 2
+        self.dive = None if world.dive is None else camera_offsets(world, camera) - self.offsets
         self.background = self._background(rng)
         self.dashes = self._dashes()
         self.crossing = self._crossing()
@@ -133,7 +135,14 @@ class Renderer:
         if self.camera.hood > 0.005:
             cv2.fillPoly(img, [self.hood[0]], self.hood[1])
         self._draw_weather(img, t)
-        return self.sensor.apply(img, t)
+        return self.sensor.apply(self.dip(img, t), t)
+
+    def dip(self, img: np.ndarray, t: int) -> np.ndarray:
+        """``img`` moved by frame t's braking dip (its edge rows repeated), or as it is."""
+        if self.dive is None or not self.dive[t].any():
+            return img
+        shift = np.float32([[1, 0, self.dive[t, 0]], [0, 1, self.dive[t, 1]]])
+        return cv2.warpAffine(img, shift, img.shape[1::-1], borderMode=cv2.BORDER_REPLICATE)
 
     def draw_actors(self, img: np.ndarray, t: int) -> None:
         """Draw frame t's road users and props (not the buildings) into ``img`` in place, far to near, lit
@@ -184,7 +193,7 @@ class Renderer:
         near and far distance, (T, N) gains after haze and the fade towards :data:`SHADE_Z`."""
         w = self.world
         road, s = w.road, w.ego_s
-        length = float(s[-1]) + SHADE_Z
+        length = w.layout_m + SHADE_Z
         sun = {"day": 1.0, "dusk": 0.6}.get(w.light, 0.0) if w.weather == "clear" else 0.0
         sections, blobs = [], []
         for _ in range(int(rng.poisson(rate * length / 300))):
@@ -227,7 +236,7 @@ class Renderer:
         maps for the unshaken image rows it covers (with the shake margin each side), those rows and their
         contrast (fading with distance)."""
         cam, road, m = self.camera, self.world.road, self.margin
-        length = float(self.world.ego_s[-1]) + GROUND_Z + 5.0
+        length = self.world.layout_m + GROUND_Z + 5.0
         x0, x1 = road.kerb_left - 40.0, road.kerb_right + 40.0
         shape = (int(length / GROUND_CELL) + 2, int((x1 - x0) / GROUND_CELL) + 2)
         tex = np.zeros(shape, np.float32)
@@ -431,7 +440,7 @@ class Renderer:
         tar-sealed cracks, repair patches and (city) manhole covers. Per colour: (T, N, 4, 2) quads,
         (T, N, 2) their near and far distance, the colour."""
         road, s = self.world.road, self.world.ego_s
-        length = float(s[-1]) + MARK_Z[1]
+        length = self.world.layout_m + MARK_Z[1]
         dark, light = [], []
         zw = rng.uniform(0, 6)
         pitch = rng.uniform(4.5, 6.5) if road.setting == "highway" and rng.random() < 0.5 else 0.0

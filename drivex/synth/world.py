@@ -183,11 +183,27 @@ class ClipWorld:
     """day, dusk or night."""
     shake: np.ndarray
     """(T, 2) camera shake in pixels at 792 px width (dx, dy)."""
+    dive: np.ndarray | None = None
+    """(T, 2) how far the picture moves as the nose dips under braking (px at 792 wide, like ``shake``), or
+    None. Kept apart from the shake so that the scenery is drawn as without it."""
+    reach_m: float | None = None
+    """How far along the road its layout (marks, props, walkers, shade) is drawn; None: as far as the ego
+    car drives. A braking clip keeps its cruise's, so that it is otherwise the clip without the braking."""
 
     @property
     def frames(self) -> int:
         """Number of frames."""
         return len(self.ego_s)
+
+    @property
+    def camera_motion(self) -> np.ndarray:
+        """(T, 2) the picture's whole motion: shake and dive."""
+        return self.shake if self.dive is None else self.shake + self.dive
+
+    @property
+    def layout_m(self) -> float:
+        """Metres of road the clip's layout covers (:attr:`reach_m`, or the distance driven)."""
+        return float(self.ego_s[-1]) if self.reach_m is None else self.reach_m
 
 
 @dataclass(frozen=True)
@@ -580,9 +596,10 @@ def passing_traffic(world: ClipWorld, rate: float, rng: np.random.Generator) -> 
     return tuple(a for a, k in zip(actors, keep, strict=True) if k)
 
 
-def _walkers(rng, road: Road, ego_s: np.ndarray, fps: int, density: float) -> list[Actor]:
+def _walkers(rng, road: Road, ego_s: np.ndarray, fps: int, density: float, reach: float | None = None) -> list[Actor]:
     """Pedestrians strolling along the pavements (salient, but never dangerous); crowds in the city, none
-    on a highway."""
+    on a highway. They start along the first ``reach`` metres (default: as far as the ego car drives) and 80 m
+    beyond."""
     frames = len(ego_s)
     t = np.arange(frames) / fps
     actors = []
@@ -591,7 +608,7 @@ def _walkers(rng, road: Road, ego_s: np.ndarray, fps: int, density: float) -> li
         side = rng.choice([-1.0, 1.0])
         x0 = (road.kerb_right if side > 0 else road.kerb_left) + side * rng.uniform(0.6, 3.0)
         speed = rng.uniform(-1.5, 1.5)
-        z = rng.uniform(5, ego_s[-1] + 80) + speed * t - ego_s
+        z = rng.uniform(5, (ego_s[-1] if reach is None else reach) + 80) + speed * t - ego_s
         yaw = np.full(frames, 0.0 if speed > 0 else np.pi)
         actors.append(Actor("pedestrian", actor_size("pedestrian", rng), person_colour(rng), np.full(frames, x0),
                             z, yaw, np.zeros(frames, bool)))
@@ -755,15 +772,18 @@ def build_world(scenario: str, label: int, near_miss: bool, frames: int, fps: in
         raise ValueError(f"a {setting} has no {scenario} scenario")
     timing = sample_timing(frames, fps, rng, dangerous=accident or near_miss, accident=accident)
     ego_s, ego_v = _ego_motion(frames, fps, timing.toa, accident, rng, EGO_SPEED[setting], stop)
-    road = make_road(scenario, rng, float(ego_s[timing.toa]), setting)
+    # the road, its props and walkers are laid out along the cruise, so that a stop leaves the clip the same
+    reach = ego_s if stop is None else np.concatenate([[0.0], np.cumsum(np.full(frames - 1, ego_v[0])) / fps])
+    road = make_road(scenario, rng, float(reach[timing.toa]), setting)
     path = HAZARDS[scenario](rng, road, timing, ego_s, ego_v, fps)
     f, closest, abort_s = progress_curve(frames, timing, fps, rng, path.retreat, path.clear_progress())
     colour = person_colour(rng) if path.kind in ("pedestrian", "bike") else vehicle_colour(rng)
     hazard = _hazard_actor(path, f, timing, ego_v, fps, rng, colour)
-    traffic = _lane_traffic(rng, road, ego_v, fps, density, hazard) + _walkers(rng, road, ego_s, fps, density)
-    props = _props(rng, road, float(ego_s[-1]) + 145.0)
+    traffic = (_lane_traffic(rng, road, ego_v, fps, density, hazard)
+               + _walkers(rng, road, ego_s, fps, density, float(reach[-1])))
+    props = _props(rng, road, float(reach[-1]) + 145.0)
     return ClipWorld(scenario, label, near_miss, timing.onset, timing.toa if accident else -1, closest,
                      distinct_frame(timing, abort_s), fps,
                      road, ego_s, ego_v, (hazard, *traffic), 0, tuple(props), weather, light,
-                     _shake(frames, fps, ego_v, timing.toa, accident, shake, rng)
-                     + (shake * _dive(ego_v, fps) if stop is not None else 0.0))
+                     _shake(frames, fps, ego_v, timing.toa, accident, shake, rng),
+                     None if stop is None else shake * _dive(ego_v, fps), None if stop is None else float(reach[-1]))
