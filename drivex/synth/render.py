@@ -132,10 +132,11 @@ class Renderer:
             self._draw_shades(img, t)
         for group in (self.buildings, self.objects):
             self._draw_objects(img, group, t)
+        img = self.dip(img, t)  # the world moves in the picture; the bonnet and the rain on the glass do not
         if self.camera.hood > 0.005:
             cv2.fillPoly(img, [self.hood[0]], self.hood[1])
         self._draw_weather(img, t)
-        return self.sensor.apply(self.dip(img, t), t)
+        return self.sensor.apply(img, t)
 
     def dip(self, img: np.ndarray, t: int) -> np.ndarray:
         """``img`` moved by frame t's braking dip (its edge rows repeated), or as it is."""
