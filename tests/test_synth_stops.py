@@ -37,15 +37,20 @@ def test_only_a_clip_without_a_hazard_stops() -> None:
             world((1.0, 4.0), label, near)
 
 
-def first_frame(bench, path) -> np.ndarray:
+def frames_of(bench, path) -> list[np.ndarray]:
     cap = cv2.VideoCapture(str(bench / "testing" / "rgb_videos" / path.parent.name / f"{path.stem}.avi"))
-    ok, img = cap.read()
-    assert ok
-    return img
+    frames = []
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            return frames
+        frames.append(img)
 
 
-def test_stops_reach_the_plain_drives_only_and_leave_the_rest_unchanged(tmp_path) -> None:
-    base = dict(clips=12, seconds=5, fps=10, width=160, height=68, splits=(0, 0, 1), seed=2, near_miss_ratio=0.5)
+@pytest.mark.parametrize("knobs", [dict(seed=2), dict(seed=2, shake=1.5),
+                                   dict(seed=7, passing=1.0, ground="moving", shade=2.0)])
+def test_stops_reach_the_plain_drives_only_and_leave_the_rest_unchanged(tmp_path, knobs) -> None:
+    base = dict(clips=12, seconds=5, fps=10, width=160, height=68, splits=(0, 0, 1), near_miss_ratio=0.5, **knobs)
     generate(tmp_path / "plain", SynthConfig(**base), progress=False)
     generate(tmp_path / "stops", SynthConfig(**base, stops=1.0), progress=False)
     stopped = 0
@@ -59,11 +64,13 @@ def test_stops_reach_the_plain_drives_only_and_leave_the_rest_unchanged(tmp_path
         stopped += 1
         start = ann["ego_stop"]["start_s"]
         assert 0.5 <= start <= 2.0 and 3.0 <= ann["ego_stop"]["decel_m_s2"] <= 6.0
-        # otherwise the same clip: its camera, picture and hazard as they were until the braking
+        # otherwise the same clip: its camera, pictures and hazard as they were until the braking
         assert ann["camera"] == twin["camera"] and ann["scene"] == twin["scene"]
         braking = int(start * 10)
         assert ann["hazard_boxes"][:braking] == twin["hazard_boxes"][:braking]
-        assert np.array_equal(first_frame(tmp_path / "stops", path), first_frame(tmp_path / "plain", path))
-    assert stopped == 3
+        ours, theirs = frames_of(tmp_path / "stops", path), frames_of(tmp_path / "plain", path)
+        assert all(np.array_equal(a, b) for a, b in zip(ours[:braking], theirs[:braking], strict=True)), path
+        assert not np.array_equal(ours[-1], theirs[-1])
+    assert stopped >= 2
     with pytest.raises(Exception, match="stops must be in"):
         SynthConfig(stops=1.5)

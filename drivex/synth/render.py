@@ -101,7 +101,9 @@ class Renderer:
         self.glare = sensor > 0 and world.light != "night" and world.weather == "clear" and rng.random() < 0.5
         self._palette()
         self.offsets = camera_offsets(world, camera, dive=False)  # the dip moves the finished picture
-        self.margin = int(np.abs(self.offsets).max()) + 2
+        # a braking clip draws its scenery with the margin of its cruise, so that it is its twin's
+        margin_shake = world.shake if world.cruise_shake is None else world.cruise_shake
+        self.margin = int(np.abs(np.round(margin_shake * camera.px_scale).astype(np.int64)).max()) + 2
         self.dive = None if world.dive is None else camera_offsets(world, camera) - self.offsets
         self.background = self._background(rng)
         self.dashes = self._dashes()
@@ -139,11 +141,15 @@ class Renderer:
         return self.sensor.apply(img, t)
 
     def dip(self, img: np.ndarray, t: int) -> np.ndarray:
-        """``img`` moved by frame t's braking dip (its edge rows repeated), or as it is."""
+        """``img`` moved by frame t's braking dip, or as it is. It is enlarged about its centre by just enough
+        that the move uncovers no row (no edge to smear): a pitch of a few pixels, with a slight lurch."""
         if self.dive is None or not self.dive[t].any():
             return img
-        shift = np.float32([[1, 0, self.dive[t, 0]], [0, 1, self.dive[t, 1]]])
-        return cv2.warpAffine(img, shift, img.shape[1::-1], borderMode=cv2.BORDER_REPLICATE)
+        h, w = img.shape[:2]
+        dx, dy = (float(v) for v in self.dive[t])
+        s = 1.0 + 2.0 * max(abs(dx) / w, abs(dy) / h)
+        m = np.float32([[s, 0, (1 - s) * w / 2 + dx], [0, s, (1 - s) * h / 2 + dy]])
+        return cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
     def draw_actors(self, img: np.ndarray, t: int) -> None:
         """Draw frame t's road users and props (not the buildings) into ``img`` in place, far to near, lit

@@ -186,9 +186,12 @@ class ClipWorld:
     dive: np.ndarray | None = None
     """(T, 2) how far the picture moves as the nose dips under braking (px at 792 wide, like ``shake``), or
     None. Kept apart from the shake so that the scenery is drawn as without it."""
-    reach_m: float | None = None
-    """How far along the road its layout (marks, props, walkers, shade) is drawn; None: as far as the ego
-    car drives. A braking clip keeps its cruise's, so that it is otherwise the clip without the braking."""
+    cruise_s: np.ndarray | None = None
+    """(T,) for a braking clip, the distance its car would have travelled at its cruise, and
+    ``cruise_shake`` the shake it would have had: its layout (marks, props, walkers, shade, passing cars) and
+    the renderer's margin follow them, so that it is the clip without the braking until it brakes. None:
+    ``ego_s`` and ``shake``."""
+    cruise_shake: np.ndarray | None = None
 
     @property
     def frames(self) -> int:
@@ -202,8 +205,13 @@ class ClipWorld:
 
     @property
     def layout_m(self) -> float:
-        """Metres of road the clip's layout covers (:attr:`reach_m`, or the distance driven)."""
-        return float(self.ego_s[-1]) if self.reach_m is None else self.reach_m
+        """Metres of road the clip's layout covers (the distance driven, at the cruise for a braking clip)."""
+        return float(self.layout_s[-1])
+
+    @property
+    def layout_s(self) -> np.ndarray:
+        """(T,) the distance driven that the clip's layout is laid along (:attr:`cruise_s` or ``ego_s``)."""
+        return self.ego_s if self.cruise_s is None else self.cruise_s
 
 
 @dataclass(frozen=True)
@@ -567,8 +575,13 @@ def passing_traffic(world: ClipWorld, rate: float, rng: np.random.Generator) -> 
     keep = [True] * len(actors)
     protected = {world.hazard}
 
-    def near(a: Actor, x: np.ndarray, z: np.ndarray) -> bool:
-        return bool(np.any((np.abs(x - a.x) < 2.6) & (np.abs(z - a.z) < 10)))
+    # Judged where the cruise would put them, so that a braking clip gets its twin's passers: the lane
+    # traffic keeps its distance to the ego car, a passer (like the world) falls back by what braking lost.
+    braked, first_passer = world.ego_s - world.layout_s, len(actors)
+
+    def near(k: int, x: np.ndarray, z: np.ndarray) -> bool:
+        a = actors[k]
+        return bool(np.any((np.abs(x - a.x) < 2.6) & (np.abs(z + (0 if k >= first_passer else braked) - a.z) < 10)))
 
     for lane in range(road.oncoming, road.lanes):
         if lane == road.ego_lane:
@@ -579,13 +592,14 @@ def passing_traffic(world: ClipWorld, rate: float, rng: np.random.Generator) -> 
             else:
                 rel_v, t_level = -min(rng.uniform(3.0, 7.0), cruise - 1.0), rng.uniform(1.2, t[-1])
             level = int(np.clip(round(t_level * fps), 0, frames - 1))
-            # a constant speed of its own; the ego's distance (ego_s) carries its crash stop
-            z = (cruise + rel_v) * (t - t_level) - (world.ego_s - world.ego_s[level])
+            # a constant speed of its own, level with the camera at t_level of the cruise (a braking clip's
+            # passers are its twin's); the ego's distance (ego_s) carries its crash stop or braking
+            z = (cruise + rel_v) * (t - t_level) - (world.ego_s - world.layout_s[level])
             kind = _traffic_kind(rng)
             size = actor_size(kind, rng)
             x = np.full(frames, road.lane_x(lane) + rng.uniform(-0.3, 0.3))
             colour = vehicle_colour(rng)
-            hits = [k for k, a in enumerate(actors) if keep[k] and near(a, x, z)]
+            hits = [k for k in range(len(actors)) if keep[k] and near(k, x, z)]
             if any(k in protected for k in hits):
                 continue
             for k in hits:
@@ -731,12 +745,16 @@ def _parked(rng, road: Road, side: float, length: float) -> list[Prop]:
 
 
 def _shake(frames: int, fps: int, v: np.ndarray, toa: int, accident: bool, amount: float,
-           rng: np.random.Generator) -> np.ndarray:
-    """(T, 2) camera offsets (px at 792 wide): road vibration growing with speed, plus a crash jolt."""
+           rng: np.random.Generator, cruise: list | None = None) -> np.ndarray:
+    """(T, 2) camera offsets (px at 792 wide): road vibration growing with speed, plus a crash jolt. A list
+    given as ``cruise`` receives the shake at a constant ``v[0]`` (what a braking clip would have had)."""
     t = np.arange(frames) / fps
-    vib = np.stack([0.6 * np.sin(2 * np.pi * rng.uniform(0.3, 0.7) * t + rng.uniform(0, 6)),
-                    np.sin(2 * np.pi * rng.uniform(1.2, 2.2) * t + rng.uniform(0, 6))
-                    + 0.5 * np.sin(2 * np.pi * rng.uniform(3, 5) * t)], axis=1) * (v[:, None] / 12.0)
+    pattern = np.stack([0.6 * np.sin(2 * np.pi * rng.uniform(0.3, 0.7) * t + rng.uniform(0, 6)),
+                        np.sin(2 * np.pi * rng.uniform(1.2, 2.2) * t + rng.uniform(0, 6))
+                        + 0.5 * np.sin(2 * np.pi * rng.uniform(3, 5) * t)], axis=1)
+    vib = pattern * (v[:, None] / 12.0)
+    if cruise is not None:
+        cruise.append(pattern * (np.full(frames, v[0])[:, None] / 12.0) * amount)
     if accident:
         tau = np.clip(t - toa / fps, 0, None)
         jolt = np.exp(-tau / 0.3) * (tau > 0)
@@ -775,6 +793,7 @@ def build_world(scenario: str, label: int, near_miss: bool, frames: int, fps: in
     # the road, its props and walkers are laid out along the cruise, so that a stop leaves the clip the same
     reach = ego_s if stop is None else np.concatenate([[0.0], np.cumsum(np.full(frames - 1, ego_v[0])) / fps])
     road = make_road(scenario, rng, float(reach[timing.toa]), setting)
+    cruise_shake: list = []
     path = HAZARDS[scenario](rng, road, timing, ego_s, ego_v, fps)
     f, closest, abort_s = progress_curve(frames, timing, fps, rng, path.retreat, path.clear_progress())
     colour = person_colour(rng) if path.kind in ("pedestrian", "bike") else vehicle_colour(rng)
@@ -785,5 +804,6 @@ def build_world(scenario: str, label: int, near_miss: bool, frames: int, fps: in
     return ClipWorld(scenario, label, near_miss, timing.onset, timing.toa if accident else -1, closest,
                      distinct_frame(timing, abort_s), fps,
                      road, ego_s, ego_v, (hazard, *traffic), 0, tuple(props), weather, light,
-                     _shake(frames, fps, ego_v, timing.toa, accident, shake, rng),
-                     None if stop is None else shake * _dive(ego_v, fps), None if stop is None else float(reach[-1]))
+                     _shake(frames, fps, ego_v, timing.toa, accident, shake, rng,
+                            None if stop is None else cruise_shake),
+                     *((None, None, None) if stop is None else (shake * _dive(ego_v, fps), reach, cruise_shake[0])))
