@@ -171,6 +171,15 @@ def test_short_or_missing_footage_is_refused(tmp_path) -> None:
         SynthConfig(backgrounds=(str(long),), horizon=0.95)
 
 
+def test_long_footage_is_warned_about(tmp_path, monkeypatch) -> None:
+    import drivex.synth.backdrop as backdrop
+
+    video = write_video(tmp_path / "drive.avi", seconds=3.5)
+    monkeypatch.setattr(backdrop, "LONG_BACKDROP_S", 3.0)
+    with pytest.warns(UserWarning, match="drive.avi is longer than 0.05 minutes; each clip decodes"):
+        assert len(probe_backdrops([video], 3.0)) == 1
+
+
 def test_cli_errors_are_one_line(tmp_path) -> None:
     short = write_video(tmp_path / "short.avi", seconds=1.0)
     for source in (tmp_path / "missing", short):

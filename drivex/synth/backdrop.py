@@ -30,6 +30,9 @@ from drivex.io.video import VIDEO_SUFFIXES, VideoReader, probe
 BACKDROP_JPEG_QUALITY = 90
 """JPEG quality of a composite frame: the footage carries its own camera's compression already."""
 
+LONG_BACKDROP_S = 600.0
+"""Videos longer than this get a warning: inter-coded video is decoded from its start for every clip."""
+
 
 @dataclass(frozen=True)
 class Backdrop:
@@ -85,6 +88,12 @@ def probe_backdrops(paths: list[Path], seconds: float) -> list[Backdrop]:
                       + "; ".join(broken), stacklevel=2)
     elif broken:
         raise DrivexError(f"--backgrounds: {broken[0]}" + (f" (and {len(broken) - 1} more)" if len(broken) > 1 else ""))
+    long = [b for b in usable if b.seconds > LONG_BACKDROP_S]
+    if long:
+        warnings.warn(f"--backgrounds: {', '.join(b.path.name for b in long)} "
+                      f"{'is' if len(long) == 1 else 'are'} longer than {LONG_BACKDROP_S / 60:g} minutes; each clip "
+                      "decodes its video from the start, so cutting long drives into shorter files is much faster",
+                      stacklevel=2)
     if not usable:
         raise DrivexError(f"--backgrounds: no video is at least a clip long ({seconds:g} s); use a shorter --seconds")
     return usable
