@@ -25,7 +25,7 @@ import numpy as np
 
 from drivex.data.preprocess import crop_to_aspect
 from drivex.errors import DrivexError, TruncatedVideoWarning, VideoError
-from drivex.io.video import VIDEO_SUFFIXES, VideoReader, probe
+from drivex.io.video import VIDEO_SUFFIXES, VideoReader, read_frames
 
 BACKDROP_JPEG_QUALITY = 90
 """JPEG quality of a composite frame: the footage carries its own camera's compression already."""
@@ -68,14 +68,14 @@ def probe_backdrops(paths: list[Path], seconds: float) -> list[Backdrop]:
     usable, short, broken = [], [], []
     for path in paths:
         try:
-            info = probe(path)
+            reader = VideoReader(path, partial_ok=True)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", TruncatedVideoWarning)
-                decoded = sum(1 for _ in VideoReader(path, partial_ok=True))
+                decoded = sum(1 for _ in reader)
         except VideoError as err:
             broken.append(str(err))
             continue
-        backdrop = Backdrop(info.path, info.fps, decoded)
+        backdrop = Backdrop(reader.info.path, reader.info.fps, decoded)
         (usable if backdrop.seconds >= seconds else short).append(backdrop)
     if short:
         names = ", ".join(f"{b.path.name} ({b.seconds:.1f} s)" for b in short)
@@ -116,12 +116,8 @@ def footage_frames(backdrop: Backdrop, times_s: np.ndarray) -> list[int]:
 def backdrop_frames(backdrop: Backdrop, indices: list[int], size: tuple[int, int]) -> list[np.ndarray]:
     """BGR pictures of ``size`` (W, H) of the video's frames ``indices`` (non-decreasing), cut to the size's
     aspect (centred, as ``drivex explain --fit crop`` cuts footage) and resized."""
-    wanted = sorted(set(indices))
-    pictures = {}
-    reader = VideoReader(backdrop.path, start=wanted[0], stop=wanted[-1])
-    for frame in reader:
-        if frame.index in wanted:
-            pictures[frame.index] = _fit(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR), size)
+    pictures = {f.index: _fit(cv2.cvtColor(f.rgb, cv2.COLOR_RGB2BGR), size)
+                for f in read_frames(backdrop.path, sorted(set(indices)))}
     return [pictures[i] for i in indices]
 
 
@@ -138,7 +134,6 @@ class BackdropRenderer:
 
     def __init__(self, renderer, pictures: list[np.ndarray]):
         self.renderer, self.pictures = renderer, pictures
-        self.jpeg_quality = BACKDROP_JPEG_QUALITY
 
     def frame(self, t: int) -> np.ndarray:
         ox, oy = (float(v) for v in self.renderer.offsets[t])

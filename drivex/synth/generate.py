@@ -155,9 +155,7 @@ def make_clip(cfg: SynthConfig, plan: ClipPlan, root: Path, backdrops: list[Back
     elif cfg.passing > 0:  # its own random stream: the rest of the clip is the one passing=0 gives
         actors = passing_traffic(world, cfg.passing, np.random.default_rng((cfg.seed, 2, plan.index)))
         world = replace(world, actors=actors)
-    camera = draw_camera((cfg.width, cfg.height), rng, cfg.vary_camera)
-    if backdrops or cfg.horizon is not None or cfg.hfov is not None:
-        camera = fix_camera(camera, cfg, bool(backdrops))
+    camera = fix_camera(draw_camera((cfg.width, cfg.height), rng, cfg.vary_camera), cfg, bool(backdrops))
     boxes = actor_boxes(world, camera)
     offsets = camera_offsets(world, camera)
     vanishing = np.array([camera.cx, camera.cy]) + offsets

@@ -50,7 +50,12 @@ SHADE_Z, SHADE_FADE = 120.0, 30.0
 def camera_offsets(world: ClipWorld, camera: Camera, dive: bool = True) -> np.ndarray:
     """(T, 2) integer offsets in pixels of the shake and (``dive``) the braking dip, shared by the renderer
     and the annotations."""
-    return np.round((world.camera_motion if dive else world.shake) * camera.px_scale).astype(np.int64)
+    return _pixels(world.camera_motion if dive else world.shake, camera)
+
+
+def _pixels(motion: np.ndarray, camera: Camera) -> np.ndarray:
+    """(T, 2) motion in pixels at 792 wide -> integer pixels of ``camera``'s picture."""
+    return np.round(motion * camera.px_scale).astype(np.int64)
 
 
 @dataclass
@@ -102,8 +107,7 @@ class Renderer:
         self._palette()
         self.offsets = camera_offsets(world, camera, dive=False)  # the dip moves the finished picture
         # a braking clip draws its scenery with the margin of its cruise, so that it is its twin's
-        margin_shake = world.shake if world.cruise_shake is None else world.cruise_shake
-        self.margin = int(np.abs(np.round(margin_shake * camera.px_scale).astype(np.int64)).max()) + 2
+        self.margin = int(np.abs(_pixels(world.layout_shake, camera)).max()) + 2
         self.dive = None if world.dive is None else camera_offsets(world, camera) - self.offsets
         self.background = self._background(rng)
         self.dashes = self._dashes()

@@ -209,6 +209,11 @@ class ClipWorld:
         return float(self.layout_s[-1])
 
     @property
+    def layout_shake(self) -> np.ndarray:
+        """(T, 2) the shake the scenery is drawn for (:attr:`cruise_shake` or ``shake``)."""
+        return self.shake if self.cruise_shake is None else self.cruise_shake
+
+    @property
     def layout_s(self) -> np.ndarray:
         """(T,) the distance driven that the clip's layout is laid along (:attr:`cruise_s` or ``ego_s``)."""
         return self.ego_s if self.cruise_s is None else self.cruise_s
@@ -502,8 +507,12 @@ def _ego_motion(frames: int, fps: int, toa: int, accident: bool, rng: np.random.
         v = np.where(t > toa, v0 * np.exp(-(t - toa) / (0.12 * fps)), v0)
     elif stop is not None:
         v = np.maximum(v0 - stop[1] * np.clip(t / fps - stop[0], 0.0, None), 0.0)
-    s = np.concatenate([[0.0], np.cumsum(v[:-1]) / fps])
-    return s, v
+    return _distance(v, fps), v
+
+
+def _distance(v: np.ndarray, fps: int) -> np.ndarray:
+    """(T,) metres travelled by the start of each frame at the speeds ``v`` (m/s)."""
+    return np.concatenate([[0.0], np.cumsum(v[:-1]) / fps])
 
 
 def _hazard_actor(path: HazardPath, f: np.ndarray, timing: Timing, ego_v: np.ndarray, fps: int,
@@ -610,10 +619,9 @@ def passing_traffic(world: ClipWorld, rate: float, rng: np.random.Generator) -> 
     return tuple(a for a, k in zip(actors, keep, strict=True) if k)
 
 
-def _walkers(rng, road: Road, ego_s: np.ndarray, fps: int, density: float, reach: float | None = None) -> list[Actor]:
+def _walkers(rng, road: Road, ego_s: np.ndarray, fps: int, density: float, reach: float) -> list[Actor]:
     """Pedestrians strolling along the pavements (salient, but never dangerous); crowds in the city, none
-    on a highway. They start along the first ``reach`` metres (default: as far as the ego car drives) and 80 m
-    beyond."""
+    on a highway. They start along the first ``reach`` metres of the road (the clip's layout) and 80 m beyond."""
     frames = len(ego_s)
     t = np.arange(frames) / fps
     actors = []
@@ -622,7 +630,7 @@ def _walkers(rng, road: Road, ego_s: np.ndarray, fps: int, density: float, reach
         side = rng.choice([-1.0, 1.0])
         x0 = (road.kerb_right if side > 0 else road.kerb_left) + side * rng.uniform(0.6, 3.0)
         speed = rng.uniform(-1.5, 1.5)
-        z = rng.uniform(5, (ego_s[-1] if reach is None else reach) + 80) + speed * t - ego_s
+        z = rng.uniform(5, reach + 80) + speed * t - ego_s
         yaw = np.full(frames, 0.0 if speed > 0 else np.pi)
         actors.append(Actor("pedestrian", actor_size("pedestrian", rng), person_colour(rng), np.full(frames, x0),
                             z, yaw, np.zeros(frames, bool)))
@@ -745,21 +753,20 @@ def _parked(rng, road: Road, side: float, length: float) -> list[Prop]:
 
 
 def _shake(frames: int, fps: int, v: np.ndarray, toa: int, accident: bool, amount: float,
-           rng: np.random.Generator, cruise: list | None = None) -> np.ndarray:
-    """(T, 2) camera offsets (px at 792 wide): road vibration growing with speed, plus a crash jolt. A list
-    given as ``cruise`` receives the shake at a constant ``v[0]`` (what a braking clip would have had)."""
+           rng: np.random.Generator, with_cruise: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    """(T, 2) camera offsets (px at 792 wide): road vibration growing with speed, plus a crash jolt; and
+    with ``with_cruise`` the vibration at a constant ``v[0]`` (what a braking clip would have had), else None."""
     t = np.arange(frames) / fps
     pattern = np.stack([0.6 * np.sin(2 * np.pi * rng.uniform(0.3, 0.7) * t + rng.uniform(0, 6)),
                         np.sin(2 * np.pi * rng.uniform(1.2, 2.2) * t + rng.uniform(0, 6))
                         + 0.5 * np.sin(2 * np.pi * rng.uniform(3, 5) * t)], axis=1)
     vib = pattern * (v[:, None] / 12.0)
-    if cruise is not None:
-        cruise.append(pattern * (np.full(frames, v[0])[:, None] / 12.0) * amount)
+    cruise = pattern * (np.full(frames, v[0])[:, None] / 12.0) * amount if with_cruise else None
     if accident:
         tau = np.clip(t - toa / fps, 0, None)
         jolt = np.exp(-tau / 0.3) * (tau > 0)
         vib += np.stack([9 * np.sin(2 * np.pi * 6 * tau), 16 * np.cos(2 * np.pi * 8 * tau)], axis=1) * jolt[:, None]
-    return vib * amount
+    return vib * amount, cruise
 
 
 def _dive(v: np.ndarray, fps: int) -> np.ndarray:
@@ -791,9 +798,8 @@ def build_world(scenario: str, label: int, near_miss: bool, frames: int, fps: in
     timing = sample_timing(frames, fps, rng, dangerous=accident or near_miss, accident=accident)
     ego_s, ego_v = _ego_motion(frames, fps, timing.toa, accident, rng, EGO_SPEED[setting], stop)
     # the road, its props and walkers are laid out along the cruise, so that a stop leaves the clip the same
-    reach = ego_s if stop is None else np.concatenate([[0.0], np.cumsum(np.full(frames - 1, ego_v[0])) / fps])
+    reach = ego_s if stop is None else _distance(np.full(frames, ego_v[0]), fps)
     road = make_road(scenario, rng, float(reach[timing.toa]), setting)
-    cruise_shake: list = []
     path = HAZARDS[scenario](rng, road, timing, ego_s, ego_v, fps)
     f, closest, abort_s = progress_curve(frames, timing, fps, rng, path.retreat, path.clear_progress())
     colour = person_colour(rng) if path.kind in ("pedestrian", "bike") else vehicle_colour(rng)
@@ -801,9 +807,8 @@ def build_world(scenario: str, label: int, near_miss: bool, frames: int, fps: in
     traffic = (_lane_traffic(rng, road, ego_v, fps, density, hazard)
                + _walkers(rng, road, ego_s, fps, density, float(reach[-1])))
     props = _props(rng, road, float(reach[-1]) + 145.0)
+    camera_shake, cruise_shake = _shake(frames, fps, ego_v, timing.toa, accident, shake, rng, stop is not None)
+    braking = (None, None, None) if stop is None else (shake * _dive(ego_v, fps), reach, cruise_shake)
     return ClipWorld(scenario, label, near_miss, timing.onset, timing.toa if accident else -1, closest,
                      distinct_frame(timing, abort_s), fps,
-                     road, ego_s, ego_v, (hazard, *traffic), 0, tuple(props), weather, light,
-                     _shake(frames, fps, ego_v, timing.toa, accident, shake, rng,
-                            None if stop is None else cruise_shake),
-                     *((None, None, None) if stop is None else (shake * _dive(ego_v, fps), reach, cruise_shake[0])))
+                     road, ego_s, ego_v, (hazard, *traffic), 0, tuple(props), weather, light, camera_shake, *braking)
