@@ -148,7 +148,8 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
     folder, ckpt = resolve_checkpoint(run, which)
     recipe_path = folder / RECIPE
     if not recipe_path.exists():
-        raise DrivexError(f"{folder}: not a drivex run (no {RECIPE})")
+        beside = f" beside {ckpt.name}: an agent checkpoint is read with its run's files" if Path(run).is_file() else ""
+        raise DrivexError(f"{folder}: not a drivex run (no {RECIPE}{beside})")
     recipe = load_recipe(recipe_path)
     resolved = resolve_precision(precision or recipe.train.precision, device)
     model = build_saliency_model(recipe.saliency.model, recipe.saliency.input_shape)
@@ -164,9 +165,9 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
     try:
         state = torch.load(ckpt, map_location=device, weights_only=True)
     except Exception as e:
-        raise WeightsError(f"{ckpt.name}: not a drivex agent checkpoint ({type(e).__name__})") from None
+        raise WeightsError(f"{ckpt}: not a drivex agent checkpoint ({type(e).__name__})") from None
     if not isinstance(state, dict) or "learner" not in state or "meta" not in state:
-        raise WeightsError(f"{ckpt.name}: not a drivex agent checkpoint (expected 'learner' and 'meta')")
+        raise WeightsError(f"{ckpt}: not a drivex agent checkpoint (expected 'learner' and 'meta')")
     require_finite(state["learner"], ckpt, "agent weights")
     meta = state["meta"]
     config = learner_config_for(recipe, meta["image_hw"], model.input_shape)
@@ -177,7 +178,7 @@ def load_run(run: str | Path, which: str = "best", device: str = "cpu", precisio
         else:
             learner.load_state_dict(state["learner"])
     except (KeyError, RuntimeError) as e:
-        raise WeightsError(f"{ckpt.name}: does not fit a {recipe.learner} learner ({str(e).splitlines()[0]})") from None
+        raise WeightsError(f"{ckpt}: does not fit a {recipe.learner} learner ({str(e).splitlines()[0]})") from None
     if bounds and inference:
         learner.bounds = load_state_bounds(folder / STATE_BOUNDS)
         if learner.bounds is not None and learner.bounds.dim != config.network.dim_state:

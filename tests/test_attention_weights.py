@@ -57,7 +57,7 @@ def test_missing_file(lite, tmp_path):
 def test_not_a_torch_file(lite, tmp_path):
     path = tmp_path / "notes.pt"
     path.write_text("hello\n")
-    assert _load_error(lite, path).startswith("notes.pt: not a torch weight file")
+    assert _load_error(lite, path).startswith(f"{path}: not a torch weight file")  # the whole path, as given
 
 
 def test_unsafe_pickle_is_refused(lite, tmp_path):

@@ -474,8 +474,10 @@ def test_explain_one_small_video_as_before(ran, work):
     assert res.returncode == 0, res.stderr[-1500:]
     summary = json.loads(res.stdout)
     assert summary["steps"] == 8 and summary["rrd"] == str(work / "tiny.rrd") and (work / "tiny.rrd").stat().st_size
-    # nothing on stderr but, perhaps, the domain-shift warning; the clip's shift is in the summary
-    assert "Traceback" not in res.stderr and not _without_domain_warning(res.stderr)
+    # nothing on stderr but, perhaps, the domain-shift warning (the clip's shift is in the summary), and that a
+    # square frame cut to the training shape keeps under half of it
+    others = _without_domain_warning(res.stderr)
+    assert "Traceback" not in res.stderr and len(others) == 1 and "keeps only its middle 16x7" in others[0]
     assert isinstance(summary["domain_shift"], float) and summary["domain_shift"] > 0
 
 

@@ -343,3 +343,73 @@ def test_oracle_and_eval_refuse_what_they_cannot_answer(work, synth):
     ann.write_text(json.dumps(doc))
     for args in (("data", "info", cut), ("oracle", cut)):
         assert_refused(drivex(*args), ann.name, "hazard_boxes holds 5 entries")
+
+
+def test_synth_never_deletes_what_is_not_a_benchmark(work):
+    """--force replaces a benchmark, never the footage it reads, a file or a folder of someone's files."""
+    tiny = ["--clips", 2, "--seconds", 3, "--fps", 10, "--size", "64x32", "--splits", "0,0,1", "--quiet"]
+    footage = work / "footage"
+    video = write_avi(footage / "my_drive.avi", n=40, fps=10.0)
+    before = video.read_bytes()
+    assert_refused(drivex("synth", footage, "--backgrounds", footage, *tiny, "--force"), "--backgrounds")
+    notes = work / "synth-notes.txt"
+    notes.write_text("precious\n")
+    assert_refused(drivex("synth", notes, *tiny, "--force"), notes, "is a file")
+    mine = work / "synth-mine"
+    (mine / "sub").mkdir(parents=True)
+    (mine / "sub" / "photo.jpg").write_text("precious\n")
+    assert_refused(drivex("synth", mine, *tiny, "--force"), mine, "no benchmark")
+    assert_refused(drivex("synth", notes / "bench", *tiny), "is a file, not a folder")
+    assert_refused(drivex("synth", work / "synth-seed", *tiny, "--seed", -5), "--seed")
+    assert video.read_bytes() == before and notes.read_text() == "precious\n"
+    assert (mine / "sub" / "photo.jpg").read_text() == "precious\n"
+    bench = work / "synth-again"
+    assert drivex("synth", bench, *tiny).returncode == 0
+    res = drivex("synth", bench, *tiny, "--seed", 1, "--force")  # a benchmark is what --force may replace
+    assert res.returncode == 0, res.stderr[-800:]
+
+
+def test_eval_results_keep_a_folder_of_other_files_and_name_the_file_at_fault(work):
+    import numpy as np
+
+    path = work / "r-ok.npz"
+    np.savez(path, pred_scores=np.full((2, 6), 0.4), gt_labels=np.array([1, 0]), toas=np.array([0.5, -1 / 6]))
+    mine = work / "eval-mine"
+    mine.mkdir()
+    (mine / "report.md").write_text("precious\n")
+    assert_refused(drivex("eval", "--results", path, "--fps", 6, "--out", mine), mine, "no drivex evaluation")
+    assert [p.name for p in mine.iterdir()] == ["report.md"] and (mine / "report.md").read_text() == "precious\n"
+    again = work / "eval-again"
+    for _ in range(2):  # its own evaluation it replaces
+        res = drivex("eval", "--results", path, "--fps", 6, "--out", again)
+        assert res.returncode == 0, res.stderr[-800:]
+    late = work / "r-late.npz"
+    np.savez(late, pred_scores=np.full((2, 6), 0.4), gt_labels=np.array([1, 0]), toas=np.array([100.0, -1 / 6]))
+    assert_refused(drivex("eval", "--results", late, "--fps", 6), late.name, "at or after its last step")
+
+
+def test_data_info_decodes_each_clips_last_frame(work, synth):
+    import shutil
+
+    damaged = work / "synth-damaged"
+    shutil.copytree(synth, damaged)
+    video = sorted((damaged / "testing" / "rgb_videos").rglob("*.avi"))[0]
+    video.write_bytes(video.read_bytes()[:video.stat().st_size // 2])
+    assert_refused(drivex("data", "info", damaged), video.name, "truncated")
+    res = drivex("data", "info", damaged, "--headers-only")
+    assert res.returncode == 0, res.stderr[-800:]
+
+
+def test_explain_says_when_a_video_is_not_what_the_model_reads(work):
+    """One warning each: a step rate far from the run's, under a second of steps, a crop that keeps little."""
+    folder = work / "unlike"
+    write_avi(folder / "slow.avi", n=12, fps=1.0)  # 1 step/s, where the bundled model steps at 6
+    write_avi(folder / "short.avi", n=4)  # 4 steps
+    write_avi(folder / "portrait.avi", n=12, size_wh=(54, 96))  # 9:16 cut to 2.4:1 keeps under a quarter
+    res = drivex("explain", folder, "--out", work / "unlike-out", "--quiet", timeout=300)
+    assert res.returncode == 0, res.stderr[-800:]
+    warned = [ln for ln in res.stderr.splitlines() if ln.startswith("drivex: warning:")]
+    assert sum("slow.avi" in ln and "steps/s" in ln for ln in warned) == 1, warned
+    assert sum("short.avi" in ln and "only 4 steps" in ln for ln in warned) == 1, warned
+    assert sum("portrait.avi" in ln and "--fit pad" in ln for ln in warned) == 1, warned
+    assert not any("slow.avi" in ln and "--fit pad" in ln for ln in warned)  # 16:9-like footage is not warned

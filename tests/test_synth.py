@@ -81,12 +81,13 @@ def test_non_empty_out_is_refused_on_one_line(tiny: Path) -> None:
     assert r.returncode == 2 and "not empty" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
-def test_force_replaces(tmp_path: Path) -> None:
+def test_force_replaces_a_benchmark(tmp_path: Path) -> None:
     out = tmp_path / "b"
-    out.mkdir()
+    (out / "training").mkdir(parents=True)
+    (out / "training" / "training.txt").write_text("")  # an (empty) benchmark, with a leftover file
     (out / "junk.txt").write_text("x")
     assert run_cli(str(out), *TINY, "--force").returncode == 0
-    assert not (out / "junk.txt").exists() and (out / "training" / "training.txt").exists()
+    assert not (out / "junk.txt").exists() and (out / "training" / "training.txt").read_text()
 
 
 @pytest.mark.parametrize("args", [["--seconds", "2"], ["--size", "12"], ["--splits", "1,2"],

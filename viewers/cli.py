@@ -37,7 +37,7 @@ def _warn_if_far_outside(name: str, mean_shift: float | None) -> None:
     """One stderr warning when a clip's mean domain shift says it is far outside the model's training."""
     if mean_shift is not None and mean_shift > DOMAIN_SHIFT_WARN:
         click.echo(f"drivex: warning: {name} is far outside what the model was trained on (mean domain "
-                   f"shift {mean_shift:.1f}, above {DOMAIN_SHIFT_WARN:g}); its scores deserve little trust", err=True)
+                   f"shift {mean_shift:.2f}, above {DOMAIN_SHIFT_WARN:g}); its scores deserve little trust", err=True)
 
 
 def _warn_if_many_far_outside(rows) -> None:
@@ -152,9 +152,6 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
 
     _require_viewer(spawn, connect)  # a viewer that cannot be reached fails before the work, not after it
     info = probe(video)  # a bad video or an unwritable output fails before the model is loaded
-    if interval is not None and interval >= info.frame_count:
-        click.echo(f"drivex: warning: --interval {interval} is at least the video's {info.frame_count} frames: "
-                   "only its first frame is explained", err=True)
     check_device(device)
     if rrd is not None:
         from drivex.io.writable import require_output_file
@@ -188,7 +185,7 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
                                "crop": crop, "mirror": mirror, **s, **timing}))
     else:
         where = f" -> {rrd} ({rrd.stat().st_size / 1e6:.1f} MB)" if rrd is not None else ""
-        click.echo(f"{video.name}: {s['steps']} steps{where}")
+        click.echo(f"{video.name}: {s['steps']} step{'' if s['steps'] == 1 else 's'}{where}")
         if cut is not None:
             click.echo(f"  frame: {info.width}x{info.height} cut to its middle {cut.w}x{cut.h}, the shape the model "
                        "was trained on (--fit pad keeps the whole frame)")

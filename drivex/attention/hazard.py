@@ -137,7 +137,7 @@ def load_hazard_net(path: str | Path) -> tuple[HazardNet, dict]:
     path = Path(path)
     meta = read_saliency_meta(path)
     if meta.get("name") != HAZARD_NAME or "input_shape" not in meta:
-        raise WeightsError(f"{path.name}: not a hazard detector's weights (a file written by train_hazard)")
+        raise WeightsError(f"{path}: not a hazard detector's weights (a file written by train_hazard)")
     net = HazardNet(tuple(meta["input_shape"]), stride=int(meta.get("stride", 8)))  # files before strides: 8
     load_saliency_weights(net, path)
     net.eval()

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 
+from drivex.cli.types import SEED
 from drivex.errors import DrivexError
 
 
@@ -22,7 +23,7 @@ def _step(message: str) -> float:
 @click.option("--clips", type=click.IntRange(min=8), default=24, show_default=True,
               help="Clips in the generated benchmark (at least 8, so that its testing split holds an accident and a "
                    "harmless clip; 20 with --train, for a validation clip of each).")
-@click.option("--seed", type=int, default=7, show_default=True, help="Seed of the generated benchmark.")
+@click.option("--seed", type=SEED, default=7, show_default=True, help="Seed of the generated benchmark.")
 @click.option("--train", "train_fresh", is_flag=True,
               help="Also train a fresh TD3 agent on the benchmark (train/td3_lite.yaml, short budget) and use it "
                    "instead of the bundled model (about 10-20 more minutes on 2 cores).")

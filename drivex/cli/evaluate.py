@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import click
 import numpy as np
 
-from drivex.cli.types import FiniteFloat
+from drivex.cli.types import SEED, FiniteFloat
 from drivex.errors import DataError, DrivexError
 from drivex.explain.records import FITS
 from drivex.precision import PRECISIONS
@@ -41,7 +41,7 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
               help="Write metrics.json, baselines.json, report.md and PNG figures into this folder "
                    "(with RUN also results.npz; default RUN/eval_<split> on the run's own training data or where the "
                    "run does not say, RUN/eval_<data>_<split> on other data; the bundled model needs --out).")
-@click.option("--seed", type=int, default=123, show_default=True, help="Seed of the random baseline.")
+@click.option("--seed", type=SEED, default=123, show_default=True, help="Seed of the random baseline.")
 @click.option("--faithfulness", "faithfulness_clips", type=click.IntRange(min=0), default=0, show_default=True,
               help="With RUN: add deletion/insertion curves of the attention on this many accident clips to the "
                    "report (about a minute per clip on CPU with the lite model).")
@@ -77,12 +77,13 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
     must share the frame interval and model input; the report goes to the first run's
     eval_<split>_ensemble<N>, or eval_<data>_<split>_ensemble<N> on other data, unless --out says).
     """
-    from drivex.io.writable import require_output_folder
+    from drivex.io.writable import require_output_folder, require_own_folder
     from drivex.metrics.evaluation import evaluate, resolve_protocols
     from drivex.metrics.results import load_results
 
     if out_dir is not None:
         require_output_folder(out_dir)
+        require_own_folder(out_dir, "metrics.json", "drivex evaluation (metrics.json)", allowed=None)
     if runs:
         if results_path is not None:
             raise DrivexError("give either RUN (with --data) or --results, not both")
@@ -122,7 +123,12 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
     if not fps > 0:
         raise DrivexError(f"--fps must be positive, got {fps:g}")
     results = load_results(results_path)
-    evaluation = evaluate(results, fps, resolve_protocols(protocol), seed=seed)
+    try:
+        evaluation = evaluate(results, fps, resolve_protocols(protocol), seed=seed)
+    except DataError as e:  # what the scores and toas cannot give (a toa past the last step) is the file's fault
+        if e.path is not None:
+            raise
+        raise DataError(str(e), results_path) from None
     if out_dir is not None:
         from drivex.report.report import write_report
 
@@ -258,9 +264,10 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
     if names and not given:
         raise click.UsageError(f"--names {','.join(names)!r} gives no name")
     if out_dir is not None:
-        from drivex.io.writable import require_output_folder
+        from drivex.io.writable import require_output_folder, require_own_folder
 
         require_output_folder(out_dir)
+        require_own_folder(out_dir, "compare.json", "drivex comparison (compare.json)", allowed=None)
     if data is not None:
         if metrics_paths or not paths:
             raise DrivexError("with --data give run folders as arguments (and no --metrics)")

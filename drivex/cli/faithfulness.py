@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import click
 
+from drivex.cli.types import SEED
 from drivex.errors import DrivexError
 from drivex.precision import PRECISIONS
 
@@ -33,7 +34,7 @@ def parse_fractions(text: str) -> list[float]:
               help="Clips to use, accident clips first (others, if needed, are reported separately).")
 @click.option("--fractions", default=DEFAULT_FRACTIONS, show_default=True,
               help="Increasing fractions of image pixels to remove / restore, in [0, 1].")
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+@click.option("--seed", type=SEED, default=0, show_default=True,
               help="Seed of the random reference ranking (and of tie-breaking).")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
               help="Folder for faithfulness.json and faithfulness.png (default RUN/faithfulness_<split>).")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from drivex.cli.types import FiniteFloat
+from drivex.cli.types import SEED, FiniteFloat
 from drivex.errors import DrivexError
 
 
@@ -52,7 +52,7 @@ def _table(rows: dict[str, dict]) -> str:
 @click.option("--augment", is_flag=True,
               help="Randomise each training frame's appearance (exposure, white balance, contrast, saturation, "
                    "tone, blur, sensor noise, JPEG) so that G transfers to other cameras than the renderer's.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last epoch.")
 @click.option("--force", is_flag=True, help="Start afresh even if --out already holds a run.")
 def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, epochs: int, batch_size: int, lr: float,

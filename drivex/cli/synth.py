@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from drivex.cli.types import FiniteFloat
+from drivex.cli.types import SEED, FiniteFloat
 from drivex.errors import DrivexError
 
 
@@ -38,7 +38,8 @@ def _shares(text: str) -> tuple[float, float, float]:
               help="Frame size WxH, 64x32 to 4096x2160 (DADA-2000-small: 792x330).")
 @click.option("--splits", default="0.7,0.1,0.2", show_default=True,
               help="Training,validation,testing shares; every split of >= 2 clips gets both labels.")
-@click.option("--seed", default=0, show_default=True, help="Master seed; same arguments give byte-identical output.")
+@click.option("--seed", type=SEED, default=0, show_default=True,
+              help="Master seed; same arguments give byte-identical output.")
 @click.option("--weather", type=click.Choice(["clear", "rain", "fog", "snow", "mix"]), default="mix",
               show_default=True, help="Weather of every clip, or a random mix.")
 @click.option("--light", type=click.Choice(["day", "dusk", "night", "mix"]), default="mix", show_default=True,

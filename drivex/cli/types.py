@@ -21,3 +21,7 @@ class FiniteFloat(click.FloatRange):
         if not math.isfinite(number):
             self.fail(f"{value!r} is not a finite number.", param, ctx)
         return number + 0.0  # -0 reads back as 0, not as "-0" in messages and reports
+
+
+SEED = click.IntRange(0, 2**32 - 1)
+"""A random seed: NumPy's generators take 0 to 2**32 - 1 and fail deep inside the work on anything else."""

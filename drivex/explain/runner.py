@@ -11,6 +11,7 @@ frame (the letterbox padding removed) before they go into a record.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -72,6 +73,10 @@ def default_interval(loaded: LoadedRun, video_fps: float) -> int:
     return max(1, int(round(video_fps / loaded.step_fps)))
 
 
+def _frames(n: int) -> str:
+    return "frame" if n == 1 else f"{n} frames"
+
+
 @dataclass
 class StepContext:
     """What the what-if of the *next* step needs, kept by sessions (not by plain explanation)."""
@@ -100,6 +105,9 @@ class VideoExplainer:
     mirror: bool = False
     """Flip every frame left-right before the agent sees it (after the crop): footage from left-hand traffic
     for a run trained on right-hand traffic. Records, and annotations with them, are of the flipped frame."""
+    warn: bool = True
+    """Warn about a step rate, a length or a crop that make the scores less trustworthy (an ensemble's first
+    member only)."""
     info: object = field(init=False)
     first_frame_age_s: float | None = field(init=False, default=None)
     """Age of the process when the first frame was decoded (start-up: imports, loading the run)."""
@@ -114,6 +122,28 @@ class VideoExplainer:
         c = self.frame_crop
         h, w = (c.h, c.w) if c is not None else (self.info.height, self.info.width)
         self.letterbox = Letterbox(h, w, *self.agent.input_shape)
+        if self.warn:
+            self._warn_about_the_fit()
+
+    def _warn_about_the_fit(self) -> None:
+        """One warning each for a step rate far from the run's, a clip shorter than a second of steps, and a crop
+        that keeps less than half the frame: the scores of each deserve less trust than they seem to."""
+        info, rate = self.info, self.info.fps / self.interval
+        trained = self.agent.step_fps
+        if abs(rate - trained) > 0.1 * trained:
+            warnings.warn(f"{self.video}: {info.fps:g} fps video stepped every {_frames(self.interval)} is "
+                          f"{rate:.3g} steps/s, and {self.agent.path.name} was trained at {trained:g}: its scores' "
+                          "timing is not what it learnt", stacklevel=3)
+        steps = -(-info.frame_count // self.interval)
+        if steps < trained:
+            warnings.warn(f"{self.video}: only {steps} step{'s' if steps != 1 else ''} ({_frames(info.frame_count)}, "
+                          f"one every {_frames(self.interval)}), under a second of what the agent reads: too short "
+                          "to score", stacklevel=3)
+        c = self.frame_crop
+        if c is not None and c.h * c.w < 0.5 * info.height * info.width:
+            warnings.warn(f"{self.video}: cutting the {info.width}x{info.height} frame to the training shape keeps "
+                          f"only its middle {c.w}x{c.h} ({c.h * c.w / (info.height * info.width):.0%}); "
+                          "--fit pad shows the model the whole frame", stacklevel=3)
 
     @property
     def has_detector(self) -> bool:
@@ -308,7 +338,8 @@ class EnsembleExplainer:
             return None if on_step is None else lambda step, ctx: on_step(k, step, ctx)
 
         first = VideoExplainer(agents[0], video, interval, annotations, hook(0), chunk, fit, mirror)
-        self.members = [first] + [VideoExplainer(a, video, first.interval, annotations, hook(k), chunk, fit, mirror)
+        self.members = [first] + [VideoExplainer(a, video, first.interval, annotations, hook(k), chunk, fit, mirror,
+                                                 warn=False)
                                   for k, a in enumerate(agents[1:], start=1)]
         if fit == "crop":  # the video is decoded (and cut) once, for all of them
             shared_crop(agents, first.info.height, first.info.width, video.name)

@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from drivex.errors import DrivexError
+from drivex.io.writable import require_output_folder
 from drivex.synth.backdrop import (
     BACKDROP_JPEG_QUALITY,
     Backdrop,
@@ -233,11 +234,19 @@ def generate(out: Path, config: SynthConfig, progress: bool = True, force: bool 
     """Write the benchmark to ``out`` and return one :class:`ClipMeta` per clip.
 
     Everything is written into a temporary folder beside ``out`` and renamed at the end, so an
-    interrupted run leaves nothing half-written. A non-empty ``out`` is refused unless ``force``.
+    interrupted run leaves nothing half-written. A non-empty ``out`` is refused unless ``force``, and even
+    then unless it is a benchmark (a folder of other files is never deleted), and an ``out`` that is or
+    holds one of the ``backgrounds`` is always refused (replacing it would delete the footage).
     """
     out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
-        raise DrivexError(f"{out} exists and is not empty (use --force to replace it)")
+    require_output_folder(out)
+    _refuse_replacing_inputs(out, config.backgrounds)
+    if out.is_dir() and any(out.iterdir()):
+        if not force:
+            raise DrivexError(f"{out} exists and is not empty (use --force to replace it)")
+        if not is_benchmark(out):
+            raise DrivexError(f"{out}: holds files but no benchmark (no <split>/<split>.txt), and --force "
+                              "replaces only a benchmark; give an empty or new folder")
     out.parent.mkdir(parents=True, exist_ok=True)
     plans = plan_clips(config)
     backdrops = probe_backdrops([Path(p) for p in config.backgrounds], config.seconds) if config.backgrounds else None
@@ -259,6 +268,22 @@ def _make_all(cfg: SynthConfig, plans: list[ClipPlan], root: Path, progress: boo
     cv2.setNumThreads(1)  # clips are small; threads would only fight the other processes
     with click.progressbar(plans, label="generating clips", file=sys.stderr if progress else _Null()) as bar:
         return [make_clip(cfg, plan, root, backdrops) for plan in bar]
+
+
+def is_benchmark(root: Path) -> bool:
+    """Whether ``root`` holds a benchmark's split list (what `drivex synth --force` may replace)."""
+    return any((root / split / f"{split}.txt").is_file() for split in SPLITS)
+
+
+def _refuse_replacing_inputs(out: Path, inputs: tuple[str, ...] | list[str]) -> None:
+    """Refuse an ``out`` that is, or holds, one of ``inputs``: writing it would delete them."""
+    if not out.exists():
+        return
+    home = out.resolve()
+    for given in inputs:
+        path = Path(given).resolve()
+        if path == home or home in path.parents:
+            raise DrivexError(f"{out}: holds the footage given to --backgrounds ({given}); give another OUT")
 
 
 def _replace(tmp: Path, out: Path) -> None:

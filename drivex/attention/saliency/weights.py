@@ -42,14 +42,14 @@ def _read(path: Path) -> Any:
     with open(path, "rb") as f:
         head = f.read(4)
     if not head.startswith(_TORCH_MAGIC):
-        raise WeightsError(f"{path.name}: not a torch weight file")
+        raise WeightsError(f"{path}: not a torch weight file")
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for foreign files; all mean the same here
         if "Unsupported global" in str(exc) or "GLOBAL" in str(exc):
-            raise WeightsError(f"{path.name}: refused, it holds pickled objects other than tensors "
+            raise WeightsError(f"{path}: refused, it holds pickled objects other than tensors "
                                "(unsafe to load)") from None
-        raise WeightsError(f"{path.name}: not a torch weight file ({type(exc).__name__})") from None
+        raise WeightsError(f"{path}: not a torch weight file ({type(exc).__name__})") from None
 
 
 def _state_dict_of(obj: Any, name: str) -> tuple[dict[str, torch.Tensor], dict[str, Any], bool]:
