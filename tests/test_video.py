@@ -139,3 +139,18 @@ def test_partial_reading_still_raises_when_nothing_decodes(tmp_path):
     good = len(_read_partial(cut)[0])
     with pytest.raises(VideoError, match=f"cannot decode frame {good}"):
         list(VideoReader(cut, start=good, partial_ok=True))
+
+
+def test_an_mpeg_program_stream_is_read_to_its_last_frame(tmp_path):
+    """OpenCV estimates an .mpg's frame count (55 for these 60 frames); every frame is counted and read."""
+    path = tmp_path / "drive.mpg"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"PIM1"), 30.0, (96, 54))
+    assert writer.isOpened()
+    for i in range(60):
+        frame = np.zeros((54, 96, 3), np.uint8)
+        frame[:, (3 * i) % 96] = 255
+        writer.write(frame)
+    writer.release()
+    assert probe(path).frame_count == 60
+    assert [f.index for f in VideoReader(path, interval=10)] == [0, 10, 20, 30, 40, 50]
+    assert next(read_frames(path, [59])).index == 59

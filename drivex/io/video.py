@@ -33,6 +33,9 @@ VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpe
 
 #: Codecs whose every frame is a key frame, so seeking is exact and cheap.
 _INTRA_ONLY_FOURCCS = {"MJPG", "mjpg", "MJPEG", "jpeg", "PNG ", "png ", "FFV1"}
+#: Containers whose frame count OpenCV estimates from the stream's size and rate (MPEG program streams, where it
+#: came out 5 to 15 % short): their frames are counted, or the last of them would be left out without a word.
+_ESTIMATED_COUNT_SUFFIXES = {".mpg", ".mpeg", ".m2p", ".vob"}
 
 
 class Frame(NamedTuple):
@@ -87,8 +90,17 @@ def _fourcc(cap: cv2.VideoCapture) -> str:
     return "".join(chr((code >> (8 * i)) & 0xFF) for i in range(4))
 
 
+def _count_frames(cap: cv2.VideoCapture) -> int:
+    """Frames a capture gives to its end (grabbed, not converted)."""
+    count = 0
+    while cap.grab():
+        count += 1
+    return count
+
+
 def probe(path: str | Path) -> VideoInfo:
-    """Read a video's size, frame rate and frame count without decoding it."""
+    """Read a video's size, frame rate and frame count without decoding it (an MPEG program stream's frames are
+    counted, its header only estimates them)."""
     path = Path(path)
     cap = _open(path)
     try:
@@ -97,7 +109,8 @@ def probe(path: str | Path) -> VideoInfo:
             width=int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)),
             height=int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)),
             fps=float(cap.get(cv2.CAP_PROP_FPS)),
-            frame_count=int(cap.get(cv2.CAP_PROP_FRAME_COUNT)),
+            frame_count=(_count_frames(cap) if path.suffix.lower() in _ESTIMATED_COUNT_SUFFIXES
+                         else int(cap.get(cv2.CAP_PROP_FRAME_COUNT))),
             fourcc=_fourcc(cap),
         )
     finally:
