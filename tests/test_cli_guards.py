@@ -413,3 +413,12 @@ def test_explain_says_when_a_video_is_not_what_the_model_reads(work):
     assert sum("short.avi" in ln and "only 4 steps" in ln for ln in warned) == 1, warned
     assert sum("portrait.avi" in ln and "--fit pad" in ln for ln in warned) == 1, warned
     assert not any("slow.avi" in ln and "--fit pad" in ln for ln in warned)  # 16:9-like footage is not warned
+
+
+def test_bulk_explain_force_keeps_a_summary_it_did_not_write(work):
+    video = write_avi(work / "bulk-src" / "clip.avi")
+    mine = work / "bulk-mine"
+    mine.mkdir()
+    (mine / "summary.csv").write_text("precious\n")
+    assert_refused(drivex("explain", video, "--out", mine, "--force", "--quiet"), mine, "no summary.json")
+    assert (mine / "summary.csv").read_text() == "precious\n"

@@ -45,6 +45,10 @@ def prepare_out(out: Path, force: bool) -> None:
         raise DrivexError(f"{out}: exists and is not empty; pass --force to write into it (the clips explained "
                           "again are replaced; the others' recordings stay, and their rows too where the same "
                           "run, threshold, --interval, --fit and --mirror made them)")
+    theirs = [n for n in ("summary.csv", "index.html") if (out / n).exists()]
+    if theirs and not (out / "summary.json").exists():  # even --force keeps files no explanation wrote
+        raise DrivexError(f"{out}: holds {' and '.join(theirs)} but no summary.json, so not an explanation's; "
+                          "give another folder")
     (out / CLIPS).mkdir(parents=True, exist_ok=True)
 
 
