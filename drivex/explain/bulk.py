@@ -65,9 +65,10 @@ def find_videos(inputs: Sequence[Path]) -> list[Path]:
 
 
 def clip_names(videos: Sequence[Path]) -> list[str]:
-    """A distinct, file-name-safe name per video: its stem, with the parent folder or a number if needed."""
+    """A distinct, file-name-safe name per video: its stem, with the parent folder or a number if needed. Letters
+    and digits of any script stay (a DADA-2000 user's 第2天.mp4 is 第2天), the rest becomes ``_``."""
     def safe(text: str) -> str:
-        return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("._") or "clip"
+        return re.sub(r"[^\w.-]+", "_", text).strip("._") or "clip"
 
     from drivex.report.compare import unique_names
 
