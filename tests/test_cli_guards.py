@@ -48,6 +48,7 @@ BAD_VALUES = {
     "replay.capacity=0": "replay.capacity: must be at least 1",
     "train.device=bogus": "train.device: must be cpu",
     "env.fusion=bogus": "env.fusion: must be dynamic or static",
+    "seed=-1": "seed: a seed must be 0 to 2**32 - 1",
 }
 
 
@@ -345,7 +346,7 @@ def test_oracle_and_eval_refuse_what_they_cannot_answer(work, synth):
         assert_refused(drivex(*args), ann.name, "hazard_boxes holds 5 entries")
 
 
-def test_synth_never_deletes_what_is_not_a_benchmark(work):
+def test_synth_never_deletes_what_is_not_a_benchmark(work, data):
     """--force replaces a benchmark, never the footage it reads, a file or a folder of someone's files."""
     tiny = ["--clips", 2, "--seconds", 3, "--fps", 10, "--size", "64x32", "--splits", "0,0,1", "--quiet"]
     footage = work / "footage"
@@ -358,8 +359,15 @@ def test_synth_never_deletes_what_is_not_a_benchmark(work):
     mine = work / "synth-mine"
     (mine / "sub").mkdir(parents=True)
     (mine / "sub" / "photo.jpg").write_text("precious\n")
-    assert_refused(drivex("synth", mine, *tiny, "--force"), mine, "no benchmark")
+    assert_refused(drivex("synth", mine, *tiny, "--force"), mine, "no drivex synth benchmark")
+    assert_refused(drivex("synth", mine, *tiny), mine, "no drivex synth benchmark")  # no vain hint at --force
+    link = work / "synth-link"
+    link.symlink_to(mine)
+    assert_refused(drivex("synth", link, *tiny, "--force"), "symbolic link")
     assert_refused(drivex("synth", notes / "bench", *tiny), "is a file, not a folder")
+    listed = sorted(p.name for p in data.rglob("*"))
+    assert_refused(drivex("synth", data, *tiny, "--force"), "no drivex synth benchmark")  # a dataset, same layout
+    assert sorted(p.name for p in data.rglob("*")) == listed
     assert_refused(drivex("synth", work / "synth-seed", *tiny, "--seed", -5), "--seed")
     assert video.read_bytes() == before and notes.read_text() == "precious\n"
     assert (mine / "sub" / "photo.jpg").read_text() == "precious\n"
@@ -377,26 +385,29 @@ def test_eval_results_keep_a_folder_of_other_files_and_name_the_file_at_fault(wo
     mine = work / "eval-mine"
     mine.mkdir()
     (mine / "report.md").write_text("precious\n")
-    assert_refused(drivex("eval", "--results", path, "--fps", 6, "--out", mine), mine, "no drivex evaluation")
+    assert_refused(drivex("eval", "--results", path, "--fps", 6, "--out", mine), mine, "report.md but no metrics.json")
     assert [p.name for p in mine.iterdir()] == ["report.md"] and (mine / "report.md").read_text() == "precious\n"
     again = work / "eval-again"
+    again.mkdir()
+    (again / "notes.txt").write_text("precious\n")  # files of other names stay beside it
     for _ in range(2):  # its own evaluation it replaces
         res = drivex("eval", "--results", path, "--fps", 6, "--out", again)
         assert res.returncode == 0, res.stderr[-800:]
+    assert (again / "notes.txt").read_text() == "precious\n" and (again / "metrics.json").exists()
     late = work / "r-late.npz"
     np.savez(late, pred_scores=np.full((2, 6), 0.4), gt_labels=np.array([1, 0]), toas=np.array([100.0, -1 / 6]))
     assert_refused(drivex("eval", "--results", late, "--fps", 6), late.name, "at or after its last step")
 
 
-def test_data_info_decodes_each_clips_last_frame(work, synth):
+def test_data_info_decode_reads_each_clips_last_frame(work, synth):
     import shutil
 
     damaged = work / "synth-damaged"
     shutil.copytree(synth, damaged)
     video = sorted((damaged / "testing" / "rgb_videos").rglob("*.avi"))[0]
     video.write_bytes(video.read_bytes()[:video.stat().st_size // 2])
-    assert_refused(drivex("data", "info", damaged), video.name, "truncated")
-    res = drivex("data", "info", damaged, "--headers-only")
+    assert_refused(drivex("data", "info", damaged, "--decode"), video.name, "truncated")
+    res = drivex("data", "info", damaged)  # headers, lines and annotations only
     assert res.returncode == 0, res.stderr[-800:]
 
 

@@ -38,7 +38,8 @@ def test_find_videos_searches_folders_and_keeps_given_files(tmp_path):
 def test_clip_names_are_distinct_and_safe():
     names = clip_names([Path("x/day 1.mp4"), Path("y/day 1.mp4"), Path("z/clip.avi"), Path("z/clip.mp4")])
     assert names == ["x_day_1", "y_day_1", "z_clip", "z_clip-2"]
-    assert clip_names([Path("第2天.mp4"), Path("Straße 7.mp4"), Path("a/★.mp4")]) == ["第2天", "Straße_7", "clip"]
+    assert clip_names([Path("第2天.mp4"), Path("Straße 7.mp4"), Path("a/★.mp4"), Path("Mu\u0308ller.mp4")]) == [
+        "第2天", "Straße_7", "clip", "Müller"]
 
 
 def _rows() -> list[ClipSummary]:

@@ -78,15 +78,14 @@ def test_same_arguments_give_identical_bytes(tiny: Path, tmp_path: Path) -> None
 
 def test_non_empty_out_is_refused_on_one_line(tiny: Path) -> None:
     r = run_cli(str(tiny), *TINY)
-    assert r.returncode == 2 and "not empty" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert r.returncode == 2 and "use --force" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 def test_force_replaces_a_benchmark(tmp_path: Path) -> None:
     out = tmp_path / "b"
-    (out / "training").mkdir(parents=True)
-    (out / "training" / "training.txt").write_text("")  # an (empty) benchmark, with a leftover file
-    (out / "junk.txt").write_text("x")
-    assert run_cli(str(out), *TINY, "--force").returncode == 0
+    assert run_cli(str(out), *TINY).returncode == 0
+    (out / "junk.txt").write_text("x")  # a benchmark with a leftover file
+    assert run_cli(str(out), *TINY, "--seed", "1", "--force").returncode == 0
     assert not (out / "junk.txt").exists() and (out / "training" / "training.txt").read_text()
 
 

@@ -16,8 +16,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from drivex.errors import DrivexError, TruncatedVideoWarning
-from drivex.explain.bulk import CLIPS, ClipSummary, PeakTracker, clip_names, earlier_rows, fill_scores, write_summaries
-from drivex.io.writable import require_output_folder
+from drivex.explain.bulk import (
+    CLIPS,
+    INDEX_HTML,
+    SUMMARY_CSV,
+    SUMMARY_JSON,
+    ClipSummary,
+    PeakTracker,
+    clip_names,
+    earlier_rows,
+    fill_scores,
+    write_summaries,
+)
+from drivex.io.writable import require_no_foreign_files, require_output_folder
 from drivex.training.progress import Progress
 
 
@@ -40,15 +51,12 @@ class BulkOptions:
 def prepare_out(out: Path, force: bool) -> None:
     """Create OUT (and OUT/clips) before any work; refuse to mix with earlier files unless ``force``."""
     require_output_folder(out)
+    require_no_foreign_files(out, (SUMMARY_CSV, INDEX_HTML), SUMMARY_JSON, "an explanation")  # even with --force
     if out.is_dir() and any(p.is_file() for p in out.rglob("*")) and not force:  # empty folders (a run
         # interrupted before its first clip) do not count
         raise DrivexError(f"{out}: exists and is not empty; pass --force to write into it (the clips explained "
                           "again are replaced; the others' recordings stay, and their rows too where the same "
                           "run, threshold, --interval, --fit and --mirror made them)")
-    theirs = [n for n in ("summary.csv", "index.html") if (out / n).exists()]
-    if theirs and not (out / "summary.json").exists():  # even --force keeps files no explanation wrote
-        raise DrivexError(f"{out}: holds {' and '.join(theirs)} but no summary.json, so not an explanation's; "
-                          "give another folder")
     (out / CLIPS).mkdir(parents=True, exist_ok=True)
 
 

@@ -42,19 +42,13 @@ def _require_last_frames(split: str, clips: list[Clip]) -> None:
     """Decode each clip's last frame and its attention map's (a seek for intra-coded video, else a pass over the
     frames before it): a video whose end is damaged raises its VideoError naming the frame."""
     from drivex.io.video import read_frames
+    from drivex.training.progress import Progress
 
-    def check(clip: Clip) -> None:
+    # on a terminal only: a log gets what went wrong, not progress lines
+    for clip in Progress(clips, f"{split}: decoding each clip's last frame", enabled=sys.stderr.isatty()):
         for path in (clip.video.path, clip.salmap_path):
             if path is not None:
                 next(read_frames(path, [clip.frame_indices[-1]]))
-
-    if not sys.stderr.isatty():  # a log gets no progress lines, only what went wrong
-        for clip in clips:
-            check(clip)
-        return
-    with click.progressbar(clips, label=f"{split}: decoding each clip's last frame", file=sys.stderr) as bar:
-        for clip in bar:
-            check(clip)
 
 
 def _num(v: float) -> int | float:
@@ -96,11 +90,12 @@ def _summary(split: str, clips: list[Clip]) -> list[str]:
 @click.option("--all-lines", is_flag=True,
               help="Keep every line of the phase file (default: DRIVE's rule, first line per video and label).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON list with one record per clip.")
-@click.option("--headers-only", is_flag=True,
-              help="Read only the videos' headers (fast); by default each clip's last frame, and its attention "
-                   "map's, is decoded too, so that a truncated video fails here and not in training.")
+@click.option("--decode", is_flag=True,
+              help="Also decode each clip's last frame and its attention map's, so that a video whose end is "
+                   "damaged fails here and not in training (slow for long inter-coded videos: each is read up "
+                   "to that frame). Without it only headers, lines and annotations are read.")
 def info(root: Path, splits: tuple[str, ...], interval: int | None, all_lines: bool, as_json: bool,
-         headers_only: bool) -> None:
+         decode: bool) -> None:
     """Read the dataset at ROOT and summarise it (or list every clip with --json).
 
     The JSON record of a clip has: id ("acc/vid"), split, label, start, end, toa_frame (-1 if none),
@@ -117,7 +112,7 @@ def info(root: Path, splits: tuple[str, ...], interval: int | None, all_lines: b
         if not clips:
             text.append(f"{split}: no clips")
             continue
-        if not headers_only:
+        if decode:
             _require_last_frames(split, clips)
         text.extend(_summary(split, clips))
         records.extend(clip_record(c) for c in clips)

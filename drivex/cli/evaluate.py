@@ -77,13 +77,13 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
     must share the frame interval and model input; the report goes to the first run's
     eval_<split>_ensemble<N>, or eval_<data>_<split>_ensemble<N> on other data, unless --out says).
     """
-    from drivex.io.writable import require_output_folder, require_own_folder
+    from drivex.io.writable import require_no_foreign_files, require_output_folder
     from drivex.metrics.evaluation import evaluate, resolve_protocols
     from drivex.metrics.results import load_results
 
     if out_dir is not None:
         require_output_folder(out_dir)
-        require_own_folder(out_dir, "metrics.json", "drivex evaluation (metrics.json)", allowed=None)
+        require_no_foreign_files(out_dir, ("report.md", "baselines.json"), "metrics.json", "an evaluation")
     if runs:
         if results_path is not None:
             raise DrivexError("give either RUN (with --data) or --results, not both")
@@ -264,10 +264,10 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
     if names and not given:
         raise click.UsageError(f"--names {','.join(names)!r} gives no name")
     if out_dir is not None:
-        from drivex.io.writable import require_output_folder, require_own_folder
+        from drivex.io.writable import require_no_foreign_files, require_output_folder
 
         require_output_folder(out_dir)
-        require_own_folder(out_dir, "compare.json", "drivex comparison (compare.json)", allowed=None)
+        require_no_foreign_files(out_dir, ("compare.md",), "compare.json", "a comparison")
     if data is not None:
         if metrics_paths or not paths:
             raise DrivexError("with --data give run folders as arguments (and no --metrics)")

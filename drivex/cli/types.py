@@ -24,4 +24,5 @@ class FiniteFloat(click.FloatRange):
 
 
 SEED = click.IntRange(0, 2**32 - 1)
-"""A random seed: NumPy's generators take 0 to 2**32 - 1 and fail deep inside the work on anything else."""
+"""A random seed, 0 to 2**32 - 1: NumPy's RandomState (the random baselines) takes no other, and a negative seed
+fails every generator deep inside the work."""

@@ -17,6 +17,7 @@ import io
 import json
 import math
 import re
+import unicodedata
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,7 +69,7 @@ def clip_names(videos: Sequence[Path]) -> list[str]:
     """A distinct, file-name-safe name per video: its stem, with the parent folder or a number if needed. Letters
     and digits of any script stay (a DADA-2000 user's 第2天.mp4 is 第2天), the rest becomes ``_``."""
     def safe(text: str) -> str:
-        return re.sub(r"[^\w.-]+", "_", text).strip("._") or "clip"
+        return re.sub(r"[^\w.-]+", "_", unicodedata.normalize("NFC", text)).strip("._") or "clip"  # macOS: NFD
 
     from drivex.report.compare import unique_names
 

@@ -73,8 +73,13 @@ def default_interval(loaded: LoadedRun, video_fps: float) -> int:
     return max(1, int(round(video_fps / loaded.step_fps)))
 
 
+STEP_RATE_TOLERANCE = 0.2
+"""`drivex explain` warns when the default interval steps a video more than this share off the run's step rate
+(DAD's 20 fps at 6.67 steps/s for a 6 steps/s run is within; a 1 fps timelapse or 15 fps at 7.5 is not)."""
+
+
 def _frames(n: int) -> str:
-    return "frame" if n == 1 else f"{n} frames"
+    return f"{n} frame{'' if n == 1 else 's'}"
 
 
 @dataclass
@@ -114,6 +119,7 @@ class VideoExplainer:
 
     def __post_init__(self) -> None:
         self.info = probe(self.video)
+        chosen = self.interval is not None  # the user's interval: its step rate is theirs to choose
         self.interval = self.interval or default_interval(self.agent, self.info.fps)
         require_fit(self.fit)
         self.frame_crop: FrameCrop | None = (crop_to_aspect(self.info.height, self.info.width, self.agent.image_hw)
@@ -123,27 +129,28 @@ class VideoExplainer:
         h, w = (c.h, c.w) if c is not None else (self.info.height, self.info.width)
         self.letterbox = Letterbox(h, w, *self.agent.input_shape)
         if self.warn:
-            self._warn_about_the_fit()
+            self._warn_about_the_fit(rate_chosen=chosen)
 
-    def _warn_about_the_fit(self) -> None:
-        """One warning each for a step rate far from the run's, a clip shorter than a second of steps, and a crop
-        that keeps less than half the frame: the scores of each deserve less trust than they seem to."""
+    def _warn_about_the_fit(self, rate_chosen: bool) -> None:
+        """One warning each for a step rate far from the run's (unless the user chose the interval), under a second
+        of steps, and a crop that keeps less than half the frame: the scores deserve less trust than they seem to.
+        (stacklevel 4: the caller of the dataclass's __init__, which calls __post_init__, which calls this.)"""
         info, rate = self.info, self.info.fps / self.interval
         trained = self.agent.step_fps
-        if abs(rate - trained) > 0.1 * trained:
+        if not rate_chosen and abs(rate - trained) > STEP_RATE_TOLERANCE * trained:
             warnings.warn(f"{self.video}: {info.fps:g} fps video stepped every {_frames(self.interval)} is "
                           f"{rate:.3g} steps/s, and {self.agent.path.name} was trained at {trained:g}: its scores' "
-                          "timing is not what it learnt", stacklevel=3)
+                          "timing is not what it learnt", stacklevel=4)
         steps = -(-info.frame_count // self.interval)
         if steps < trained:
-            warnings.warn(f"{self.video}: only {steps} step{'s' if steps != 1 else ''} ({_frames(info.frame_count)}, "
-                          f"one every {_frames(self.interval)}), under a second of what the agent reads: too short "
-                          "to score", stacklevel=3)
+            warnings.warn(f"{self.video}: only {steps} step{'s' if steps != 1 else ''} ({_frames(info.frame_count)} "
+                          f"stepped every {_frames(self.interval)}): under a second of what the agent reads, too few "
+                          "to score", stacklevel=4)
         c = self.frame_crop
         if c is not None and c.h * c.w < 0.5 * info.height * info.width:
             warnings.warn(f"{self.video}: cutting the {info.width}x{info.height} frame to the training shape keeps "
                           f"only its middle {c.w}x{c.h} ({c.h * c.w / (info.height * info.width):.0%}); "
-                          "--fit pad shows the model the whole frame", stacklevel=3)
+                          "--fit pad shows the model the whole frame", stacklevel=4)
 
     @property
     def has_detector(self) -> bool:

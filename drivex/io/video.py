@@ -10,6 +10,7 @@ every such failure is reported as one :class:`VideoError` or :class:`TruncatedVi
 
 from __future__ import annotations
 
+import functools
 import os
 import warnings
 from collections.abc import Iterator
@@ -90,11 +91,17 @@ def _fourcc(cap: cv2.VideoCapture) -> str:
     return "".join(chr((code >> (8 * i)) & 0xFF) for i in range(4))
 
 
-def _count_frames(cap: cv2.VideoCapture) -> int:
-    """Frames a capture gives to its end (grabbed, not converted)."""
+@functools.lru_cache(maxsize=64)
+def _count_frames(path: str, mtime_ns: int, size: int) -> int:
+    """Frames the video gives to its end (grabbed, not converted); kept per file version, as `drivex explain`
+    probes a video more than once."""
+    cap = cv2.VideoCapture(path)
     count = 0
-    while cap.grab():
-        count += 1
+    try:
+        while cap.grab():
+            count += 1
+    finally:
+        cap.release()
     return count
 
 
@@ -109,7 +116,8 @@ def probe(path: str | Path) -> VideoInfo:
             width=int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)),
             height=int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)),
             fps=float(cap.get(cv2.CAP_PROP_FPS)),
-            frame_count=(_count_frames(cap) if path.suffix.lower() in _ESTIMATED_COUNT_SUFFIXES
+            frame_count=(_count_frames(str(path), path.stat().st_mtime_ns, path.stat().st_size)
+                         if path.suffix.lower() in _ESTIMATED_COUNT_SUFFIXES
                          else int(cap.get(cv2.CAP_PROP_FRAME_COUNT))),
             fourcc=_fourcc(cap),
         )

@@ -66,14 +66,22 @@ def require_output_file(path: str | Path, inputs: tuple[str | Path, ...] = (), m
     require_writable(path)
 
 
-def require_own_folder(path: str | Path, marker: str, kind: str, allowed: bool | None) -> None:
+def require_own_folder(path: str | Path, marker: str, kind: str, allowed: bool) -> None:
     """Refuse to write into an existing folder that holds files but is not a ``kind`` (no ``marker`` file in
-    it), unless ``allowed`` (``--force``, ``--resume``; None: the command has no --force): its files could
-    have the names the command writes."""
+    it), unless ``allowed`` (``--force``, ``--resume``): its files could have the names the command writes."""
     path = Path(path)
     if allowed or not path.is_dir() or (path / marker).exists():
         return
     if any(path.iterdir()):
-        how = ("" if allowed is None else
-               "pass --force to write into it anyway (files of the names it writes are replaced), or ")
-        raise DrivexError(f"{path}: holds files but no {kind}; {how}give an empty or new folder")
+        raise DrivexError(f"{path}: holds files but no {kind}; pass --force to write into it anyway "
+                          "(files of the names it writes are replaced), or give an empty or new folder")
+
+
+def require_no_foreign_files(path: str | Path, names: tuple[str, ...], marker: str, kind: str) -> None:
+    """Refuse to write into a folder that holds files of the ``names`` the command writes but no ``marker``
+    (so another's, not an earlier ``kind``): they would be replaced. Other files, and an earlier run's, are fine."""
+    path = Path(path)
+    theirs = [n for n in names if (path / n).exists()]
+    if theirs and not (path / marker).exists():
+        raise DrivexError(f"{path}: holds {' and '.join(theirs)} but no {marker}, so not {kind}'s; they would "
+                          "be replaced: give another folder")

@@ -6,6 +6,7 @@ so equal configs give byte-identical files (the MJPG encoder is deterministic to
 
 from __future__ import annotations
 
+import json
 import shutil
 import sys
 import tempfile
@@ -239,14 +240,16 @@ def generate(out: Path, config: SynthConfig, progress: bool = True, force: bool 
     holds one of the ``backgrounds`` is always refused (replacing it would delete the footage).
     """
     out = Path(out)
+    if out.is_symlink():
+        raise DrivexError(f"{out}: is a symbolic link; give the folder it points to")
     require_output_folder(out)
     _refuse_replacing_inputs(out, config.backgrounds)
     if out.is_dir() and any(out.iterdir()):
+        if not is_benchmark(out):  # a dataset of the same layout (DADA-2000) or anyone's files: never replaced
+            raise DrivexError(f"{out}: holds files but no drivex synth benchmark (split lists and synthetic "
+                              "annotations); give an empty or new folder")
         if not force:
-            raise DrivexError(f"{out} exists and is not empty (use --force to replace it)")
-        if not is_benchmark(out):
-            raise DrivexError(f"{out}: holds files but no benchmark (no <split>/<split>.txt), and --force "
-                              "replaces only a benchmark; give an empty or new folder")
+            raise DrivexError(f"{out} holds a benchmark (use --force to replace it)")
     out.parent.mkdir(parents=True, exist_ok=True)
     plans = plan_clips(config)
     backdrops = probe_backdrops([Path(p) for p in config.backgrounds], config.seconds) if config.backgrounds else None
@@ -271,8 +274,21 @@ def _make_all(cfg: SynthConfig, plans: list[ClipPlan], root: Path, progress: boo
 
 
 def is_benchmark(root: Path) -> bool:
-    """Whether ``root`` holds a benchmark's split list (what `drivex synth --force` may replace)."""
-    return any((root / split / f"{split}.txt").is_file() for split in SPLITS)
+    """Whether ``root`` is a benchmark `drivex synth` wrote (what its --force may replace): a split list, and the
+    synthetic annotation (hazard boxes) of the first clip it lists, which DADA-2000 of the same layout lacks."""
+    for split in SPLITS:
+        listed = root / split / f"{split}.txt"
+        if not listed.is_file():
+            continue
+        with open(listed, encoding="utf-8", errors="replace") as f:
+            first = f.readline().split()
+        if first:
+            ann = root / split / "annotations" / f"{first[0]}.json"
+            try:
+                return "hazard_boxes" in json.loads(ann.read_text(encoding="utf-8"))
+            except (OSError, ValueError, TypeError):
+                return False
+    return False
 
 
 def _refuse_replacing_inputs(out: Path, inputs: tuple[str, ...] | list[str]) -> None:

@@ -257,6 +257,8 @@ def check_values(recipe: Recipe) -> None:
             raise ConfigError(f"{key}: must be 0 or more, got {value}")
         if (name == "lr" or name.endswith("_lr") or name.startswith("lr_")) and value <= 0:
             raise ConfigError(f"{key}: a learning rate must be positive, got {value}")
+        if name == "seed" and not 0 <= value < 2**32:
+            raise ConfigError(f"{key}: a seed must be 0 to 2**32 - 1, got {value}")
     if not DEVICE_PATTERN.fullmatch(recipe.train.device):
         raise ConfigError(f"train.device: must be cpu, cuda, cuda:N or mps, got {recipe.train.device!r}")
     if recipe.env.fusion not in FUSION_WEIGHTS:
