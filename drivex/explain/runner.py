@@ -78,8 +78,8 @@ STEP_RATE_TOLERANCE = 0.2
 (DAD's 20 fps at 6.67 steps/s for a 6 steps/s run is within; a 1 fps timelapse or 15 fps at 7.5 is not)."""
 
 
-def _frames(n: int) -> str:
-    return f"{n} frame{'' if n == 1 else 's'}"
+def _count(n: int, thing: str) -> str:
+    return f"{n} {thing}{'' if n == 1 else 's'}"
 
 
 @dataclass
@@ -138,14 +138,14 @@ class VideoExplainer:
         info, rate = self.info, self.info.fps / self.interval
         trained = self.agent.step_fps
         if not rate_chosen and abs(rate - trained) > STEP_RATE_TOLERANCE * trained:
-            warnings.warn(f"{self.video}: {info.fps:g} fps video stepped every {_frames(self.interval)} is "
+            warnings.warn(f"{self.video}: {info.fps:g} fps video stepped every {_count(self.interval, 'frame')} is "
                           f"{rate:.3g} steps/s, and {self.agent.path.name} was trained at {trained:g}: its scores' "
                           "timing is not what it learnt", stacklevel=4)
-        steps = -(-info.frame_count // self.interval)
+        steps = len(range(0, info.frame_count, self.interval))
         if steps < trained:
-            warnings.warn(f"{self.video}: only {steps} step{'s' if steps != 1 else ''} ({_frames(info.frame_count)} "
-                          f"stepped every {_frames(self.interval)}): under a second of what the agent reads, too few "
-                          "to score", stacklevel=4)
+            warnings.warn(f"{self.video}: only {_count(steps, 'step')} ({_count(info.frame_count, 'frame')} "
+                          f"stepped every {_count(self.interval, 'frame')}): under a second of what the agent "
+                          "reads, too few to score", stacklevel=4)
         c = self.frame_crop
         if c is not None and c.h * c.w < 0.5 * info.height * info.width:
             warnings.warn(f"{self.video}: cutting the {info.width}x{info.height} frame to the training shape keeps "

@@ -91,6 +91,12 @@ def _fourcc(cap: cv2.VideoCapture) -> str:
     return "".join(chr((code >> (8 * i)) & 0xFF) for i in range(4))
 
 
+def _version(path: Path) -> tuple[int, int]:
+    """(modification time in ns, size): what tells one version of a file from the next, in one stat."""
+    st = path.stat()
+    return st.st_mtime_ns, st.st_size
+
+
 @functools.lru_cache(maxsize=64)
 def _count_frames(path: str, mtime_ns: int, size: int) -> int:
     """Frames the video gives to its end (grabbed, not converted); kept per file version, as `drivex explain`
@@ -110,14 +116,14 @@ def probe(path: str | Path) -> VideoInfo:
     counted, its header only estimates them)."""
     path = Path(path)
     cap = _open(path)
+    estimated = path.suffix.lower() in _ESTIMATED_COUNT_SUFFIXES
     try:
         info = VideoInfo(
             path=path,
             width=int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)),
             height=int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)),
             fps=float(cap.get(cv2.CAP_PROP_FPS)),
-            frame_count=(_count_frames(str(path), path.stat().st_mtime_ns, path.stat().st_size)
-                         if path.suffix.lower() in _ESTIMATED_COUNT_SUFFIXES
+            frame_count=(_count_frames(str(path), *_version(path)) if estimated
                          else int(cap.get(cv2.CAP_PROP_FRAME_COUNT))),
             fourcc=_fourcc(cap),
         )
