@@ -404,11 +404,17 @@ def test_data_info_decode_reads_each_clips_last_frame(work, synth):
 
     damaged = work / "synth-damaged"
     shutil.copytree(synth, damaged)
-    video = sorted((damaged / "testing" / "rgb_videos").rglob("*.avi"))[0]
+    videos = sorted((damaged / "testing" / "rgb_videos").rglob("*.avi"))
+    video = videos[0]
     video.write_bytes(video.read_bytes()[:video.stat().st_size // 2])
     assert_refused(drivex("data", "info", damaged, "--decode"), video.name, "truncated")
     res = drivex("data", "info", damaged)  # headers, lines and annotations only
     assert res.returncode == 0, res.stderr[-800:]
+    other = videos[-1]  # a second damaged clip is named in the same line, not after the first is mended
+    other.write_bytes(other.read_bytes()[:other.stat().st_size // 3])
+    line = assert_refused(drivex("data", "info", damaged, "--decode"), "2 of", "do not decode to their last frame",
+                          f"{other.parent.name}/{other.stem}", "truncated")
+    assert f"{video.parent.name}/{video.stem}" in line
 
 
 def test_explain_says_when_a_video_is_not_what_the_model_reads(work):

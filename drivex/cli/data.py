@@ -12,7 +12,7 @@ import numpy as np
 
 from drivex.data.clip import Clip, check_hazard_boxes
 from drivex.data.datasets import available_splits, detect_kind, open_dataset
-from drivex.errors import DataError
+from drivex.errors import DataError, VideoError
 
 
 @click.group()
@@ -38,17 +38,39 @@ def clip_record(clip: Clip) -> dict:
     }
 
 
-def _require_last_frames(split: str, clips: list[Clip]) -> None:
+def _undecodable(split: str, clips: list[Clip]) -> list[tuple[str, str]]:
     """Decode each clip's last frame and its attention map's (a seek for intra-coded video, else a pass over the
-    frames before it): a video whose end is damaged raises its VideoError naming the frame."""
+    frames before it); returns (clip id, what went wrong) for every clip whose video or map does not get there."""
     from drivex.io.video import read_frames
     from drivex.training.progress import Progress
 
+    bad = []
     # on a terminal only: a log gets what went wrong, not progress lines
     for clip in Progress(clips, f"{split}: decoding each clip's last frame", enabled=sys.stderr.isatty()):
         for path in (clip.video.path, clip.salmap_path):
-            if path is not None:
+            if path is None:
+                continue
+            try:
                 next(read_frames(path, [clip.frame_indices[-1]]))
+            except VideoError as e:
+                bad.append((f"{split}/{clip.clip_id}", str(e)))
+                break
+    return bad
+
+
+def _refuse_undecodable(bad: list[tuple[str, str]], total: int) -> None:
+    """One line for every clip that did not decode: the clip's own error, or with several the count, their ids
+    and the first's error (a dataset copied with a few damaged files is mended in one go, not one by one)."""
+    if len(bad) == 1:
+        raise VideoError(bad[0][1])
+    if bad:
+        shown = ", ".join(cid for cid, _ in bad[:UNDECODABLE_SHOWN])
+        more = f" and {len(bad) - UNDECODABLE_SHOWN} more" if len(bad) > UNDECODABLE_SHOWN else ""
+        raise VideoError(f"{len(bad)} of {total} clips do not decode to their last frame: {shown}{more} "
+                         f"(the first: {bad[0][1]})")
+
+
+UNDECODABLE_SHOWN = 20
 
 
 def _num(v: float) -> int | float:
@@ -92,8 +114,9 @@ def _summary(split: str, clips: list[Clip]) -> list[str]:
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON list with one record per clip.")
 @click.option("--decode", is_flag=True,
               help="Also decode each clip's last frame and its attention map's, so that a video whose end is "
-                   "damaged fails here and not in training (slow for long inter-coded videos: each is read up "
-                   "to that frame). Without it only headers, lines and annotations are read.")
+                   "damaged fails here and not in training; every clip that does not decode is named (slow for "
+                   "long inter-coded videos: each is read up to that frame). Without it only headers, lines and "
+                   "annotations are read.")
 def info(root: Path, splits: tuple[str, ...], interval: int | None, all_lines: bool, as_json: bool,
          decode: bool) -> None:
     """Read the dataset at ROOT and summarise it (or list every clip with --json).
@@ -106,14 +129,16 @@ def info(root: Path, splits: tuple[str, ...], interval: int | None, all_lines: b
     splits = splits or tuple(available_splits(root))
     if not splits:
         raise DataError("no split folders found", root)
-    records, text = [], [f"{root} ({kind} layout)"]
+    records, text, bad, total = [], [f"{root} ({kind} layout)"], [], 0
     for split in splits:
         clips = list(open_dataset(root, split, interval=interval, kind=kind, deduplicate_lines=not all_lines))
         if not clips:
             text.append(f"{split}: no clips")
             continue
         if decode:
-            _require_last_frames(split, clips)
+            bad.extend(_undecodable(split, clips))
+            total += len(clips)
         text.extend(_summary(split, clips))
         records.extend(clip_record(c) for c in clips)
+    _refuse_undecodable(bad, total)
     click.echo(json.dumps(records) if as_json else "\n".join(text))
