@@ -396,7 +396,7 @@ def main() -> None:
     parser.add_argument("--saliency", type=Path, required=True, help="G's weights (a run's saliency.pt)")
     parser.add_argument("--test-bench", type=Path, default=None,
                         help="score on this benchmark's testing split (default: BENCH's own)")
-    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--threads", type=int, default=1, help="CPU threads of torch and scikit-learn (default 1)")
     parser.add_argument("--cache", type=Path, default=None,
                         help="keep what the clips show in this file and reuse it when the inputs are the same")
     parser.add_argument("--detector", type=Path, default=None,

@@ -68,11 +68,22 @@ VARIANTS = ("pooled", "pooled+where", "pooled+motion", "pooled+where+motion", "d
 OBSERVED = StateSpec("+".join(p for p in ALL_PARTS if p not in ("change", "hazard")))
 
 
+def limit_threads(threads: int) -> None:
+    """``threads`` for torch and for scikit-learn's OpenMP pool (the boosted trees), which otherwise takes every
+    core: beside other work its threads spin at barriers while their partner waits for a core (a test of these
+    scripts ran 13 times slower beside two others than alone)."""
+    import sklearn.ensemble  # noqa: F401  (loads its OpenMP runtime, so that the limit reaches it)
+    from threadpoolctl import threadpool_limits  # scikit-learn's own dependency
+
+    torch.set_num_threads(threads)
+    threadpool_limits(threads)
+
+
 def probe_env(bench: Path, split: str, saliency: Path, threads: int, state: str = OBSERVED.name,
               flow: str = "frame") -> tuple[list, AttentionObserver, DashcamEnv]:
     """The split's clips, an observer with G of ``saliency`` (lite), ``state`` and ``flow``, and an environment
     on them."""
-    torch.set_num_threads(threads)
+    limit_threads(threads)
     model = build_saliency_model("lite")
     load_saliency_weights(model, saliency)
     observer = AttentionObserver(model, model.input_shape, state=state, flow=flow)
@@ -274,7 +285,7 @@ def main() -> None:
                         help="train the score positive only from each accident's committed phase on (the synthetic "
                              "annotation's distinct_frame): the manoeuvre accidents share with near misses is a "
                              "negative in both")
-    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--threads", type=int, default=1, help="CPU threads of torch and scikit-learn (default 1)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     try:
