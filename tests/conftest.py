@@ -5,6 +5,12 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
+# Where pytest-xdist runs several workers, each worker and every drivex process its tests start gets its share of
+# the cores (one each on two): OpenMP would give each every core, and threads that outnumber the cores spin at
+# barriers while their partners wait for one (an explain ran 5x slower so).
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+if _WORKERS > 1:
+    os.environ.setdefault("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // _WORKERS)))
 TESTS = Path(__file__).parent
 sys.path.insert(0, str(TESTS))
 
