@@ -47,6 +47,11 @@ def check_device(device: str) -> str:
         index = int(device.partition(":")[2] or 0)
         if index >= count:
             raise DrivexError(f"device {device}: this machine has {count or 'no'} CUDA device{'s' * (count != 1)}")
+    elif device == "mps":
+        import torch
+
+        if not torch.backends.mps.is_available():
+            raise DrivexError("device mps: this machine (or this torch build) has no Apple MPS device")
     return device
 
 

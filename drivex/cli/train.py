@@ -34,9 +34,14 @@ def _curve_logger(path: Path):
               help="Override a recipe field, e.g. --set train.epochs=5 --set td3.actor_lr=1e-4 (repeatable).")
 @click.option("--resume", is_flag=True,
               help="Continue the run in --out from its last finished epoch, with the run's own recipe.yaml "
-                   "(--set may change train.epochs, train.threads and where it trains, nothing it learns).")
-@click.option("--force", is_flag=True, help="Start afresh even if --out already holds a run: its agents (kept "
-              "epochs included), resume files and saliency.pt are removed; its evaluations and other files stay.")
+                   "(--set may change train.epochs, train.threads and where it trains, nothing it learns). A "
+                   "folder with no run yet, or a run killed before its first epoch ended, starts from the "
+                   "beginning; a folder of other files, or a run without state_last.pt (copied or imported), is "
+                   "refused.")
+@click.option("--force", is_flag=True, help="Start afresh even if --out already holds a run (without it a folder "
+              "holding state_last.pt or any agent_*.pt is refused): its agents (kept epochs included), resume "
+              "files and saliency.pt are removed; its evaluations and other files stay. The bundled model's "
+              "folder is refused even so.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def train(config: Path | None, data: Path | None, out: Path | None, overrides: tuple[str, ...], resume: bool,
           force: bool, quiet: bool) -> None:
@@ -55,9 +60,11 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     image hazard detector, trained after G (in hazard/) unless the recipe's hazard.weights gives one.
     """
     from drivex.distributed import env_rank, teardown
+    from drivex.explain.runner import refuse_bundled
     from drivex.io.writable import require_own_folder
+    from drivex.precision import check_device
     from drivex.training import defaults
-    from drivex.training.agent import LAST, STATE, clear_run, remove_stale_temporaries, train_agent
+    from drivex.training.agent import LAST, clear_run, remove_stale_temporaries, train_agent
     from drivex.training.preflight import check_training_inputs
     from drivex.training.recipe import check_values, load_recipe, resumed_recipe
 
@@ -68,12 +75,15 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     if out is None:
         base = defaults.RUNS / defaults.run_name(config)
         out = (defaults.latest_run(base) or base) if resume else defaults.next_free_run(base)
+    refuse_bundled(out, "training into it", "give another --out")
+    _require_trainable_folder(out, resume, force)
     stored = out / "recipe.yaml"
     if resume and stored.is_file():  # the run's own recipe, whatever the default or --config says now
         recipe = resumed_recipe(stored, list(overrides), config)
     else:
         recipe = load_recipe(config or defaults.DEFAULT_RECIPE, list(overrides))
     check_values(recipe)
+    check_device(recipe.train.device)  # before anything is written (torch says so only at the first tensor move)
     if resume and (out / LAST).is_file() and main:
         _check_resumed(out / LAST, recipe, data if data is not None else defaults.DEFAULT_BENCH)
     if int(os.environ.get("WORLD_SIZE", "1")) <= 1:  # under torchrun rank 0 may already be writing it
@@ -91,8 +101,6 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
         else:
             click.echo(f"data: {data} (generating {what}: about a minute on 2 cores)", err=True)
         defaults.ensure_default_bench(data, progress=not quiet)
-    if out.exists() and (out / STATE).exists() and not (resume or force):
-        raise DrivexError(f"{out}: already holds a run; pass --resume to continue it or --force to start afresh")
     check_training_inputs(recipe, data, out)
     if force and not resume and main:
         clear_run(out)
@@ -118,6 +126,31 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     click.echo(f"{which}: " + ", ".join(f"{k[4:]}={v:.4g}" for k, v in shown.items()))
     click.echo(f"run: {out}  (evaluate: drivex eval {out} --data {data})")
     click.echo("next:\n" + "\n".join(f"  {line}" for line in defaults.next_steps(out, data)))
+
+
+def _require_trainable_folder(out: Path, resume: bool, force: bool) -> None:
+    """Refuse what would replace or mix with a run: without --resume or --force a folder that holds one (its
+    resume state or any agent: a finished, copied or imported run has agents and no resume state); with --resume
+    a run that has agents but nothing to resume from, and a folder of other files."""
+    from drivex.training.agent import RUN_FILES, STATE
+
+    if not out.is_dir():
+        return
+    held = [n for n in (STATE, *sorted(p.name for p in out.glob("agent_*.pt"))) if (out / n).is_file()]
+    if held and not (resume or force):
+        raise DrivexError(f"{out}: already holds a run ({', '.join(held[:3])}{', ...' if len(held) > 3 else ''}); "
+                          "pass --resume to continue it or --force to start afresh")
+    if not resume:
+        return
+    if held and STATE not in held:
+        raise DrivexError(f"{out}: holds agents ({', '.join(held[:3])}) but no {STATE} to resume from (a copied "
+                          "or imported run, or one trimmed after training); pass --force instead of --resume to "
+                          "train afresh in it (its agents are removed), or give a new --out")
+    run_files = {*RUN_FILES, "train.rrd"}
+    foreign = sorted(p.name for p in out.iterdir() if p.name not in run_files and not p.name.startswith("."))
+    if foreign and not (out / "recipe.yaml").is_file():
+        raise DrivexError(f"{out}: holds files ({', '.join(foreign[:3])}) but no drivex run to resume (no "
+                          "recipe.yaml); give the run's folder, or leave out --resume to start one")
 
 
 def _check_resumed(last: Path, recipe, data: Path) -> None:

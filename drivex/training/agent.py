@@ -289,8 +289,8 @@ def train_agent(recipe: Recipe, data: Path, out: Path, resume: bool = False, pro
     precision = resolve_precision(recipe.train.precision, device)
     try:
         observer = make_observer(recipe, model, precision, hazard_net).to(device)
-    except ValueError as e:
-        raise DrivexError(f"hazard detector: {e}") from None
+    except ValueError as e:  # the detector reads another input than G (the recipe's values are checked before)
+        raise DrivexError(f"hazard detector: {e}" if hazard_net is not None else str(e)) from None
     has_fix = kind == "dada" and any(c.fixations is not None for c in train)
     env = make_env(recipe, train, observer, out, has_fix, device)
     val_env = make_env(recipe, val, observer, out, has_fix, device)

@@ -42,4 +42,31 @@ def check_training_inputs(recipe: Recipe, data: Path, out: Path) -> None:
             make_observer(recipe, g, hazard_net=load_hazard_net(h.weights)[0])
         except ValueError as e:  # the detector reads another input than G
             raise DrivexError(f"hazard.weights: {Path(h.weights).name}: {e}") from None
+    if StateSpec(recipe.state).needs_hazard and not h.weights and not (out / HAZARD).exists():
+        _check_hazard_training(recipe, train)
     require_writable(out)
+
+
+def _check_hazard_training(recipe: Recipe, train: list) -> None:
+    """A state with the hazard part and no hazard.weights trains its detector after G: from a lite G, with
+    settings it can use, on clips with hazard boxes (a benchmark of `drivex synth`)."""
+    from drivex.errors import DataError
+    from drivex.training.hazard import HazardTrainConfig
+
+    h = recipe.hazard
+    if recipe.saliency.model != "lite":
+        raise DrivexError("the hazard detector starts from a lite G: set saliency.model: lite")
+    from drivex.attention.saliency.lite import TAP_STRIDES
+
+    if h.stride not in TAP_STRIDES:
+        raise DrivexError(f"hazard.stride: must be {' or '.join(map(str, TAP_STRIDES))}, got {h.stride}")
+    try:
+        HazardTrainConfig(epochs=h.epochs, stride=h.stride, negatives=h.negatives, seed=recipe.seed)
+    except ValueError as e:
+        raise DrivexError(f"hazard.{e}") from None
+    for clip in train:
+        ann = clip.annotation
+        if ann is None or "hazard_boxes" not in ann:
+            raise DataError(f"clip {clip.clip_id} has no hazard boxes: state {recipe.state} reads a hazard detector "
+                            "trained on a benchmark made by `drivex synth`; give one as hazard.weights",
+                            clip.video.path)

@@ -237,11 +237,21 @@ _COUNTS = ("epochs", "batch_size", "pretrain_batch_size", "pretrain_interval", "
            "dim_latent", "hidden", "policy_delay", "actor_update_interval", "target_update_interval")
 
 
+#: Weights, penalties, noise scales and budgets: 0 switches one off, below 0 it would turn the other way.
+_NON_NEGATIVE = ("lambda_fn", "lambda_fp", "fixation_eta", "beta_accident", "beta_fixation", "decoder_weight_decay",
+                 "latent_lambda", "policy_weight_decay", "actor_q_weight", "explore_noise_std",
+                 "explore_noise_std_final", "explore_noise_clip", "target_noise_std", "target_noise_clip",
+                 "alpha_min", "cache_gb")
+#: Shares and discounts, in [0, 1].
+_FRACTIONS = ("rho", "margin", "gamma", "tau")
+
+
 def check_values(recipe: Recipe) -> None:
     """Refuse values that the schema's types let through but training cannot use, before anything is
-    written: counts below 1, learning rates that are not positive, numbers that are not finite, an unknown
-    device or fusion. Raises :class:`ConfigError` naming the field. `drivex train` calls it on the recipe it
-    is to train; loading a run's recipe does not (an old run loads as it was written)."""
+    written: counts below 1, learning rates that are not positive, numbers that are not finite, negative
+    weights, penalties and noise scales, shares outside [0, 1], an unknown device, fusion or saliency loss.
+    Raises :class:`ConfigError` naming the field. `drivex train` calls it on the recipe it is to train;
+    loading a run's recipe does not (an old run loads as it was written)."""
     from drivex.attention.fusion import FUSION_WEIGHTS
     from drivex.precision import DEVICE_PATTERN
 
@@ -259,6 +269,18 @@ def check_values(recipe: Recipe) -> None:
             raise ConfigError(f"{key}: a learning rate must be positive, got {value}")
         if name == "seed" and not 0 <= value < 2**32:
             raise ConfigError(f"{key}: a seed must be 0 to 2**32 - 1, got {value}")
+        if name in _NON_NEGATIVE and value < 0:
+            raise ConfigError(f"{key}: must be 0 or more, got {value}")
+        if name in _FRACTIONS and not 0 <= value <= 1:
+            raise ConfigError(f"{key}: must lie in [0, 1], got {value}")
+    if not 0 < recipe.reward.score_threshold < 1:
+        raise ConfigError(f"reward.score_threshold: a score in [0, 1] is compared with it, so it must lie strictly "
+                          f"between 0 and 1, got {recipe.reward.score_threshold}")
+    from drivex.training.saliency import LOSSES
+
+    if recipe.saliency.pretrain_loss not in LOSSES:
+        raise ConfigError(f"saliency.pretrain_loss: must be one of {', '.join(LOSSES)}, got "
+                          f"{recipe.saliency.pretrain_loss!r}")
     if not DEVICE_PATTERN.fullmatch(recipe.train.device):
         raise ConfigError(f"train.device: must be cpu, cuda, cuda:N or mps, got {recipe.train.device!r}")
     if recipe.env.fusion not in FUSION_WEIGHTS:
