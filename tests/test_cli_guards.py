@@ -439,3 +439,23 @@ def test_bulk_explain_force_keeps_a_summary_it_did_not_write(work):
     (mine / "summary.csv").write_text("precious\n")
     assert_refused(drivex("explain", video, "--out", mine, "--force", "--quiet"), mine, "no summary.json")
     assert (mine / "summary.csv").read_text() == "precious\n"
+
+
+def test_eval_results_keep_out_of_a_runs_evaluation_and_refuse_run_options(work):
+    """--results --out into a run's evaluation would leave its source.json and results.npz beside other metrics;
+    its own results.npz may be scored there again. --fit and --mirror play a RUN's clips: with --results no."""
+    import numpy as np
+
+    folder = work / "run-eval"
+    folder.mkdir()
+    own = folder / "results.npz"
+    np.savez(own, pred_scores=np.full((2, 6), 0.4), gt_labels=np.array([1, 0]), toas=np.array([0.5, -1 / 6]))
+    (folder / "source.json").write_text(json.dumps({"data": str(work), "split": "testing"}))
+    other = work / "other.npz"
+    np.savez(other, pred_scores=np.full((2, 6), 0.9), gt_labels=np.array([1, 0]), toas=np.array([0.5, -1 / 6]))
+    assert_refused(drivex("eval", "--results", other, "--fps", 6, "--out", folder), folder, "holds a run's evaluation")
+    assert sorted(p.name for p in folder.iterdir()) == ["results.npz", "source.json"]
+    res = drivex("eval", "--results", own, "--fps", 6, "--out", folder)
+    assert res.returncode == 0, res.stderr[-800:]
+    for extra in (("--mirror",), ("--fit", "pad")):
+        assert_refused(drivex("eval", "--results", other, "--fps", 6, *extra), extra[0], "goes with a RUN")

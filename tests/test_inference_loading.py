@@ -99,3 +99,27 @@ def test_prefetch_raises_the_producers_error_and_stops_on_close():
     assert not any(t.name == "drivex-prefetch" and t.is_alive() for t in threading.enumerate()) or stopped.wait(5)
     with pytest.raises(ValueError):
         list(prefetch([], depth=0))
+
+
+def test_the_apps_example_clip_says_why_a_run_has_none(tmp_path):
+    """`drivex app RUN` plays an accident clip of the run's data; where there is none, one line says why."""
+    from types import SimpleNamespace
+
+    from dada_fixture import make_dada
+
+    from drivex.explain.runner import _example_video
+
+    def example(data):
+        return _example_video(SimpleNamespace(path=tmp_path / "run", meta={} if data is None else {"data": str(data)}))
+
+    data = make_dada(tmp_path / "d")
+    video, _ = example(data)
+    assert video.name == "002.avi"  # the testing split's accident clip
+    (data / "testing" / "testing.txt").write_text("")
+    for where, said in ((None, "does not say where its data is"), (tmp_path / "gone", "is not on this machine"),
+                        (data, "has no testing clips"), (tmp_path / "empty", "no example clip")):
+        if where == tmp_path / "empty":
+            where.mkdir()
+        with pytest.raises(DrivexError, match=said) as e:
+            example(where)
+        assert "pass a VIDEO" in str(e.value) and "\n" not in str(e.value)

@@ -129,7 +129,8 @@ def test_conflicting_targets_are_reported() -> None:
 
 def test_parse_target() -> None:
     assert parse_target("drive.mtta_at_05=1.5") == Target("drive", "mtta_at_05", 1.5)
-    for bad in ("drive.ap", "drive.nope=1", "x.ap=1", "drive.ap=high"):
+    for bad in ("drive.ap", "drive.nope=1", "x.ap=1", "drive.ap=high", "drive.ap=2", "strict.recall=-0.1",
+                "drive.mtta_at_05=-1"):
         with pytest.raises(ValueError):
             parse_target(bad)
 

@@ -2,7 +2,7 @@
 # drivex train --config train/sac_lite.yaml --data BENCH --out runs/sac_lite
 learner: sac
 seed: 0
-state: drivex         # DRIVE's pooled state plus where the saliency is, optical-flow motion and the gaze (drive: SPEC §3)
+state: drivex         # DRIVE's pooled state plus where the saliency is, optical-flow motion and the gaze (drive: DRIVE's own)
 flow: frame           # optical flow over the whole letterboxed frame (picture: inside the bars only, a measured variant)
 saliency:
   model: lite          # 240x320 input, ~0.6 GFLOPs per frame

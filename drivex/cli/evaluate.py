@@ -1,7 +1,7 @@
 """``drivex eval``, ``drivex eval-saliency`` and ``drivex compare``: metrics from saved outputs.
 
 ``eval`` scores a DRIVE-layout ``results.npz`` (made by DRIVE's code or by drivex), or runs a trained
-RUN over a dataset split first, with the ``drive``, ``classic`` and ``strict`` protocols of SPEC §7 and
+RUN over a dataset split first, with the ``drive``, ``classic`` and ``strict`` protocols (README, Evaluation) and
 DRIVE's baselines beside.
 """
 
@@ -35,7 +35,7 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
 @click.option("--fps", type=FiniteFloat(min=0, min_open=True), default=None,
               help="With --results: agent steps per second of the saved scores (DRIVE on DADA: 30 / 5 = 6).")
 @click.option("--protocol", type=click.Choice(PROTOCOL_CHOICES), default="all", show_default=True,
-              help="Which evaluation protocol(s) of SPEC §7 to compute.")
+              help="Which evaluation protocol(s) to compute (the README's Evaluation section defines each).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object {protocol: {metric: value}}.")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
               help="Write metrics.json, baselines.json, report.md and PNG figures into this folder "
@@ -59,7 +59,7 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
 def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path: Path | None, fps: float | None,
              protocol: str, as_json: bool, out_dir: Path | None, seed: int, faithfulness_clips: int,
              precision: str | None, fit: str, mirror: bool) -> None:
-    """Evaluate saved predictions, or a trained RUN on a dataset split, with the protocols of SPEC §7.
+    """Evaluate saved predictions, or a trained RUN on a dataset split, with the drive, classic and strict protocols.
 
     \b
     drivex eval RUN --data ROOT [--split testing] [--out DIR]
@@ -113,7 +113,8 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
     if results_path is None:
         raise DrivexError("give a RUN (with --data ROOT) or --results FILE.npz")
     given = [name for name, value in (("--data", data), ("--split", None if split == "testing" else split),
-                                      ("--faithfulness", faithfulness_clips or None), ("--precision", precision))
+                                      ("--faithfulness", faithfulness_clips or None), ("--precision", precision),
+                                      ("--fit", None if fit == "crop" else fit), ("--mirror", mirror or None))
              if value is not None]
     if given:
         raise click.UsageError(f"{' and '.join(given)} {'goes' if len(given) == 1 else 'go'} with a RUN: --results "
@@ -122,6 +123,8 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
         raise DrivexError("--results needs --fps (agent steps per second of the saved scores)")
     if not fps > 0:
         raise DrivexError(f"--fps must be positive, got {fps:g}")
+    if out_dir is not None:
+        _refuse_a_runs_evaluation(out_dir, results_path)
     results = load_results(results_path)
     try:
         evaluation = evaluate(results, fps, resolve_protocols(protocol), seed=seed)
@@ -139,6 +142,17 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
         click.echo(_text_report(evaluation, results.n_clips, int(results.is_accident.sum())))
         if out_dir is not None:
             click.echo(f"\nwrote {files.report} (+ metrics.json, {len(files.figures)} figures)")
+
+
+def _refuse_a_runs_evaluation(out_dir: Path, results_path: Path) -> None:
+    """``--results --out`` into a run's evaluation (its source.json and results.npz say what was evaluated) would
+    leave them beside metrics of other scores; only its own results.npz may be scored into it again."""
+    from drivex.run_eval import SOURCE
+
+    own = out_dir / "results.npz"
+    if (out_dir / SOURCE).is_file() and not (own.is_file() and own.resolve() == results_path.resolve()):
+        raise DrivexError(f"{out_dir}: holds a run's evaluation ({SOURCE}, results.npz); --results would leave them "
+                          "beside the metrics of other scores: give another folder")
 
 
 def _text_report(evaluation: Evaluation, n_clips: int, n_accident: int) -> str:

@@ -11,7 +11,7 @@ from drivex.cli.types import FiniteFloat
 from drivex.errors import DrivexError
 
 DEFAULT_FIXATION_TARGET_PX = 60.0
-"""The training issue's fixation target, in pixels at DRIVE's 480x640 input."""
+"""The default fixation target (a distance the thesis' agents come near on DADA), pixels at DRIVE's 480x640 input."""
 
 
 @click.command("oracle")
@@ -20,14 +20,14 @@ DEFAULT_FIXATION_TARGET_PX = 60.0
 @click.option("--interval", type=click.IntRange(min=1), default=None,
               help="Frames per agent step (default: the dataset's, 5 for DADA layout).")
 @click.option("--target", "targets", multiple=True, metavar="PROTOCOL.METRIC=VALUE",
-              help="A target to test, e.g. drive.ap=0.85 (repeatable; default: the anticipation issue's five "
-                   "score targets drive.ap=0.85, drive.f_auc=0.9, drive.recall_at_05=0.8, drive.mtta_at_05=0.5, "
-                   "strict.recall=0.6).")
+              help="A target to test, e.g. drive.ap=0.85 (repeatable; default: the five score targets of the "
+                   "README's targets table, drive.ap=0.85, drive.f_auc=0.9, drive.recall_at_05=0.8, "
+                   "drive.mtta_at_05=0.5, strict.recall=0.6).")
 @click.option("--input-shape", nargs=2, type=click.IntRange(min=8), default=(480, 640), show_default=True,
               metavar="H W", help="Model input the fixation distances are measured in (DRIVE's is 480 640).")
 @click.option("--fixation-target", type=FiniteFloat(min=0), default=None,
-              help="Fixation distance to compare with, in pixels at --input-shape (0: none; default: the "
-                   "training issue's 60 px at 480x640, scaled to the --input-shape width).")
+              help="Fixation distance to compare with, in pixels at --input-shape (0: none; default: "
+                   "60 px at 480x640, scaled to the --input-shape width).")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object.")
 @click.option("--out", type=click.Path(path_type=Path), default=None, help="Also write the Markdown report here.")
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar on stderr.")
@@ -46,7 +46,7 @@ def oracle(data: Path, split: str, interval: int | None, targets: tuple[str, ...
     fixation, in pixels of --input-shape.
 
     \b
-    drivex oracle BENCH                      # the anticipation issue's targets, testing split
+    drivex oracle BENCH                      # the README's targets, testing split
     drivex oracle BENCH --target drive.ap=0.85 --target drive.mtta_at_05=1.5 --json
     """
     from drivex.data.clip import check_hazard_boxes

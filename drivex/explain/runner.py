@@ -460,9 +460,16 @@ def _example_video(agent: LoadedRun) -> tuple[Path, ClipAnnotations | None]:
     from drivex.data.datasets import open_dataset
 
     data = agent.meta.get("data")
-    if not data or not Path(data).exists():
+    if not data:
         raise DrivexError(f"{agent.path}: the run does not say where its data is; pass a VIDEO to the app")
-    clips = list(open_dataset(data, "testing"))
+    if not Path(data).exists():
+        raise DrivexError(f"{agent.path}: the run's data ({data}) is not on this machine; pass a VIDEO to the app")
+    try:
+        clips = list(open_dataset(data, "testing"))
+    except DrivexError as e:
+        raise DrivexError(f"{agent.path}: no example clip in the run's data ({e}); pass a VIDEO to the app") from None
+    if not clips:
+        raise DrivexError(f"{agent.path}: the run's data ({data}) has no testing clips; pass a VIDEO to the app")
     clip = next((c for c in clips if c.label == 1), clips[0])
     split_dir = Path(data) / "testing"
     return clip.video.path, load_clip_annotations(split_dir / clip.clip_id)

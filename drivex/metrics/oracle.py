@@ -85,6 +85,10 @@ def parse_target(text: str) -> Target:
         raise ValueError(f"target {text!r}: {value!r} is not a number") from None
     if not math.isfinite(number):
         raise ValueError(f"target {text!r}: {value.strip()!r} is not a finite number")
+    if not (metric.startswith("mtta") or metric.startswith("tta")) and not 0 <= number <= 1:
+        raise ValueError(f"target {text!r}: {protocol}.{metric} is a share in [0, 1]")
+    if number < 0:
+        raise ValueError(f"target {text!r}: a time to accident target is 0 s or more")
     return Target(protocol, metric, number)
 
 
