@@ -30,6 +30,9 @@ def _shape(configs: dict, key: str, default: tuple[int, int]) -> tuple[int, int]
 
 def import_drive_run(sac: Path, out: Path, mlnet: Path | None = None, force: bool = False) -> list[Path]:
     """Write ``out/{recipe.yaml, agent_best.pt, agent_last.pt[, saliency.pt]}``; returns the files written."""
+    from drivex.explain.runner import refuse_bundled
+
+    refuse_bundled(out, "importing into it", "give another --out")
     if out.exists() and any(out.iterdir()) and not force:
         raise DrivexError(f"{out}: exists and is not empty; pass --force to overwrite")
     checkpoint = load_drive_checkpoint(sac)
@@ -49,9 +52,11 @@ def import_drive_run(sac: Path, out: Path, mlnet: Path | None = None, force: boo
     learner = SAC(learner_config_for(recipe, image_shape, input_shape))
     load_drive_policies(learner.networks, checkpoint)
     if force and out.is_dir():  # what is there of an earlier run must not mix with the imported one
-        from drivex.training.agent import clear_run
+        from drivex.training.agent import METRICS, clear_run
 
         clear_run(out)
+        for name in (METRICS, "train.rrd"):  # the old run's training history, which nothing here rewrites
+            (out / name).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     written = [out / RECIPE, out / BEST, out / LAST]
     save_recipe(out / RECIPE, recipe)

@@ -13,7 +13,9 @@ import click
 @click.option("--sac", type=click.Path(path_type=Path), required=True,
               help="DRIVE's SAC agent checkpoint, e.g. sac_epoch_50.pt (read without running pickled code).")
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Run folder to write.")
-@click.option("--force", is_flag=True, help="Overwrite an existing run in --out.")
+@click.option("--force", is_flag=True, help="Overwrite an existing run in --out: its agents, G, resume files, "
+              "domain model, state bounds and training history (metrics.jsonl, train.rrd) are removed; its "
+              "evaluations and other files stay.")
 def import_drive(mlnet: Path | None, sac: Path, out: Path, force: bool) -> None:
     """Turn DRIVE's released weights into a drivex run for `drivex eval` and `drivex explain`.
 
