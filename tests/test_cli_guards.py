@@ -49,6 +49,13 @@ BAD_VALUES = {
     "train.device=bogus": "train.device: must be cpu",
     "env.fusion=bogus": "env.fusion: must be dynamic or static",
     "seed=-1": "seed: a seed must be 0 to 2**32 - 1",
+    "train.device=cuda:99": "device cuda:99: this machine has",
+    "env.rho=2": "env.rho: must lie in [0, 1]",
+    "reward.lambda_fn=-1": "reward.lambda_fn: must be 0 or more",
+    "td3.explore_noise_std=-0.1": "td3.explore_noise_std: must be 0 or more",
+    "reward.score_threshold=1.5": "reward.score_threshold",
+    "saliency.pretrain_loss=bogus": "saliency.pretrain_loss: must be one of",
+    "state=drivex+hazard": "has no hazard boxes",  # a DADA layout has no synthetic annotations
 }
 
 

@@ -1,6 +1,6 @@
-"""`drivex train` refuses, before it writes anything, what would replace a run or could never train: a folder
-holding a run of any kind (the bundled model, a copy of it, an imported one), a `--resume` with nothing to resume,
-a device the machine lacks and recipe values training cannot use."""
+"""`drivex train` and `train-saliency` refuse, before they write anything, what would replace a run: a folder
+holding a run of any kind (the bundled model, a copy of it, an imported one) and a `--resume` with nothing of
+theirs to resume. (Recipe values training cannot use: tests/test_cli_guards.py.)"""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ import shutil
 from pathlib import Path
 
 import pytest
-import torch
 from test_bad_input import BUNDLED, assert_refused
 from train_fixture import TINY, drivex, tiny_bench
 
@@ -58,18 +57,15 @@ def test_resume_refuses_a_folder_of_other_files(data, tmp_path):
     assert [p.name for p in notes.iterdir()] == ["mine.txt"]
 
 
-@pytest.mark.parametrize("override, said", [
-    ("train.device=cuda:3", "device cuda:3: this machine has"),
-    ("env.rho=2", "env.rho: must lie in [0, 1]"),
-    ("reward.lambda_fn=-1", "reward.lambda_fn: must be 0 or more"),
-    ("td3.explore_noise_std=-0.1", "td3.explore_noise_std: must be 0 or more"),
-    ("reward.score_threshold=1.5", "reward.score_threshold"),
-    ("saliency.pretrain_loss=bogus", "saliency.pretrain_loss: must be one of"),
-    ("state=drivex+hazard", "has no hazard boxes"),  # the DADA-layout fixture has no synthetic annotations
-])
-def test_values_training_cannot_use_are_refused_before_anything_is_written(data, tmp_path, override, said):
-    if override.startswith("train.device") and torch.cuda.device_count() > 3:
-        pytest.skip("this machine has a cuda:3")
-    out = tmp_path / "run"
-    assert_refused(train(data, out, "--set", override), said)
-    assert not out.exists()
+def test_train_saliency_keeps_out_of_the_bundled_model_and_resumes_only_a_run(data, tmp_path):
+    before = _digest(BUNDLED)
+    for extra in ((), ("--force",), ("--resume",)):
+        assert_refused(drivex("train-saliency", data, "--out", BUNDLED, "--epochs", 1, *extra, timeout=300),
+                       "bundled model")
+    assert _digest(BUNDLED) == before
+    notes = tmp_path / "notes"
+    notes.mkdir()
+    (notes / "mine.txt").write_text("precious\n")
+    assert_refused(drivex("train-saliency", data, "--out", notes, "--resume", timeout=300), notes,
+                   "holds files but no drivex saliency run")
+    assert [p.name for p in notes.iterdir()] == ["mine.txt"]

@@ -69,8 +69,11 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
     from drivex.training.saliency import SaliencyTrainConfig
     from drivex.training.saliency import train_saliency as run
 
+    from drivex.explain.runner import refuse_bundled
+
+    refuse_bundled(out, "training G into it", "give another --out")
     require_output_folder(out)
-    require_own_folder(out, "config.json", "drivex saliency run", allowed=resume or force)
+    require_own_folder(out, "config.json", "drivex saliency run", allowed=force)  # --resume only of a run
     if (out / "state.pt").exists() and not (resume or force):
         raise DrivexError(f"{out}: already holds a saliency run; pass --resume to continue or --force to restart")
     config = SaliencyTrainConfig(model=model, input_shape=tuple(input_shape) if input_shape else None, loss=loss,
