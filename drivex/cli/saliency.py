@@ -65,11 +65,10 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
     other commands), OUT/metrics.jsonl, OUT/config.json and OUT/state.pt for --resume.
     """
     from drivex.distributed import setup, teardown
+    from drivex.explain.runner import refuse_bundled
     from drivex.io.writable import require_output_folder, require_own_folder
     from drivex.training.saliency import SaliencyTrainConfig
     from drivex.training.saliency import train_saliency as run
-
-    from drivex.explain.runner import refuse_bundled
 
     refuse_bundled(out, "training G into it", "give another --out")
     require_output_folder(out)

@@ -26,6 +26,7 @@ class Progress:
         self.values: dict[str, float] = {}
         self._tty = sys.stderr.isatty()
         self._last = 0.0 if self._tty else time.monotonic()
+        self._logged: tuple | None = None  # (count, values) of the last line written into a log
 
     def set(self, **values: float) -> None:
         self.values.update(values)
@@ -34,7 +35,9 @@ class Progress:
         now = time.monotonic()
         if not self.enabled or (not final and now - self._last < (0.2 if self._tty else self.LOG_EVERY_S)):
             return
-        self._last = now
+        if final and not self._tty and self._logged == (done, tuple(self.values.items())):
+            return  # a log's last line already says it
+        self._last, self._logged = now, (done, tuple(self.values.items()))
         elapsed = now - start
         if self.total:
             frac = done / self.total
