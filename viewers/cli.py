@@ -303,8 +303,8 @@ def app(source: Path | None, host: str, port: int, run: tuple[Path, ...], annota
     """Interactive browser app: play an explained video, switch attention layers, click to ask
     "what if it had looked here?".
 
-    SOURCE is a video (explained with the bundled model, or --run) or a run folder (its own model and
-    example video with its annotations; any --run joins it in an ensemble). A recording written by
+    VIDEO is explained with the bundled model (or --run); a RUN folder plays its own model on an example
+    clip of its data, with its annotations (any --run joins it in an ensemble). A recording written by
     `drivex explain` opens in Rerun (`rerun OUT.rrd`), not here.
     """
     _require_bindable(host, port)  # before the model is loaded: an address that is not this machine's fails now

@@ -126,7 +126,7 @@ def info(root: Path, splits: tuple[str, ...], interval: int | None, all_lines: b
     pixels, [0, 0] = none).
     """
     kind = detect_kind(root)
-    splits = splits or tuple(available_splits(root))
+    splits = tuple(dict.fromkeys(splits)) or tuple(available_splits(root))  # a split named twice is read once
     if not splits:
         raise DataError("no split folders found", root)
     records, text, bad, total = [], [f"{root} ({kind} layout)"], [], 0

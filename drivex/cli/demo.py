@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from pathlib import Path
@@ -28,7 +27,8 @@ def _step(message: str) -> float:
               help="Also train a fresh TD3 agent on the benchmark (train/td3_lite.yaml, short budget) and use it "
                    "instead of the bundled model (about 10-20 more minutes on 2 cores).")
 @click.option("--epochs", type=click.IntRange(min=1), default=8, show_default=True, help="Epochs for --train.")
-@click.option("--force", is_flag=True, help="Replace an existing OUT.")
+@click.option("--force", is_flag=True, help="Write into an OUT that is not empty: the demo's own outputs (bench, "
+              "eval, run, explain_*.rrd, demo.json) are replaced, other files stay.")
 def demo(out: Path, clips: int, seed: int, train_fresh: bool, epochs: int, force: bool) -> None:
     """Generate a small synthetic benchmark, evaluate the bundled model on it, and explain an accident clip.
 
@@ -47,7 +47,8 @@ def demo(out: Path, clips: int, seed: int, train_fresh: bool, epochs: int, force
         raise DrivexError(f"--train needs --clips 20 or more (got {clips}): its validation split must hold an "
                           "accident and a harmless clip")
     if out.exists() and any(out.iterdir()) and not force:
-        raise DrivexError(f"{out}: exists and is not empty; pass --force to replace its contents")
+        raise DrivexError(f"{out}: exists and is not empty; pass --force to write into it (the demo's own outputs "
+                          "are replaced)")
     from drivex.io.writable import require_writable
 
     require_writable(out)
@@ -57,16 +58,17 @@ def demo(out: Path, clips: int, seed: int, train_fresh: bool, epochs: int, force
     run = BUNDLED_RUN
     if train_fresh:
         from drivex.training.agent import train_agent
+        from drivex.training.defaults import DEFAULT_RECIPE
         from drivex.training.recipe import load_recipe
 
         _step(f"training a TD3 agent for {epochs} epochs in {out / 'run'}")
-        recipe_path = Path(__file__).resolve().parents[2] / "train" / "td3_lite.yaml"
-        recipe = load_recipe(recipe_path if recipe_path.exists() else None, [f"train.epochs={epochs}"])
+        # the packaged td3_lite (train/td3_lite.yaml is the same file, not there in an installed package)
+        recipe = load_recipe(DEFAULT_RECIPE, [f"train.epochs={epochs}"])
         train_agent(recipe, bench, out / "run", progress=True)
         run = out / "run"
     elif not (run / "agent_best.pt").exists():
         raise DrivexError("this installation has no bundled model; run `drivex demo --train`")
-    _step("evaluating on the testing split (drive and classic protocols)")
+    _step("evaluating on the testing split (drive, classic and strict protocols)")
     done = evaluate_run(run, bench, "testing", out / "eval", progress=True)
     clip = next(c for c in open_dataset(bench, "testing") if c.label == 1)
     rrd = out / f"explain_{clip.clip_id.replace('/', '_')}.rrd"
@@ -91,7 +93,9 @@ def demo(out: Path, clips: int, seed: int, train_fresh: bool, epochs: int, force
     click.echo(f"  browser app  drivex app {clip.video.path} --annotations {bench / 'testing' / clip.clip_id}"
                + ("" if not train_fresh else f" --run {run}"))
     summary_file = {"metrics": metrics, "explain": summary, "report": str(done.report.report), "recording": str(rrd)}
-    (out / "demo.json").write_text(json.dumps(summary_file, indent=2))
+    from drivex.io.atomic import write_json
+
+    write_json(out / "demo.json", summary_file)
 
 
 def _explain(video: Path, annotations: Path, run: Path, rrd: Path) -> dict:

@@ -100,9 +100,11 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
 @click.option("--input-shape", nargs=2, type=int, default=None, metavar="H W",
               help="Model input size (default: the checkpoint's, else the model's default; another size loads "
                    "only where the saliency prior keeps its shape).")
-@click.option("--split", default="testing", show_default=True)
-@click.option("--interval", type=click.IntRange(min=1), default=5, show_default=True)
-@click.option("--max-clips", type=click.IntRange(min=1), default=None)
+@click.option("--split", default="testing", show_default=True, help="Split whose attention maps score G.")
+@click.option("--interval", type=click.IntRange(min=1), default=5, show_default=True,
+              help="Score every K-th frame of each clip (DRIVE's agents step every 5).")
+@click.option("--max-clips", type=click.IntRange(min=1), default=None,
+              help="Score only the split's first N clips (default: all of them).")
 @click.option("--json", "as_json", is_flag=True, help='Print {"model": {...}, "center_bias": {...}}.')
 def saliency_eval(data: Path, weights: Path, model: str | None, input_shape, split: str, interval: int,
                   max_clips: int | None, as_json: bool) -> None:
