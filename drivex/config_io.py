@@ -156,8 +156,9 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         mark = getattr(e, "problem_mark", None)
         line = f":{mark.line + 1}" if mark is not None else ""
         raise ConfigError(f"{path}{line}: not valid YAML ({getattr(e, 'problem', e)})") from None
-    if data is None:
-        return {}
+    if data is None or data == {}:  # the schema's defaults are DRIVE's settings, not a recipe's: say one
+        raise ConfigError(f"{path}: the recipe is empty; name what to train (e.g. `learner: td3`, or start from "
+                          "train/td3_lite.yaml)")
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a recipe is a mapping of sections, got {type(data).__name__}")
     return data

@@ -187,6 +187,7 @@ BAD_RECIPES = {
     "list for a section": ("train: [epochs, 2]\n", "train: expected a mapping"),
     "not YAML": ("train:\n  epochs: 2\n   bad: indent\n", "not valid YAML"),
     "not a mapping": ("- td3\n", "a recipe is a mapping"),
+    "empty": ("# nothing yet\n", "the recipe is empty"),
 }
 
 MISSING_CASES = {

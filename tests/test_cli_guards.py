@@ -466,3 +466,25 @@ def test_eval_results_keep_out_of_a_runs_evaluation_and_refuse_run_options(work)
     assert res.returncode == 0, res.stderr[-800:]
     for extra in (("--mirror",), ("--fit", "pad")):
         assert_refused(drivex("eval", "--results", other, "--fps", 6, *extra), extra[0], "goes with a RUN")
+
+
+def test_eval_saliency_refuses_negative_maps_and_says_when_a_prediction_is_empty(work):
+    import numpy as np
+
+    maps = np.random.default_rng(0).random((3, 8, 8))
+    gt, pred, negative, empty = (work / f"sal-{n}.npz" for n in ("gt", "pred", "negative", "empty"))
+    np.savez(gt, maps=maps)
+    np.savez(pred, maps=maps[::-1])
+    np.savez(negative, maps=-maps)
+    zeros = maps.copy()
+    zeros[1] = 0
+    np.savez(empty, maps=zeros)
+    assert_refused(drivex("eval-saliency", "--pred", pred, "--gt", negative), negative.name,
+                   "3 ground-truth map(s) have negative")
+    assert_refused(drivex("eval-saliency", "--pred", negative, "--gt", gt), negative.name,
+                   "predicted map(s) have negative")
+    res = drivex("eval-saliency", "--pred", empty, "--gt", gt, "--json")
+    assert res.returncode == 0, res.stderr[-800:]
+    warned = [ln for ln in res.stderr.splitlines() if "all zero" in ln]
+    assert len(warned) == 1 and "1 predicted map(s)" in warned[0] and "uniform" in warned[0]
+    json.loads(res.stdout)

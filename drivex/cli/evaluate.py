@@ -8,6 +8,7 @@ DRIVE's baselines beside.
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -190,10 +191,19 @@ def eval_saliency(pred_path: Path, gt_path: Path, fix_path: Path | None, as_json
     gts = _load_maps(gt_path)
     if len(preds) != len(gts):
         raise DataError(f"{len(preds)} predicted maps but {len(gts)} ground-truth maps in {gt_path}", pred_path)
+    for maps, path, what in ((gts, gt_path, "ground-truth"), (preds, pred_path, "predicted")):
+        negative = np.flatnonzero(maps.reshape(len(maps), -1).min(axis=1) < 0)
+        if len(negative):  # a saliency map is a density: SIM and KLD of negative values mean nothing
+            raise DataError(f"{len(negative)} {what} map(s) have negative values, the first at index "
+                            f"{int(negative[0])}; a saliency map is 0 or more everywhere", path)
     blank = np.flatnonzero(gts.reshape(len(gts), -1).max(axis=1) <= 0)
     if len(blank):  # a map with no attention: SIM, CC and KLD against it mean nothing
         raise DataError(f"{len(blank)} ground-truth map(s) hold no attention (all zero), the first at index "
                         f"{int(blank[0])}; leave such frames out", gt_path)
+    empty = np.flatnonzero(preds.reshape(len(preds), -1).max(axis=1) <= 0)
+    if len(empty):  # scored as a uniform map would be (the metrics' normalisation): said, not refused
+        warnings.warn(f"{pred_path}: {len(empty)} predicted map(s) are all zero (the first at index "
+                      f"{int(empty[0])}); they are scored as a uniform map", stacklevel=1)
     fixations = _load_fixations(fix_path, len(gts)) if fix_path is not None else None
     try:
         scores = saliency_scores(preds, gts, fixations)
