@@ -228,6 +228,8 @@ OUTPUT_CASES = {
 }
 IN_PROC = ("explain --rrd", "eval --out", "train --out")
 """One output per kind of command is enough in /proc."""
+FOLDER_OUTPUTS = tuple(case for case, args in OUTPUT_CASES.items() if "{bad}" in args)
+"""The outputs that are folders: an existing file given as one is refused too."""
 
 WEIGHT_MESSAGES = {
     "NaN agent": ("agent_best.pt", "NaN or infinite"),
@@ -392,10 +394,10 @@ def ran(request, work, videos, odd, good_video, data, run, blocker, spoilt) -> B
 
     results = _results(work / "results-good.npz")
     for case, template in OUTPUT_CASES.items():
-        for where in ("under a file", "in /proc"):
-            if where == "in /proc" and case not in IN_PROC:
+        for where in ("under a file", "in /proc", "a file"):
+            if (where == "in /proc" and case not in IN_PROC) or (where == "a file" and case not in FOLDER_OUTPUTS):
                 continue
-            bad = (blocker / "out") if where == "under a file" else Path("/proc/drivex-test-out")
+            bad = {"under a file": blocker / "out", "a file": blocker}.get(where, Path("/proc/drivex-test-out"))
             args = fill(template, bad=bad, video=good_video, results=results, run=run, data=data)
             b.submit(("output", case, where), *args, timeout=90)
 
@@ -536,10 +538,11 @@ def test_missing_path_is_named(ran, work, case):
 
 # ------------------------------------------------------------------------------ unwritable output ---
 
-@pytest.mark.parametrize("case, where", [(c, w) for c in OUTPUT_CASES for w in ("under a file", "in /proc")
-                                         if w == "under a file" or c in IN_PROC])
+@pytest.mark.parametrize("case, where", [(c, w) for c in OUTPUT_CASES for w in ("under a file", "in /proc", "a file")
+                                         if w == "under a file" or (w == "in /proc" and c in IN_PROC)
+                                         or (w == "a file" and c in FOLDER_OUTPUTS)])
 def test_unwritable_output_is_refused_up_front(ran, blocker, case, where):
-    refused(ran, ("output", case, where), blocker if where == "under a file" else "/proc")
+    refused(ran, ("output", case, where), "/proc" if where == "in /proc" else blocker)
     assert blocker.read_text() == "not a folder\n"
 
 

@@ -76,6 +76,8 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
         base = defaults.RUNS / defaults.run_name(config)
         out = (defaults.latest_run(base) or base) if resume else defaults.next_free_run(base)
     refuse_bundled(out, "training into it", "give another --out")
+    if out.exists() and not out.is_dir():
+        raise DrivexError(f"{out}: is a file; give a folder to write the run into")
     _require_trainable_folder(out, resume, force)
     stored = out / "recipe.yaml"
     if resume and stored.is_file():  # the run's own recipe, whatever the default or --config says now
