@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -55,7 +56,14 @@ def test_train_then_eval_then_resume(data, tmp_path):
     ev = drivex("saliency-eval", data, "--weights", out / "best.pt", "--split", "validation", "--json")
     assert ev.returncode == 0, ev.stderr
     scores = json.loads(ev.stdout)
-    assert set(scores) == {"model", "center_bias"} and {"sim", "cc", "kld", "nss"} <= set(scores["model"])
+    assert set(scores) == {"model", "center_bias", "clips", "frames"}
+    assert {"sim", "cc", "kld", "nss"} <= set(scores["model"])
+    assert scores["clips"] == 2 and scores["frames"] == 12  # the validation split: 2 clips of 30 frames, every 5th
+    partial = shutil.copytree(data, tmp_path / "partial")
+    shutil.rmtree(next((partial / "validation" / "salmap_videos").iterdir()))  # a clip without its map: left out
+    ev = drivex("saliency-eval", partial, "--weights", out / "best.pt", "--split", "validation")
+    assert ev.returncode == 0 and "1 of 2 clips have no attention-map video" in ev.stderr, ev.stderr
+    assert ev.stdout.strip().endswith(f"(1 clip, {scores['frames'] // 2} frames)")
 
 
 def test_appearance_jitter_changes_the_picture_only():

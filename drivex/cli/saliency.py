@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import click
@@ -20,6 +21,9 @@ def _clips(data: Path, split: str, interval: int, max_clips: int | None):
     with_maps = [c for c in clips if c.salmap_path is not None]
     if not with_maps:
         raise DrivexError(f"{data}/{split}: no clip has an attention-map video (salmap_videos/)")
+    if len(with_maps) < len(clips):  # scored on the others; the table alone would not say so
+        warnings.warn(f"{data}/{split}: {len(clips) - len(with_maps)} of {len(clips)} clips have no attention-map "
+                      "video (salmap_videos/) and are left out", stacklevel=2)
     return with_maps[:max_clips] if max_clips else with_maps
 
 
@@ -105,7 +109,8 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
               help="Score every K-th frame of each clip (DRIVE's agents step every 5).")
 @click.option("--max-clips", type=click.IntRange(min=1), default=None,
               help="Score only the split's first N clips (default: all of them).")
-@click.option("--json", "as_json", is_flag=True, help='Print {"model": {...}, "center_bias": {...}}.')
+@click.option("--json", "as_json", is_flag=True,
+              help='Print {"model": {...}, "center_bias": {...}, "clips": N, "frames": M}.')
 def saliency_eval(data: Path, weights: Path, model: str | None, input_shape, split: str, interval: int,
                   max_clips: int | None, as_json: bool) -> None:
     """SIM, CC, KLD and NSS of a saliency model against the attention maps and fixations at DATA.
@@ -115,9 +120,11 @@ def saliency_eval(data: Path, weights: Path, model: str | None, input_shape, spl
     from drivex.training.saliency import SaliencySamples, center_bias_scores, evaluate_maps, load_model, predict_maps
 
     net = load_model(weights, model, tuple(input_shape) if input_shape else None)
-    samples = SaliencySamples(_clips(data, split, interval, max_clips), tuple(net.input_shape),
-                              tuple(net.output_shape))
+    clips = _clips(data, split, interval, max_clips)
+    samples = SaliencySamples(clips, tuple(net.input_shape), tuple(net.output_shape))
     result = {"model": evaluate_maps(predict_maps(net, samples.frames), samples),
               "center_bias": center_bias_scores(samples)}
+    result["clips"], result["frames"] = len(clips), len(samples.frames)
     click.echo(json.dumps(result) if as_json else _table({"model": result["model"],
-                                                          "centre bias": result["center_bias"]}))
+                                                          "centre bias": result["center_bias"]})
+               + f"\n({result['clips']} clip{'s' * (result['clips'] != 1)}, {result['frames']} frames)")
