@@ -77,7 +77,7 @@ def test_a_training_state_is_not_taken_for_weights(lite, tmp_path):
     optimiser = torch.optim.Adam(lite.parameters())
     torch.save({"model": lite.state_dict(), "optimiser": optimiser.state_dict(), "epoch": 1, "best_cc": 0.2}, path)
     message = _load_error(lite, path)
-    assert message.startswith("state.pt: a training state") and "best.pt or last.pt" in message
+    assert message.startswith(f"{path}: a training state") and "best.pt or last.pt" in message  # the whole path
 
 
 def test_missing_keys_are_named_and_counted(tmp_path):
@@ -88,7 +88,7 @@ def test_missing_keys_are_named_and_counted(tmp_path):
     path = tmp_path / "mlnet_25.pth"
     torch.save({"model": state}, path)
     message = _load_error(mlnet, path)
-    assert message == ("mlnet_25.pth: missing keys prior, int_conv.weight, int_conv.bias (and 2 more)")
+    assert message == f"{path}: missing keys prior, int_conv.weight, int_conv.bias (and 2 more)"
 
 
 def test_wrong_shapes_name_the_prior(tmp_path):

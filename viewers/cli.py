@@ -177,7 +177,7 @@ def explain(inputs: tuple[Path, ...], rrd: Path | None, out: Path | None, force:
     s = logger.summary()
     if s["steps"] == 0:
         raise DrivexError(f"{video}: no frames were explained")
-    _warn_if_far_outside(video.name, s["domain_shift"])
+    _warn_if_far_outside(str(video), s["domain_shift"])
     if as_json:
         timing = {"first_frame_s": getattr(records, "first_frame_age_s", None), "process_s": process_age_s()}
         crop = None if cut is None else cut.as_dict()

@@ -107,21 +107,21 @@ def load_saliency_weights(model: nn.Module, path: str | Path) -> dict[str, Any]:
     shapes. A VGG-16 backbone file fills only the backbone and leaves the head as it is.
     """
     path = Path(path)
-    state, meta, bare = _state_dict_of(_read(path), path.name)
+    state, meta, bare = _state_dict_of(_read(path), str(path))
     require_finite(state, path, "saliency weights")
     saved_name = meta.get("name")
     own_name = getattr(model, "name", None)
     if saved_name is not None and own_name is not None and saved_name != own_name:
-        raise WeightsError(f"{path.name}: a {saved_name!r} checkpoint, not {own_name!r}")
+        raise WeightsError(f"{path}: a {saved_name!r} checkpoint, not {own_name!r}")
     trained_hw, built_hw = meta.get("input_shape"), getattr(model, "input_shape", None)
     prior = model.state_dict().get("prior")
     if (trained_hw and built_hw and tuple(trained_hw) != tuple(built_hw) and "prior" in state and prior is not None
             and state["prior"].shape != prior.shape):
-        raise WeightsError(f"{path.name}: trained for a {trained_hw[0]}x{trained_hw[1]} input, the model is built for "
+        raise WeightsError(f"{path}: trained for a {trained_hw[0]}x{trained_hw[1]} input, the model is built for "
                            f"{built_hw[0]}x{built_hw[1]} (its prior's size follows the input): build it for the "
                            "file's input")
     backbone_only = _is_backbone_only(model, state, bare)
-    _check(model, state, path.name, backbone_only)
+    _check(model, state, str(path), backbone_only)
     if backbone_only:
         state = {k: v for k, v in state.items() if k.startswith(model.backbone_prefix)}
     model.load_state_dict(state, strict=not backbone_only)
@@ -155,4 +155,4 @@ def weights_fingerprint(model: nn.Module) -> str:
 def read_saliency_meta(path: str | Path) -> dict[str, Any]:
     """The ``meta`` of a weight file (empty for DRIVE's ``mlnet_25.pth`` or a bare state dict)."""
     path = Path(path)
-    return _state_dict_of(_read(path), path.name)[1]
+    return _state_dict_of(_read(path), str(path))[1]
