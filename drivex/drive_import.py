@@ -52,10 +52,10 @@ def import_drive_run(sac: Path, out: Path, mlnet: Path | None = None, force: boo
     learner = SAC(learner_config_for(recipe, image_shape, input_shape))
     load_drive_policies(learner.networks, checkpoint)
     if force and out.is_dir():  # what is there of an earlier run must not mix with the imported one
-        from drivex.training.agent import METRICS, clear_run
+        from drivex.training.agent import HELD_OUT, METRICS, clear_run
 
         clear_run(out)
-        for name in (METRICS, "train.rrd"):  # the old run's training history, which nothing here rewrites
+        for name in (METRICS, "train.rrd", HELD_OUT):  # the old run's training history, which nothing rewrites
             (out / name).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     written = [out / RECIPE, out / BEST, out / LAST]

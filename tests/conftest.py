@@ -10,7 +10,8 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 # barriers while their partners wait for one (an explain ran 5x slower so).
 _WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
 if _WORKERS > 1:
-    os.environ.setdefault("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // _WORKERS)))
+    _CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    os.environ.setdefault("OMP_NUM_THREADS", str(max(1, _CORES // _WORKERS)))
 TESTS = Path(__file__).parent
 sys.path.insert(0, str(TESTS))
 

@@ -468,7 +468,7 @@ def test_eval_results_keep_out_of_a_runs_evaluation_and_refuse_run_options(work)
         assert_refused(drivex("eval", "--results", other, "--fps", 6, *extra), extra[0], "goes with a RUN")
 
 
-def test_eval_saliency_refuses_negative_maps_and_says_when_a_prediction_is_empty(work):
+def test_eval_saliency_refuses_a_negative_ground_truth_and_warns_about_odd_predictions(work):
     import numpy as np
 
     maps = np.random.default_rng(0).random((3, 8, 8))
@@ -481,8 +481,13 @@ def test_eval_saliency_refuses_negative_maps_and_says_when_a_prediction_is_empty
     np.savez(empty, maps=zeros)
     assert_refused(drivex("eval-saliency", "--pred", pred, "--gt", negative), negative.name,
                    "3 ground-truth map(s) have negative")
-    assert_refused(drivex("eval-saliency", "--pred", negative, "--gt", gt), negative.name,
-                   "predicted map(s) have negative")
+    res = drivex("eval-saliency", "--pred", negative, "--gt", gt)  # a log-density or z-score: CC and NSS hold
+    assert res.returncode == 0 and "3 predicted map(s) have negative values" in res.stderr, res.stderr[-800:]
+    resized = maps.copy()
+    resized[0, 0, 0] = -1e-9  # what a bicubic resize of a map of zeros can leave: not negative in this sense
+    np.savez(pred, maps=resized)
+    res = drivex("eval-saliency", "--pred", pred, "--gt", gt)
+    assert res.returncode == 0 and "negative" not in res.stderr, res.stderr[-800:]
     res = drivex("eval-saliency", "--pred", empty, "--gt", gt, "--json")
     assert res.returncode == 0, res.stderr[-800:]
     warned = [ln for ln in res.stderr.splitlines() if "all zero" in ln]

@@ -77,9 +77,7 @@ def test_existing_output_is_kept(imported):
     assert (imported / "agent_best.pt").read_bytes() == before
 
 
-def test_force_replaces_the_runs_model_and_history_and_never_the_bundled_model(tmp_path):
-    from drivex.explain.runner import BUNDLED_RUN
-
+def test_force_replaces_the_runs_model_and_history(tmp_path):
     run = tmp_path / "run"
     run.mkdir()
     for name, text in (("metrics.jsonl", "{}\n"), ("train.rrd", "old"), ("state_last.pt", "old"), ("notes.md", "mine")):
@@ -87,7 +85,3 @@ def test_force_replaces_the_runs_model_and_history_and_never_the_bundled_model(t
     res = drivex("import-drive", "--sac", CHECKPOINT, "--out", run, "--force")
     assert res.returncode == 0, res.stderr
     assert sorted(p.name for p in run.iterdir()) == ["agent_best.pt", "agent_last.pt", "notes.md", "recipe.yaml"]
-    before = sorted(p.name for p in BUNDLED_RUN.iterdir())
-    res = drivex("import-drive", "--sac", CHECKPOINT, "--out", BUNDLED_RUN, "--force")
-    assert res.returncode == 2 and "bundled model" in res.stderr and res.stderr.count("\n") == 1
-    assert sorted(p.name for p in BUNDLED_RUN.iterdir()) == before

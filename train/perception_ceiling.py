@@ -63,7 +63,7 @@ from drivex.metrics.accident import drive_protocol, fixation_distance, strict_pr
 from drivex.training.hazard import dangerous_steps, detect_clip, normalised_boxes
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from state_probe import cached, observe_clips, padded, probe_env  # noqa: E402 -- a sibling script
+from state_probe import cached, limit_threads, observe_clips, padded, probe_env  # noqa: E402 -- a sibling script
 
 LAGS = 4
 GAZE_NOISE = (0.05, 0.1)
@@ -403,6 +403,7 @@ def main() -> None:
                         help="also read out at the peak of this hazard detector (train/hazard_detector.py's weights)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    limit_threads(args.threads)  # here too: a cached view skips probe_env, and the fits below use the threads
     key = [str(p.resolve()) for p in (args.bench, args.test_bench or args.bench, args.saliency)]
     train, test = cached(args.cache, ["ceiling, with G's volume", *key], lambda: (
         view_split(args.bench, "training", args.saliency, args.threads),

@@ -28,7 +28,7 @@ def _step(message: str) -> float:
                    "instead of the bundled model (about 10-20 more minutes on 2 cores).")
 @click.option("--epochs", type=click.IntRange(min=1), default=8, show_default=True, help="Epochs for --train.")
 @click.option("--force", is_flag=True, help="Write into an OUT that is not empty: the demo's own outputs (bench, "
-              "eval, run, explain_*.rrd, demo.json) are replaced, other files stay.")
+              "eval, run, demo.json and the recording of the clip it explains) are replaced, other files stay.")
 def demo(out: Path, clips: int, seed: int, train_fresh: bool, epochs: int, force: bool) -> None:
     """Generate a small synthetic benchmark, evaluate the bundled model on it, and explain an accident clip.
 
@@ -59,13 +59,15 @@ def demo(out: Path, clips: int, seed: int, train_fresh: bool, epochs: int, force
     generate(bench, SynthConfig(clips=clips, seed=seed), progress=True, force=True)
     run = BUNDLED_RUN
     if train_fresh:
-        from drivex.training.agent import train_agent
+        from drivex.training.agent import clear_run, train_agent
         from drivex.training.defaults import DEFAULT_RECIPE
         from drivex.training.recipe import load_recipe
 
         _step(f"training a TD3 agent for {epochs} epochs in {out / 'run'}")
         # the packaged td3_lite (train/td3_lite.yaml is the same file, not there in an installed package)
         recipe = load_recipe(DEFAULT_RECIPE, [f"train.epochs={epochs}"])
+        if (out / "run").is_dir():  # an earlier demo's: its G (of another benchmark) would be taken as this one's
+            clear_run(out / "run")
         train_agent(recipe, bench, out / "run", progress=True)
         run = out / "run"
     elif not (run / "agent_best.pt").exists():

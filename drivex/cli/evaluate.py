@@ -191,11 +191,15 @@ def eval_saliency(pred_path: Path, gt_path: Path, fix_path: Path | None, as_json
     gts = _load_maps(gt_path)
     if len(preds) != len(gts):
         raise DataError(f"{len(preds)} predicted maps but {len(gts)} ground-truth maps in {gt_path}", pred_path)
-    for maps, path, what in ((gts, gt_path, "ground-truth"), (preds, pred_path, "predicted")):
-        negative = np.flatnonzero(maps.reshape(len(maps), -1).min(axis=1) < 0)
-        if len(negative):  # a saliency map is a density: SIM and KLD of negative values mean nothing
-            raise DataError(f"{len(negative)} {what} map(s) have negative values, the first at index "
-                            f"{int(negative[0])}; a saliency map is 0 or more everywhere", path)
+    negative = _negative_maps(gts)
+    if len(negative):  # attention is a density: SIM, KLD and the blank check below read it as one
+        raise DataError(f"{len(negative)} ground-truth map(s) have negative values, the first at index "
+                        f"{int(negative[0])}; a saliency map is 0 or more everywhere", gt_path)
+    negative = _negative_maps(preds)
+    if len(negative):  # CC and NSS read any real map (log-densities, z-scores); SIM and KLD only densities
+        warnings.warn(f"{pred_path}: {len(negative)} predicted map(s) have negative values (the first at index "
+                      f"{int(negative[0])}): CC and NSS score them as they are, SIM and KLD read maps of 0 or "
+                      "more", stacklevel=1)
     blank = np.flatnonzero(gts.reshape(len(gts), -1).max(axis=1) <= 0)
     if len(blank):  # a map with no attention: SIM, CC and KLD against it mean nothing
         raise DataError(f"{len(blank)} ground-truth map(s) hold no attention (all zero), the first at index "
@@ -214,6 +218,13 @@ def eval_saliency(pred_path: Path, gt_path: Path, fix_path: Path | None, as_json
         return
     nss = "n/a (no --fixations)" if scores.nss is None else f"{scores.nss:.4f}"
     click.echo(f"{scores.n} maps: SIM {scores.sim:.4f}  CC {scores.cc:.4f}  KLD {scores.kld:.4f}  NSS {nss}")
+
+
+def _negative_maps(maps: np.ndarray) -> np.ndarray:
+    """Indices of the maps with values below 0 (beyond a millionth of their largest magnitude, which resizing a
+    map of zeros and ones can leave)."""
+    flat = maps.reshape(len(maps), -1)
+    return np.flatnonzero(flat.min(axis=1) < -1e-6 * np.abs(flat).max(axis=1))
 
 
 def _load_maps(path: Path) -> np.ndarray:

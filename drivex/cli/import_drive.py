@@ -14,8 +14,8 @@ import click
               help="DRIVE's SAC agent checkpoint, e.g. sac_epoch_50.pt (read without running pickled code).")
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Run folder to write.")
 @click.option("--force", is_flag=True, help="Overwrite an existing run in --out: its agents, G, resume files, "
-              "domain model, state bounds and training history (metrics.jsonl, train.rrd) are removed; its "
-              "evaluations and other files stay.")
+              "domain model, state bounds and training history (metrics.jsonl, train.rrd, "
+              "validation_held_out.txt) are removed; its evaluations and other files stay.")
 def import_drive(mlnet: Path | None, sac: Path, out: Path, force: bool) -> None:
     """Turn DRIVE's released weights into a drivex run for `drivex eval` and `drivex explain`.
 

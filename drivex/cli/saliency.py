@@ -108,7 +108,7 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
 @click.option("--interval", type=click.IntRange(min=1), default=5, show_default=True,
               help="Score every K-th frame of each clip (DRIVE's agents step every 5).")
 @click.option("--max-clips", type=click.IntRange(min=1), default=None,
-              help="Score only the split's first N clips (default: all of them).")
+              help="Score only the first N clips that have an attention-map video (default: all of them).")
 @click.option("--json", "as_json", is_flag=True,
               help='Print {"model": {...}, "center_bias": {...}, "clips": N, "frames": M}.')
 def saliency_eval(data: Path, weights: Path, model: str | None, input_shape, split: str, interval: int,

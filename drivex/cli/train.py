@@ -103,7 +103,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
         else:
             click.echo(f"data: {data} (generating {what}: about a minute on 2 cores)", err=True)
         defaults.ensure_default_bench(data, progress=not quiet)
-    check_training_inputs(recipe, data, out)
+    check_training_inputs(recipe, data, out, fresh=force and not resume)
     if force and not resume and main:
         clear_run(out)
     if out.is_dir() and main:  # what a killed run left half-written; rank 0's alone: another rank cleaning
@@ -144,7 +144,7 @@ def _require_trainable_folder(out: Path, resume: bool, force: bool) -> None:
                           "pass --resume to continue it or --force to start afresh")
     if not resume:
         return
-    if held and STATE not in held:
+    if held and STATE not in held and not _first_epoch_left(out, held):
         raise DrivexError(f"{out}: holds agents ({', '.join(held[:3])}) but no {STATE} to resume from (a copied "
                           "or imported run, or one trimmed after training); pass --force instead of --resume to "
                           "train afresh in it (its agents are removed), or give a new --out")
@@ -153,6 +153,24 @@ def _require_trainable_folder(out: Path, resume: bool, force: bool) -> None:
     if foreign and not (out / "recipe.yaml").is_file():
         raise DrivexError(f"{out}: holds files ({', '.join(foreign[:3])}) but no drivex run to resume (no "
                           "recipe.yaml); give the run's folder, or leave out --resume to start one")
+
+
+def _first_epoch_left(out: Path, agents: list[str]) -> bool:
+    """Whether ``agents`` are what a run killed inside its first epoch left: its own recipe beside them, none of
+    them imported (``source``) or from a later epoch. Each epoch writes its agents before its resume state, so
+    such a run has agents and no state_last.pt, and --resume starts it from the beginning."""
+    import torch
+
+    if not (out / "recipe.yaml").is_file():
+        return False
+    for name in agents:
+        try:
+            meta = torch.load(out / name, map_location="cpu", weights_only=True).get("meta", {})
+        except Exception:  # a file torch cannot read is nothing a first epoch wrote whole
+            return False
+        if not isinstance(meta, dict) or "source" in meta or int(meta.get("epoch", 0)) != 1:
+            return False
+    return bool(agents)
 
 
 def _check_resumed(last: Path, recipe, data: Path) -> None:

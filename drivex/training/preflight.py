@@ -14,8 +14,9 @@ from drivex.io.writable import require_writable
 from drivex.training.recipe import Recipe
 
 
-def check_training_inputs(recipe: Recipe, data: Path, out: Path) -> None:
-    """Raise a :class:`~drivex.errors.DrivexError` naming the file if the run cannot start."""
+def check_training_inputs(recipe: Recipe, data: Path, out: Path, fresh: bool = False) -> None:
+    """Raise a :class:`~drivex.errors.DrivexError` naming the file if the run cannot start. ``fresh``: ``out``'s
+    G and hazard detector are to be removed first (``--force``), so they count as absent."""
     from drivex.attention.hazard import load_hazard_net
     from drivex.attention.saliency import build_saliency_model, load_saliency_weights
     from drivex.attention.state import StateSpec
@@ -31,18 +32,22 @@ def check_training_inputs(recipe: Recipe, data: Path, out: Path) -> None:
         warnings.warn(f"{' and '.join(asked)}: no training clip of {data} says when its accident is committed "
                       "(drivex synth's distinct_frame): every clip trains with the horizon's labels", stacklevel=2)
     s, h = recipe.saliency, recipe.hazard
-    if not s.weights and not (out / SALIENCY).exists():  # G is to be trained first (a resumed run has its G)
+
+    def kept(name: str) -> bool:  # what the run keeps of what is in out
+        return not fresh and (out / name).exists()
+
+    if not s.weights and not kept(SALIENCY):  # G is to be trained first (a resumed run has its G)
         g_training_clips(recipe, train, data)
     g = build_saliency_model(s.model, s.input_shape)
     if s.weights:
         load_saliency_weights(g, s.weights)
     # the detector's file is read only where the run will copy it (a resumed run keeps the one it has)
-    if h.weights and StateSpec(recipe.state).needs_hazard and not (out / HAZARD).exists():
+    if h.weights and StateSpec(recipe.state).needs_hazard and not kept(HAZARD):
         try:
             make_observer(recipe, g, hazard_net=load_hazard_net(h.weights)[0])
         except ValueError as e:  # the detector reads another input than G
             raise DrivexError(f"hazard.weights: {Path(h.weights).name}: {e}") from None
-    if StateSpec(recipe.state).needs_hazard and not h.weights and not (out / HAZARD).exists():
+    if StateSpec(recipe.state).needs_hazard and not h.weights and not kept(HAZARD):
         _check_hazard_training(recipe, train)
     require_writable(out)
 
