@@ -55,14 +55,13 @@ def check_training_inputs(recipe: Recipe, data: Path, out: Path, fresh: bool = F
 def _check_hazard_training(recipe: Recipe, train: list) -> None:
     """A state with the hazard part and no hazard.weights trains its detector after G: from a lite G, with
     settings it can use, on clips with hazard boxes (a benchmark of `drivex synth`)."""
+    from drivex.attention.saliency.lite import TAP_STRIDES
     from drivex.errors import DataError
     from drivex.training.hazard import HazardTrainConfig
 
     h = recipe.hazard
     if recipe.saliency.model != "lite":
         raise DrivexError("the hazard detector starts from a lite G: set saliency.model: lite")
-    from drivex.attention.saliency.lite import TAP_STRIDES
-
     if h.stride not in TAP_STRIDES:
         raise DrivexError(f"hazard.stride: must be {' or '.join(map(str, TAP_STRIDES))}, got {h.stride}")
     try:
