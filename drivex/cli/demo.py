@@ -46,14 +46,12 @@ def demo(out: Path, clips: int, seed: int, train_fresh: bool, epochs: int, force
     if train_fresh and clips < 20:
         raise DrivexError(f"--train needs --clips 20 or more (got {clips}): its validation split must hold an "
                           "accident and a harmless clip")
-    if out.exists() and not out.is_dir():
-        raise DrivexError(f"{out}: is a file; give a folder for the demo's outputs")
+    from drivex.io.writable import require_output_folder
+
+    require_output_folder(out)
     if out.exists() and any(out.iterdir()) and not force:
         raise DrivexError(f"{out}: exists and is not empty; pass --force to write into it (the demo's own outputs "
                           "are replaced)")
-    from drivex.io.writable import require_writable
-
-    require_writable(out)
     start = _step(f"generating a {clips}-clip synthetic benchmark in {out / 'bench'}")
     bench = out / "bench"
     generate(bench, SynthConfig(clips=clips, seed=seed), progress=True, force=True)

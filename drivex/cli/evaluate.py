@@ -200,11 +200,11 @@ def eval_saliency(pred_path: Path, gt_path: Path, fix_path: Path | None, as_json
         warnings.warn(f"{pred_path}: {len(negative)} predicted map(s) have negative values (the first at index "
                       f"{int(negative[0])}): CC and NSS score them as they are, SIM and KLD read maps of 0 or "
                       "more", stacklevel=1)
-    blank = np.flatnonzero(gts.reshape(len(gts), -1).max(axis=1) <= 0)
+    blank = _blank_maps(gts)
     if len(blank):  # a map with no attention: SIM, CC and KLD against it mean nothing
         raise DataError(f"{len(blank)} ground-truth map(s) hold no attention (all zero), the first at index "
                         f"{int(blank[0])}; leave such frames out", gt_path)
-    empty = np.flatnonzero(preds.reshape(len(preds), -1).max(axis=1) <= 0)
+    empty = _blank_maps(preds)
     if len(empty):  # scored as a uniform map would be (the metrics' normalisation): said, not refused
         warnings.warn(f"{pred_path}: {len(empty)} predicted map(s) are all zero (the first at index "
                       f"{int(empty[0])}); they are scored as a uniform map", stacklevel=1)
@@ -218,6 +218,11 @@ def eval_saliency(pred_path: Path, gt_path: Path, fix_path: Path | None, as_json
         return
     nss = "n/a (no --fixations)" if scores.nss is None else f"{scores.nss:.4f}"
     click.echo(f"{scores.n} maps: SIM {scores.sim:.4f}  CC {scores.cc:.4f}  KLD {scores.kld:.4f}  NSS {nss}")
+
+
+def _blank_maps(maps: np.ndarray) -> np.ndarray:
+    """Indices of the maps with nothing above 0."""
+    return np.flatnonzero(maps.reshape(len(maps), -1).max(axis=1) <= 0)
 
 
 def _negative_maps(maps: np.ndarray) -> np.ndarray:

@@ -61,7 +61,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     """
     from drivex.distributed import env_rank, teardown
     from drivex.explain.runner import refuse_bundled
-    from drivex.io.writable import require_own_folder
+    from drivex.io.writable import require_output_folder, require_own_folder
     from drivex.precision import check_device
     from drivex.training import defaults
     from drivex.training.agent import LAST, clear_run, remove_stale_temporaries, train_agent
@@ -76,8 +76,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
         base = defaults.RUNS / defaults.run_name(config)
         out = (defaults.latest_run(base) or base) if resume else defaults.next_free_run(base)
     refuse_bundled(out, "training into it", "give another --out")
-    if out.exists() and not out.is_dir():
-        raise DrivexError(f"{out}: is a file; give a folder to write the run into")
+    require_output_folder(out)
     _require_trainable_folder(out, resume, force)
     stored = out / "recipe.yaml"
     if resume and stored.is_file():  # the run's own recipe, whatever the default or --config says now

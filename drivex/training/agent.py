@@ -195,11 +195,9 @@ def _hazard_detector(recipe: Recipe, data: Path, out: Path, progress: bool) -> N
         load_hazard_net(h.weights)  # refuses anything but a detector's weights, with the reason
         _copy_atomic(Path(h.weights), out / HAZARD)
         return
-    from drivex.training.hazard import HazardTrainConfig, train_hazard
+    from drivex.training.hazard import recipe_hazard_config, train_hazard
 
-    if recipe.saliency.model != "lite":
-        raise DrivexError("the hazard detector starts from a lite G: set saliency.model: lite")
-    config = HazardTrainConfig(epochs=h.epochs, stride=h.stride, negatives=h.negatives, seed=recipe.seed)
+    config = recipe_hazard_config(recipe)
     (out / "hazard").mkdir(exist_ok=True)
     rows = train_hazard(data, out / SALIENCY, out / "hazard" / "best.pt", config, recipe.env.interval, progress)
     with atomic_path(out / "hazard" / "metrics.jsonl") as tmp:  # each epoch's loss and validation

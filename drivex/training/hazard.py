@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -28,8 +29,11 @@ from drivex.attention.saliency import build_saliency_model, load_saliency_weight
 from drivex.data.clip import Clip
 from drivex.data.datasets import open_dataset, phase_variants
 from drivex.env.observer import model_input
-from drivex.errors import DataError
+from drivex.errors import DataError, DrivexError
 from drivex.training.progress import Progress
+
+if TYPE_CHECKING:
+    from drivex.training.recipe import Recipe
 
 
 @dataclass(frozen=True)
@@ -63,6 +67,25 @@ class HazardTrainConfig:
 
 #: What :attr:`HazardTrainConfig.target` may be.
 HAZARD_TARGETS = ("box", "centre")
+
+
+def recipe_hazard_config(recipe: Recipe) -> HazardTrainConfig:
+    """The detector training a recipe's ``hazard`` section asks for (after G, from a lite G); a one-line
+    :class:`DrivexError` for what it cannot train (the section's own ranges are checked when it is loaded)."""
+    h = recipe.hazard
+    if recipe.saliency.model != "lite":
+        raise DrivexError("the hazard detector starts from a lite G: set saliency.model: lite")
+    try:
+        return HazardTrainConfig(epochs=h.epochs, stride=h.stride, negatives=h.negatives, seed=recipe.seed)
+    except ValueError as e:
+        raise DrivexError(f"hazard.{e}") from None
+
+
+def require_hazard_boxes(clip: Clip, why: str = "the detector trains on a benchmark made by `drivex synth`") -> None:
+    """A :class:`DataError` naming ``clip`` unless its annotation has hazard boxes; ``why`` says what needs them."""
+    ann = clip.annotation
+    if ann is None or "hazard_boxes" not in ann:
+        raise DataError(f"clip {clip.clip_id} has no hazard boxes: {why}", clip.video.path)
 
 
 def centre_heat(box: np.ndarray, map_hw: tuple[int, int]) -> np.ndarray:
@@ -105,10 +128,7 @@ class HazardSamples:
         self.frames: list[np.ndarray] = []
         where, masks, boxes, others = [], [], [], []
         for clip in Progress(list(clips), label, enabled=progress):
-            ann = clip.annotation
-            if ann is None or "hazard_boxes" not in ann:
-                raise DataError(f"clip {clip.clip_id} has no hazard boxes: the detector trains on a benchmark "
-                                "made by `drivex synth`", clip.video.path)
+            require_hazard_boxes(clip)
             b = normalised_boxes(clip, input_hw)
             seen, inside = hazard_cells(b, dangerous_steps(clip), map_hw)
             if not (seen.any() or negatives):

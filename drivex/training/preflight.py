@@ -55,22 +55,9 @@ def check_training_inputs(recipe: Recipe, data: Path, out: Path, fresh: bool = F
 def _check_hazard_training(recipe: Recipe, train: list) -> None:
     """A state with the hazard part and no hazard.weights trains its detector after G: from a lite G, with
     settings it can use, on clips with hazard boxes (a benchmark of `drivex synth`)."""
-    from drivex.attention.saliency.lite import TAP_STRIDES
-    from drivex.errors import DataError
-    from drivex.training.hazard import HazardTrainConfig
+    from drivex.training.hazard import recipe_hazard_config, require_hazard_boxes
 
-    h = recipe.hazard
-    if recipe.saliency.model != "lite":
-        raise DrivexError("the hazard detector starts from a lite G: set saliency.model: lite")
-    if h.stride not in TAP_STRIDES:
-        raise DrivexError(f"hazard.stride: must be {' or '.join(map(str, TAP_STRIDES))}, got {h.stride}")
-    try:
-        HazardTrainConfig(epochs=h.epochs, stride=h.stride, negatives=h.negatives, seed=recipe.seed)
-    except ValueError as e:
-        raise DrivexError(f"hazard.{e}") from None
+    recipe_hazard_config(recipe)
     for clip in train:
-        ann = clip.annotation
-        if ann is None or "hazard_boxes" not in ann:
-            raise DataError(f"clip {clip.clip_id} has no hazard boxes: state {recipe.state} reads a hazard detector "
-                            "trained on a benchmark made by `drivex synth`; give one as hazard.weights",
-                            clip.video.path)
+        require_hazard_boxes(clip, f"state {recipe.state} reads a hazard detector trained on a benchmark made by "
+                                   "`drivex synth`; give one as hazard.weights")
