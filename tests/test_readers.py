@@ -158,3 +158,44 @@ def test_bad_input_is_one_line_exit_2(tmp_path, breakage, expected):
 def test_not_a_dataset(tmp_path):
     with pytest.raises(DataError, match="not a dataset"):
         detect_kind(tmp_path)
+
+
+def _dad_tree(root, positive_frames=100):
+    write_video(root / "testing" / "positive" / "000001.mp4", positive_frames, fps=20)
+    write_video(root / "testing" / "negative" / "000002.mp4", 100, fps=20)
+    return root / "testing"
+
+
+def test_dad_clip_as_explain_annotations(tmp_path):
+    from drivex.explain.ground_truth import load_clip_annotations
+
+    split = _dad_tree(tmp_path / "dad")
+    pos = load_clip_annotations(split / "positive" / "000001.mp4", split / "positive" / "000001.mp4")
+    assert (pos.label, pos.toa_frame, pos.fixations, pos.hazard_boxes) == (1, 90, None, None)
+    assert pos.ground_truth(20.0).toa_s == 4.5
+    named = load_clip_annotations(split / "positive" / "000001")  # the clip without its video's ending
+    assert (named.label, named.toa_frame) == (1, 90)
+    neg = load_clip_annotations(split / "negative" / "000002.mp4")
+    assert (neg.label, neg.toa_frame) == (0, None) and neg.ground_truth(20.0).toa_s is None
+
+
+def test_dad_annotations_refuse_another_video_and_a_short_positive(tmp_path):
+    from drivex.explain.ground_truth import load_clip_annotations
+
+    split = _dad_tree(tmp_path / "dad", positive_frames=60)
+    with pytest.raises(DataError, match="DAD's accident frame is 90"):
+        load_clip_annotations(split / "positive" / "000001.mp4")
+    other = tmp_path / "other.mp4"
+    write_video(other, 80, fps=20)
+    with pytest.raises(DataError, match="not this video's"):
+        load_clip_annotations(split / "negative" / "000002.mp4", other)
+    with pytest.raises(DataError, match="no video of this name"):
+        load_clip_annotations(split / "negative" / "000009")
+
+
+def test_explain_reads_a_dad_clip_s_accident_time(tmp_path):
+    split = _dad_tree(tmp_path / "dad")
+    video = split / "positive" / "000001.mp4"
+    res = drivex("explain", video, "--annotations", video, "--json", "--rrd", tmp_path / "o.rrd")
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["toa_s"] == 4.5

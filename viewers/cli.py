@@ -105,8 +105,9 @@ FIT_HELP = ("How a video of another aspect ratio than the run's training footage
               help="Explain every K-th frame (default: the video's fps over the run's step rate, e.g. 30/6 = 5).")
 @click.option("--annotations", type=click.Path(path_type=Path), default=None,
               help="Ground truth of this video from a DADA-layout clip: ROOT/<split>/<acc>/<vid>, or one of the "
-                   "clip's files (its video, coordinate file or annotation JSON). Adds the human fixation, the "
-                   "accident time and (synthetic data) the hazard box.")
+                   "clip's files (its video, coordinate file or annotation JSON); or from a DAD clip, its video "
+                   "under positive/ or negative/. Adds the accident time and, where the data has them, the human "
+                   "fixation and (synthetic data) the hazard box.")
 @click.option("--spawn", is_flag=True, help="Also stream to a newly started native Rerun viewer.")
 @click.option("--connect", "connect", metavar="ADDR", default=None,
               help="Also stream to a running Rerun viewer at HOST:PORT or rerun+http://HOST:PORT/proxy.")
@@ -290,7 +291,7 @@ def _require_bindable(host: str, port: int) -> None:
               help="Run (or agent_*.pt checkpoint) to explain VIDEO with (default: the bundled model, trained on "
                    "synthetic scenes only); several times for an ensemble, as for `drivex explain`.")
 @click.option("--annotations", type=click.Path(path_type=Path), default=None,
-              help="Ground truth of VIDEO from a DADA-layout clip (as for `drivex explain`).")
+              help="Ground truth of VIDEO from a DADA-layout or DAD clip (as for `drivex explain`).")
 @click.option("--interval", type=click.IntRange(min=1), default=None,
               help="Explain every K-th frame (default: keep the run's step rate).")
 @click.option("--precision", type=click.Choice(PRECISIONS), default="auto", show_default=True,

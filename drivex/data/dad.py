@@ -15,7 +15,24 @@ from drivex.io.video import VIDEO_SUFFIXES, probe
 
 DAD_TOA_FRAME = 90
 DAD_SPLITS = ("training", "testing")
-_FOLDERS = {"positive": 1, "negative": 0}
+DAD_FOLDERS = {"positive": 1, "negative": 0}
+
+
+def dad_toa_frame(label: int, frame_count: int, video: Path) -> int:
+    """A DAD clip's accident frame (-1 for a negative clip); a positive clip too short to hold it is refused."""
+    if label == 0:
+        return -1
+    if DAD_TOA_FRAME >= frame_count:
+        raise DataError(f"positive clip has {frame_count} frames, DAD's accident frame is {DAD_TOA_FRAME}", video)
+    return DAD_TOA_FRAME
+
+
+def dad_clip_label(video: Path) -> int | None:
+    """1 / 0 for a video at DAD's ``<split>/positive/`` / ``<split>/negative/``, None for any other path."""
+    parent = Path(video).parent
+    if parent.parent.name not in DAD_SPLITS:
+        return None
+    return DAD_FOLDERS.get(parent.name)
 
 
 class DadDataset(ClipSet):
@@ -33,14 +50,11 @@ class DadDataset(ClipSet):
             raise DataError(f"DAD split folder '{split}' not found (expected {' or '.join(DAD_SPLITS)})",
                             split_dir)
         self.clips: list[Clip] = []
-        for folder, label in _FOLDERS.items():
+        for folder, label in DAD_FOLDERS.items():
             videos = [p for p in (split_dir / folder).glob("*") if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES]
             for video in sorted(videos):
                 info = probe(video)
-                toa = DAD_TOA_FRAME if label == 1 else -1
-                if label == 1 and toa >= info.frame_count:
-                    raise DataError(f"positive clip has {info.frame_count} frames, DAD's accident frame is "
-                                    f"{DAD_TOA_FRAME}", video)
+                toa = dad_toa_frame(label, info.frame_count, video)
                 if not phase_fits(0, info.frame_count - 1, toa if label == 1 else None, offset):
                     continue
                 self.clips.append(Clip(dataset=self.name, split=split, clip_id=f"{folder}/{video.stem}",

@@ -1,9 +1,11 @@
-"""Ground truth for an explained video, from a DADA-layout clip.
+"""Ground truth for an explained video, from a DADA-layout clip or a DAD clip.
 
-``--annotations`` names the clip either as ``ROOT/<split>/<acc>/<vid>`` (the way DADA-2000 users name
-clips) or by one of its files: its rgb or salmap video, its coordinate file, or drivex's annotation
+``--annotations`` names a DADA-layout clip either as ``ROOT/<split>/<acc>/<vid>`` (the way DADA-2000 users
+name clips) or by one of its files: its rgb or salmap video, its coordinate file, or drivex's annotation
 JSON. What is found is used: the time of accident from the phase file, human fixations from the
-coordinate file, hazard boxes from the synthetic benchmark's annotation.
+coordinate file, hazard boxes from the synthetic benchmark's annotation. A DAD clip is named by its video,
+``ROOT/<split>/positive/<name>.mp4`` or ``.../negative/...``: its label, and for a positive clip DAD's
+accident frame (DAD has no fixations or boxes).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drivex.data.dad import dad_clip_label, dad_toa_frame
 from drivex.data.dada import SPLITS, parse_phase_file, read_coordinates
 from drivex.errors import DataError
 from drivex.explain.records import GroundTruth
@@ -49,13 +52,13 @@ class ClipAnnotations:
 _CLIP_FOLDERS = ("rgb_videos", "salmap_videos", "focus_videos", "coordinate", "annotations")
 
 
-def _require_same_video(folder: Path, vid: str, video: Path, clip_id: str) -> None:
+def _require_same_video(own: Path | None, video: Path, clip_id: str) -> None:
+    """``own`` (the clip's own video, None when the layout lacks it) and ``video`` must be the same footage."""
     from drivex.io.video import probe
 
-    own = sorted(folder.glob(f"{vid}.*")) if folder.is_dir() else []
-    if not own or own[0].resolve() == video.resolve():
+    if own is None or own.resolve() == video.resolve():
         return
-    mine, theirs = probe(own[0]), probe(video)
+    mine, theirs = probe(own), probe(video)
     same = (mine.frame_count == theirs.frame_count and (mine.width, mine.height) == (theirs.width, theirs.height)
             and abs(mine.fps - theirs.fps) < 0.01)
     if not same:
@@ -87,10 +90,14 @@ def load_clip_annotations(path: str | Path, video: str | Path | None = None) -> 
 
     Given the ``video`` it is to annotate, the clip's own video (when the layout has it) must have the same
     frame count, frame rate and size: the annotations of another clip would put every time and point wrong."""
+    if dad_clip_label(Path(path)) is not None:
+        return _dad_annotations(Path(path), video)
     split_dir, acc, vid = _locate(Path(path))
     clip_id = f"{acc}/{vid}"
     if video is not None:
-        _require_same_video(split_dir / "rgb_videos" / acc, vid, Path(video), clip_id)
+        folder = split_dir / "rgb_videos" / acc
+        own = sorted(folder.glob(f"{vid}.*")) if folder.is_dir() else []
+        _require_same_video(own[0] if own else None, Path(video), clip_id)
     label, toa = None, None
     phase = split_dir / f"{split_dir.name}.txt"
     if phase.exists():
@@ -119,3 +126,19 @@ def load_clip_annotations(path: str | Path, video: str | Path | None = None) -> 
                         path)
     return ClipAnnotations(label=label, toa_frame=toa if toa is not None and toa >= 0 else None,
                            fixations=fixations, hazard_boxes=boxes)
+
+
+def _dad_annotations(path: Path, video: str | Path | None) -> ClipAnnotations:
+    """A DAD clip named by its video (``ROOT/<split>/positive/<name>.mp4``, or without the ending)."""
+    from drivex.io.video import VIDEO_SUFFIXES, probe
+
+    own = path if path.is_file() else next(
+        (p for p in sorted(path.parent.glob(f"{path.name}.*")) if p.suffix.lower() in VIDEO_SUFFIXES), None)
+    if own is None:
+        raise DataError("no video of this name in the DAD folder (a DAD clip's ground truth is the folder it is "
+                        "in: give the clip's video)", path)
+    if video is not None:
+        _require_same_video(own, Path(video), f"{own.parent.name}/{own.stem}")
+    label = dad_clip_label(own)
+    toa = dad_toa_frame(label, probe(own).frame_count, own)
+    return ClipAnnotations(label=label, toa_frame=toa if toa >= 0 else None, fixations=None, hazard_boxes=None)
