@@ -170,6 +170,10 @@ def test_compare_metrics_files(tmp_path, results_npz):
     assert table["runs"] == ["TD3", "SAC"] and table["runs_per_column"] == {"TD3": 2, "SAC": 1}
     ap = metrics["drive"]["ap"]
     assert table["rows"][1]["spread"] == {"TD3": {"min": ap, "max": ap, "n": 2}}
+    metrics["drive"]["ap"] = "0.9"  # hand-edited: a table showing n/a would hide it
+    b.write_text(json.dumps(metrics))
+    bad = run("compare", "--metrics", a, b)
+    assert bad.returncode == 2 and "'drive.ap' must be a number or null, got \"0.9\"" in bad.stderr
 
 
 def test_protocol_choices_are_every_protocol_and_all():

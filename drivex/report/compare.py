@@ -125,6 +125,10 @@ def load_metrics(path: str | Path) -> RunMetrics:
     for protocol, metrics in data.items():
         if protocol in METRICS and not isinstance(metrics, dict):
             raise DataError(f"'{protocol}' must be an object of metric values", path)
+        for key in METRICS.get(protocol, ()):
+            value = metrics.get(key)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                raise DataError(f"'{protocol}.{key}' must be a number or null, got {json.dumps(value)[:40]}", path)
     return data
 
 
