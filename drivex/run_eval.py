@@ -49,14 +49,14 @@ def hazard_section(ratio: float | None) -> ExtraSection:
 
 
 def clip_kind(clip: Clip) -> str | None:
-    """"accident", or for a harmless clip of drivex's synthetic benchmark "plain" or "near_miss"; None for a
-    harmless clip whose annotation does not say."""
+    """"accident", or for a harmless clip of drivex's synthetic benchmark "plain", "stop" (a plain drive
+    that brakes hard) or "near_miss"; None for a harmless clip whose annotation does not say."""
     if clip.label == 1:
         return "accident"
     ann = clip.annotation
     if ann is None or "near_miss" not in ann:
         return None
-    return "near_miss" if ann["near_miss"] else "plain"
+    return "near_miss" if ann["near_miss"] else "stop" if ann.get("ego_stop") else "plain"
 
 
 def synthetic_figures(scores: np.ndarray, clips: list[Clip]) -> dict[str, dict[str, float | int]]:
@@ -67,14 +67,16 @@ def synthetic_figures(scores: np.ndarray, clips: list[Clip]) -> dict[str, dict[s
     out: dict[str, dict[str, float | int]] = {}
     if any(k in NEGATIVE_KINDS for k in kinds):
         out["negatives"] = negative_alarms(scores, [k if k in NEGATIVE_KINDS else None for k in kinds])
-    if all(kinds) and all("distinct_frame" in (c.annotation or {}) for c in clips):
-        out["phases"] = phase_peaks(scores, [clip_phases(c) for c in clips], kinds)
+    if all(kinds) and all("distinct_frame" in (c.annotation or {}) for c in clips):  # a stop is all quiet
+        out["phases"] = phase_peaks(scores, [clip_phases(c) for c in clips],
+                                    ["plain" if k == "stop" else k for k in kinds])
     return out
 
 
 def negatives_section(negatives: Mapping[str, float | int]) -> ExtraSection:
     """Report section on false alarms per kind of harmless clip."""
-    names = {"plain": "plain drives (no hazard)", "near_miss": "near misses (a manoeuvre that aborts)"}
+    names = {"plain": "plain drives (no hazard)", "stop": "plain drives that brake hard (no hazard)",
+             "near_miss": "near misses (a manoeuvre that aborts)"}
     rows = [f"| {names[k]} | {negatives[k + '_clips']} | {negatives[k + '_alarms']} "
             f"({negatives[k + '_share']:.0%}) | {negatives[k + '_max']:.3f} |"
             for k in NEGATIVE_KINDS if f"{k}_clips" in negatives]

@@ -228,9 +228,27 @@ def test_negative_alarms_count_each_kind_of_harmless_clip_apart():
         negative_alarms(scores, kinds[:3])
 
 
+def test_a_plain_drive_that_brakes_is_its_own_kind_of_harmless_clip():
+    """A model that reads the ego car's halt after a crash as the crash alarms on these, not on plain drives."""
+    from types import SimpleNamespace
+
+    from drivex.run_eval import clip_kind, synthetic_figures
+
+    def clip(label, **ann):
+        return SimpleNamespace(label=label, annotation={"near_miss": False, **ann})
+
+    clips = [clip(1), clip(0), clip(0, ego_stop={"start_s": 1.0, "decel_m_s2": 4.0}), clip(0, near_miss=True)]
+    assert [clip_kind(c) for c in clips] == ["accident", "plain", "stop", "near_miss"]
+    scores = np.array([[0.2, 0.9], [0.1, 0.2], [0.3, 0.8], [0.1, 0.4]])
+    negatives = synthetic_figures(scores, clips)["negatives"]
+    assert (negatives["plain_alarms"], negatives["stop_clips"], negatives["stop_alarms"], negatives["stop_max"],
+            negatives["near_miss_alarms"]) == (0, 1, 1, 0.8, 0)
+
+
 def test_compare_shows_the_false_alarms_by_kind(tmp_path):
     from drivex.report.compare import comparison_table
 
     metrics = {"strict": {"recall": 0.5}, "negatives": {"threshold": 0.5, "plain_share": 0.25, "plain_max": 0.6}}
     table = comparison_table({"a": metrics})
     assert ("negatives", "plain_share") in table.rows and "plain drives that alarm (%)" in table.to_markdown()
+    assert ("negatives", "stop_share") not in table.rows  # no benchmark held a plain drive that brakes

@@ -105,7 +105,8 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
             click.echo(f"\nattention on the hazard: {done.hazard_attention:.2f}x chance")
         negatives = done.evaluation.extra.get("negatives")
         if negatives:
-            named = (("plain", "plain drives"), ("near_miss", "near misses"))
+            named = (("plain", "plain drives"), ("stop", "plain drives that brake hard"),
+                     ("near_miss", "near misses"))
             kinds = [f"{negatives[k + '_alarms']} of {negatives[k + '_clips']} {name}"
                      for k, name in named if k + "_clips" in negatives]
             click.echo(f"harmless clips that alarm (>= {negatives['threshold']:g}): {', '.join(kinds)}")

@@ -391,9 +391,10 @@ def strict_protocol(scores: np.ndarray, labels: np.ndarray, toa_s: np.ndarray, f
     )
 
 
-NEGATIVE_KINDS = ("plain", "near_miss")
-"""Kinds of non-accident clip in drivex's synthetic benchmark: a drive with no hazard, and a near miss (a
-hazard that starts the dangerous manoeuvre and aborts it)."""
+NEGATIVE_KINDS = ("plain", "stop", "near_miss")
+"""Kinds of non-accident clip in drivex's synthetic benchmark: a drive with no hazard, one in which the ego
+car brakes hard with the traffic ahead (``drivex synth --stops``: a stop that is not a crash), and a near
+miss (a hazard that starts the dangerous manoeuvre and aborts it)."""
 
 
 def negative_alarms(scores: np.ndarray, kinds: Sequence[str | None],
@@ -403,8 +404,9 @@ def negative_alarms(scores: np.ndarray, kinds: Sequence[str | None],
     :data:`NEGATIVE_KINDS` that has clips (``_max``: the highest score over that kind's clips).
 
     ``kinds`` (N,) names each clip's kind; None (accident clips, clips of unknown kind) leaves it out.
-    Plain drives that alarm are false alarms no hazard explains; near misses that alarm during their
-    manoeuvre are the harder, partly legitimate ones.
+    Plain drives that alarm are false alarms no hazard explains (those that stop: a model that reads the
+    ego car's halt after a crash as the crash); near misses that alarm during their manoeuvre are the
+    harder, partly legitimate ones.
     """
     rows = _as_rows(scores)
     if len(kinds) != rows.shape[0]:

@@ -57,6 +57,8 @@ METRICS: dict[str, dict[str, MetricFormat]] = {
     "negatives": {
         "plain_share": MetricFormat("plain drives that alarm (%)", 100, 2),
         "plain_max": MetricFormat("plain drives' highest score", 1, 3),
+        "stop_share": MetricFormat("plain drives that brake hard: alarm (%)", 100, 2),
+        "stop_max": MetricFormat("plain drives that brake hard: highest score", 1, 3),
         "near_miss_share": MetricFormat("near misses that alarm (%)", 100, 2),
         "near_miss_max": MetricFormat("near misses' highest score", 1, 3),
     },
