@@ -67,9 +67,8 @@ def synthetic_figures(scores: np.ndarray, clips: list[Clip]) -> dict[str, dict[s
     out: dict[str, dict[str, float | int]] = {}
     if any(k in NEGATIVE_KINDS for k in kinds):
         out["negatives"] = negative_alarms(scores, [k if k in NEGATIVE_KINDS else None for k in kinds])
-    if all(kinds) and all("distinct_frame" in (c.annotation or {}) for c in clips):  # a stop is all quiet
-        out["phases"] = phase_peaks(scores, [clip_phases(c) for c in clips],
-                                    ["plain" if k == "stop" else k for k in kinds])
+    if all(kinds) and all("distinct_frame" in (c.annotation or {}) for c in clips):
+        out["phases"] = phase_peaks(scores, [clip_phases(c) for c in clips], kinds)
     return out
 
 
@@ -87,7 +86,8 @@ def negatives_section(negatives: Mapping[str, float | int]) -> ExtraSection:
 
 def phases_section(phases: Mapping[str, float]) -> ExtraSection:
     """Report section: the mean peak score of each kind of clip in each phase of `drivex oracle`."""
-    names = {"accident": "accidents", "near_miss": "near misses", "plain": "plain drives"}
+    names = {"accident": "accidents", "near_miss": "near misses", "plain": "plain drives",
+             "stop": "plain drives that brake hard"}
     rows = [f"| {name} | " + " | ".join(f"{phases[f'{kind}_{p}']:.2f}" if f"{kind}_{p}" in phases else ""
                                         for p in PHASES) + " |"
             for kind, name in names.items() if any(key.startswith(kind + "_") for key in phases)]

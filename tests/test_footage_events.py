@@ -67,3 +67,15 @@ def test_refuses_an_output_folder_with_files_and_an_unknown_event(drive, tmp_pat
     with pytest.raises(SystemExit):
         footage_events.main([str(drive), str(tmp_path / "new"), "--events", "stop,fire"])
     assert "--events" in capsys.readouterr().err
+    (drive.parent / "more").mkdir()
+    (drive.parent / "more" / "drive.avi").write_bytes(drive.read_bytes())
+    with pytest.raises(SystemExit):
+        footage_events.main([str(drive.parent), str(tmp_path / "new")])
+    assert "several videos named drive" in capsys.readouterr().err
+
+
+def test_each_clip_and_event_draws_its_own_noise(drive, tmp_path):
+    """Adding an event or a clip leaves the others' copies as they were."""
+    footage_events.main([str(drive), str(tmp_path / "a"), "--events", "bump"])
+    footage_events.main([str(drive), str(tmp_path / "b"), "--events", "stop,bump"])
+    assert (tmp_path / "a" / "bump" / "drive.avi").read_bytes() == (tmp_path / "b" / "bump" / "drive.avi").read_bytes()

@@ -234,15 +234,21 @@ def test_a_plain_drive_that_brakes_is_its_own_kind_of_harmless_clip():
 
     from drivex.run_eval import clip_kind, synthetic_figures
 
-    def clip(label, **ann):
-        return SimpleNamespace(label=label, annotation={"near_miss": False, **ann})
+    def clip(label, onset=None, **ann):  # two steps, frames 0 and 5; a hazard from frame 0, distinct at step 1
+        return SimpleNamespace(label=label, num_steps=2, frame_indices=[0, 5], distinct_step=1, toa_step=1,
+                               annotation_path="ann.json", video=None,
+                               annotation={"near_miss": False, "hazard_onset_frame": onset, "distinct_frame":
+                                           None if onset is None else 5, **ann})
 
-    clips = [clip(1), clip(0), clip(0, ego_stop={"start_s": 1.0, "decel_m_s2": 4.0}), clip(0, near_miss=True)]
+    clips = [clip(1, 0), clip(0), clip(0, ego_stop={"start_s": 1.0, "decel_m_s2": 4.0}), clip(0, 0, near_miss=True)]
     assert [clip_kind(c) for c in clips] == ["accident", "plain", "stop", "near_miss"]
     scores = np.array([[0.2, 0.9], [0.1, 0.2], [0.3, 0.8], [0.1, 0.4]])
-    negatives = synthetic_figures(scores, clips)["negatives"]
+    figures = synthetic_figures(scores, clips)
+    negatives = figures["negatives"]
     assert (negatives["plain_alarms"], negatives["stop_clips"], negatives["stop_alarms"], negatives["stop_max"],
             negatives["near_miss_alarms"]) == (0, 1, 1, 0.8, 0)
+    assert (figures["phases"]["plain_quiet"], figures["phases"]["stop_quiet"]) == (0.2, 0.8)  # apart, too
+    assert figures["phases"]["accident_contact"] == 0.9
 
 
 def test_compare_shows_the_false_alarms_by_kind(tmp_path):

@@ -193,6 +193,24 @@ def test_dad_annotations_refuse_another_video_and_a_short_positive(tmp_path):
         load_clip_annotations(split / "negative" / "000009")
 
 
+def test_dad_annotations_by_a_relative_path_and_not_for_a_dada_layout(tmp_path, monkeypatch):
+    from drivex.explain.ground_truth import load_clip_annotations
+
+    split = _dad_tree(tmp_path / "dad")
+    monkeypatch.chdir(split / "positive")
+    assert load_clip_annotations("000001.mp4").toa_frame == 90  # as `cd testing/positive; drivex explain ...`
+    write_video(split / "positive" / "000001.avi", 100, fps=20)
+    with pytest.raises(DataError, match="2 videos of this name"):
+        load_clip_annotations(split / "positive" / "000001")
+    (split / "positive" / "notes.txt").write_text("x")
+    with pytest.raises(DataError, match="not a video"):
+        load_clip_annotations(split / "positive" / "notes.txt")
+    # a DADA-layout split whose category folder happens to be called "positive" is read as DADA's
+    root = make_dada(tmp_path / "dada", {"testing": ["positive/001 1 0 29 20"]})
+    ann = load_clip_annotations(root / "testing" / "positive" / "001")
+    assert (ann.label, ann.toa_frame) == (1, 20) and ann.fixations is not None
+
+
 def test_explain_reads_a_dad_clip_s_accident_time(tmp_path):
     split = _dad_tree(tmp_path / "dad")
     video = split / "positive" / "000001.mp4"

@@ -3,7 +3,7 @@
     python train/footage_events.py CLIPS OUT [--events stop,bump,crash,jolt,loom] [--seed 0]
     drivex explain OUT/stop --out OUT_EXPLAINED/stop      # then read summary.json's max_score per clip
 
-Each video of CLIPS (a file or the videos directly in a folder; a damaged end is cut at its last good
+Each video of CLIPS (a file, or the videos in a folder and below it; a damaged end is cut at its last good
 frame) is copied into ``OUT/<event>/<name>.avi`` (Motion-JPEG, the video's frame rate) with one event:
 
 - ``stop``: the car brakes to a standstill: the playback rate falls from 1 to 0 over 4.5 s (6 m/s^2 from
@@ -27,12 +27,14 @@ from __future__ import annotations
 import argparse
 import sys
 import warnings
+import zlib
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from drivex.errors import DrivexError
+from drivex.explain.bulk import find_videos
 
 EVENTS = ("stop", "bump", "crash", "jolt", "loom")
 BRAKE_S, HOLD_S, LOOM_S = 4.5, 1.0, 1.2
@@ -87,6 +89,8 @@ def with_event(frames: list[np.ndarray], fps: float, event: str, rng: np.random.
             pos += 1 - k / brake
             out.append(frames[min(int(pos), n - 1)])
         return out + _held(out[-1], hold, 0.0, rng, noise=SENSOR_NOISE)
+    if event not in EVENTS:
+        raise ValueError(f"unknown event {event!r} (of {', '.join(EVENTS)})")
     if event == "bump":
         at = int(0.6 * n)
         return [_held(f, 1, BUMP, rng)[0] if at <= t < at + BUMP_FRAMES else f for t, f in enumerate(frames)]
@@ -104,14 +108,6 @@ def with_event(frames: list[np.ndarray], fps: float, event: str, rng: np.random.
     return out + _held(out[-1], after, JOLT, rng, decay=JOLT_FRAMES)
 
 
-def find_videos(source: Path) -> list[Path]:
-    from drivex.io.video import VIDEO_SUFFIXES
-
-    if source.is_file():
-        return [source]
-    return sorted(p for p in source.iterdir() if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES)
-
-
 def write_avi(path: Path, frames: list[np.ndarray], fps: float) -> None:
     tmp = path.with_name(path.stem + ".partial.avi")
     writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"MJPG"), fps, (frames[0].shape[1], frames[0].shape[0]))
@@ -125,10 +121,11 @@ def write_avi(path: Path, frames: list[np.ndarray], fps: float) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("clips", type=Path, help="a video, or a folder of videos (not searched below)")
+    ap.add_argument("clips", type=Path, help="a video, or a folder of videos (searched below, as drivex explain does)")
     ap.add_argument("out", type=Path, help="new folder: OUT/<event>/<name>.avi")
     ap.add_argument("--events", default=",".join(EVENTS), help=f"comma-separated, of {', '.join(EVENTS)}")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the shakes and the sensor noise")
+    ap.add_argument("--seed", type=int, default=0,
+                    help="seed of the shakes and the sensor noise (each clip and event draws its own from it)")
     args = ap.parse_args(argv)
     events = [e for e in args.events.split(",") if e]
     if not events or any(e not in EVENTS for e in events):
@@ -137,10 +134,14 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"{args.clips}: no such file or folder")
     if args.out.exists() and (not args.out.is_dir() or any(args.out.iterdir())):
         ap.error(f"{args.out} exists and is not an empty folder: give a new one")
-    videos = find_videos(args.clips)
-    if not videos:
-        ap.error(f"{args.clips}: no videos directly in it")
-    rng = np.random.default_rng(args.seed)
+    try:
+        videos = find_videos([args.clips])
+    except DrivexError as e:
+        ap.error(str(e))
+    stems = [v.stem for v in videos]
+    if len(set(stems)) < len(stems):
+        twice = sorted({n for n in stems if stems.count(n) > 1})
+        ap.error(f"several videos named {', '.join(twice)}: OUT/<event>/<name>.avi would hold only one of each")
     for video in videos:
         try:
             frames, fps = read_clip(video)
@@ -151,6 +152,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"skipped {video}: fewer than 2 frames decode", file=sys.stderr)
             continue
         for event in events:
+            rng = np.random.default_rng([args.seed, zlib.crc32(f"{video.stem}/{event}".encode())])
             (args.out / event).mkdir(parents=True, exist_ok=True)
             write_avi(args.out / event / f"{video.stem}.avi", with_event(frames, fps, event, rng), fps)
         print(f"{video.name}: {len(frames)} frames at {fps:g} fps -> {', '.join(events)}")

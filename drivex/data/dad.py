@@ -28,9 +28,11 @@ def dad_toa_frame(label: int, frame_count: int, video: Path) -> int:
 
 
 def dad_clip_label(video: Path) -> int | None:
-    """1 / 0 for a video at DAD's ``<split>/positive/`` / ``<split>/negative/``, None for any other path."""
-    parent = Path(video).parent
-    if parent.parent.name not in DAD_SPLITS:
+    """1 / 0 for a video at DAD's ``<split>/positive/`` / ``<split>/negative/``, None for any other path (a
+    DADA-layout split, which has ``rgb_videos/``, is not DAD's whatever its category folders are called)."""
+    parent = Path(video).absolute().parent
+    split = parent.parent
+    if split.name not in DAD_SPLITS or (split / "rgb_videos").is_dir():
         return None
     return DAD_FOLDERS.get(parent.name)
 

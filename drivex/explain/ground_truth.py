@@ -132,11 +132,18 @@ def _dad_annotations(path: Path, video: str | Path | None) -> ClipAnnotations:
     """A DAD clip named by its video (``ROOT/<split>/positive/<name>.mp4``, or without the ending)."""
     from drivex.io.video import VIDEO_SUFFIXES, probe
 
-    own = path if path.is_file() else next(
-        (p for p in sorted(path.parent.glob(f"{path.name}.*")) if p.suffix.lower() in VIDEO_SUFFIXES), None)
-    if own is None:
-        raise DataError("no video of this name in the DAD folder (a DAD clip's ground truth is the folder it is "
-                        "in: give the clip's video)", path)
+    if path.is_file():
+        if path.suffix.lower() not in VIDEO_SUFFIXES:
+            raise DataError("not a video: a DAD clip's ground truth is the folder it is in, give the clip's video",
+                            path)
+        own = path
+    else:
+        named = [p for p in sorted(path.parent.glob(f"{path.name}.*")) if p.suffix.lower() in VIDEO_SUFFIXES]
+        if len(named) != 1:
+            raise DataError("no video of this name in the DAD folder (a DAD clip's ground truth is the folder it "
+                            "is in: give the clip's video)" if not named else
+                            f"{len(named)} videos of this name ({', '.join(p.name for p in named)}): give one", path)
+        own = named[0]
     if video is not None:
         _require_same_video(own, Path(video), f"{own.parent.name}/{own.stem}")
     label = dad_clip_label(own)

@@ -122,7 +122,7 @@ def phase_peaks(scores: np.ndarray, phases: Sequence[np.ndarray], kinds: Sequenc
     with steps in that phase of their highest score there}``.
 
     ``scores`` (N, T) as saved (padded past each clip's end), ``phases`` (T_i,) phase indices per clip
-    (:func:`clip_phases`), ``kinds`` "accident", "near_miss" or "plain" per clip. An agent that anticipates
+    (:func:`clip_phases`), ``kinds`` "accident", "near_miss", "plain" or "stop" per clip. An agent that anticipates
     peaks in ``accident_committed`` above ``near_miss_aborted``; one that reacts to what is close peaks
     at contact and on near misses as they pass (the aborted phase).
     """

@@ -1,8 +1,8 @@
 """A comparison table of several runs: metrics as rows, runs as columns (the thesis' Table 5.1 shape).
 
 Input is ``{column name: metrics dict}`` in the ``metrics.json`` schema (``{"drive": {...}, "classic":
-{...}}``); a protocol or metric a run lacks shows as ``n/a`` (Markdown) / ``null`` (JSON), and one that no
-run has (false alarms of a kind of clip no benchmark held) is left out. A column may
+{...}}``); a protocol or metric a run lacks shows as ``n/a`` (Markdown) / ``null`` (JSON), except that a row
+of the false alarms or phases of a kind of clip no run's benchmark held is left out. A column may
 also be a list of metrics dicts, e.g. one setting trained with several seeds: it shows their mean and
 their range (min-max), because one run of a short RL budget says little on its own.
 """
@@ -20,6 +20,8 @@ from drivex.io.atomic import atomic_open, write_json
 from drivex.report.tables import METRICS, PROTOCOL_TITLES, MetricFormat, markdown_table
 
 RunMetrics = Mapping[str, Mapping[str, float | None]]
+_BY_BENCHMARK = ("negatives", "phases")
+"""Sections whose metrics exist only where a benchmark holds that kind of clip: a row no run has is left out."""
 Spread = tuple[float, float, int]
 """(min, max, number of runs with a value) of a column that groups several runs."""
 
@@ -85,8 +87,8 @@ def comparison_table(runs: Mapping[str, RunMetrics | Sequence[RunMetrics]]) -> C
     present = [p for p in METRICS if any(p in m for g in groups.values() for m in g)]
     if not present:
         raise DataError(f"no run has metrics of a known protocol ({', '.join(METRICS)})")
-    rows = tuple((p, key) for p in present for key in METRICS[p]  # a metric no run reports is left out
-                 if any(key in (m.get(p) or {}) for g in groups.values() for m in g))
+    rows = tuple((p, key) for p in present for key in METRICS[p]
+                 if p not in _BY_BENCHMARK or any(key in (m.get(p) or {}) for g in groups.values() for m in g))
     cells = [[_summarise([_get(m, p, key) for m in groups[n]]) for n in names] for p, key in rows]
     return ComparisonTable(names, rows, tuple(tuple(v for v, _ in row) for row in cells),
                            tuple(tuple(s if len(groups[n]) > 1 else None for n, (_, s) in zip(names, row, strict=True))

@@ -69,6 +69,7 @@ METRICS: dict[str, dict[str, MetricFormat]] = {
         "near_miss_ambiguous": MetricFormat("near misses, shared manoeuvre: mean peak", 1, 3),
         "near_miss_aborted": MetricFormat("near misses, after turning away: mean peak", 1, 3),
         "plain_quiet": MetricFormat("plain drives: mean peak", 1, 3),
+        "stop_quiet": MetricFormat("plain drives that brake hard: mean peak", 1, 3),
     },
 }
 """Protocol -> metric key (the JSON schema) -> display format, in table order."""
