@@ -16,7 +16,7 @@ from drivex.data.datasets import detect_kind, open_dataset
 from drivex.errors import DrivexError
 from drivex.explain.records import require_fit
 from drivex.io.atomic import write_json
-from drivex.metrics.accident import NEGATIVE_KINDS, negative_alarms
+from drivex.metrics.accident import KIND_NAMES, NEGATIVE_KINDS, negative_alarms
 from drivex.metrics.baselines import DEFAULT_SEED
 from drivex.metrics.evaluation import PROTOCOLS, Evaluation, evaluate
 from drivex.metrics.oracle import PHASES, clip_phases, phase_peaks
@@ -86,11 +86,9 @@ def negatives_section(negatives: Mapping[str, float | int]) -> ExtraSection:
 
 def phases_section(phases: Mapping[str, float]) -> ExtraSection:
     """Report section: the mean peak score of each kind of clip in each phase of `drivex oracle`."""
-    names = {"accident": "accidents", "near_miss": "near misses", "plain": "plain drives",
-             "stop": "plain drives that brake hard"}
     rows = [f"| {name} | " + " | ".join(f"{phases[f'{kind}_{p}']:.2f}" if f"{kind}_{p}" in phases else ""
                                         for p in PHASES) + " |"
-            for kind, name in names.items() if any(key.startswith(kind + "_") for key in phases)]
+            for kind, name in KIND_NAMES.items() if any(key.startswith(kind + "_") for key in phases)]
     body = "\n".join([
         "Mean over clips of the highest score in each phase (`drivex oracle`'s phases: quiet, a manoeuvre "
         "accidents and near misses share, an accident that can no longer be avoided, contact on, a near "

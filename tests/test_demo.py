@@ -9,6 +9,7 @@ import pytest
 from conftest import DAMAGED_REAL, REAL_CLIP, SHARED_REAL
 
 from drivex.explain.runner import BUNDLED_RUN
+from drivex.metrics.accident import NEGATIVE_KINDS
 
 pytestmark = pytest.mark.skipif(not (BUNDLED_RUN / "agent_best.pt").exists(), reason="no bundled model")
 
@@ -81,5 +82,5 @@ def test_demo_runs_end_to_end(tmp_path):
     summary = json.loads((out / "demo.json").read_text())
     assert set(summary["metrics"]) == {"drive", "classic", "strict", "attention", "negatives", "phases"}
     negatives = summary["metrics"]["negatives"]  # the harmless testing clips, by kind
-    assert sum(negatives.get(f"{k}_clips", 0) for k in ("plain", "near_miss")) >= 1
+    assert sum(negatives.get(f"{k}_clips", 0) for k in NEGATIVE_KINDS) >= 1
     assert summary["explain"]["toa_s"] is not None

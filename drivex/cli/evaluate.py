@@ -105,10 +105,10 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
             click.echo(f"\nattention on the hazard: {done.hazard_attention:.2f}x chance")
         negatives = done.evaluation.extra.get("negatives")
         if negatives:
-            named = (("plain", "plain drives"), ("stop", "plain drives that brake hard"),
-                     ("near_miss", "near misses"))
-            kinds = [f"{negatives[k + '_alarms']} of {negatives[k + '_clips']} {name}"
-                     for k, name in named if k + "_clips" in negatives]
+            from drivex.metrics.accident import KIND_NAMES, NEGATIVE_KINDS
+
+            kinds = [f"{negatives[k + '_alarms']} of {negatives[k + '_clips']} {KIND_NAMES[k]}"
+                     for k in NEGATIVE_KINDS if k + "_clips" in negatives]
             click.echo(f"harmless clips that alarm (>= {negatives['threshold']:g}): {', '.join(kinds)}")
         click.echo(f"\nwrote {done.report.report} (+ results.npz, metrics.json, {len(done.report.figures)} figures)")
         return

@@ -396,6 +396,10 @@ NEGATIVE_KINDS = ("plain", "stop", "near_miss")
 car brakes hard with the traffic ahead (``drivex synth --stops``: a stop that is not a crash), and a near
 miss (a hazard that starts the dangerous manoeuvre and aborts it)."""
 
+KIND_NAMES = {"accident": "accidents", "plain": "plain drives", "stop": "plain drives that brake hard",
+              "near_miss": "near misses"}
+"""How printouts and reports name each kind of clip."""
+
 
 def negative_alarms(scores: np.ndarray, kinds: Sequence[str | None],
                     threshold: float = OPERATING_THRESHOLD) -> dict[str, float | int]:
