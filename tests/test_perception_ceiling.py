@@ -220,3 +220,16 @@ def test_the_confidence_gate_works_on_the_detectors_own_scale():
     assert gated < 0.5 * looks["the training split's median gaze"]
     always = looked_at(views, [a["the image detector's peak"] for a in ats])
     assert gated < 0.5 * always  # the earlier grid of probabilities (0.05-0.95) left the gate always open
+
+
+def test_benign_footage_of_one_name_in_two_folders_is_two_clips(tmp_path):
+    """Each video is scored on its own (stops9/testing/rgb_videos holds 1/001.avi and 2/001.avi)."""
+    from dada_fixture import write_video
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "train"))
+    from state_probe import benign_clips
+
+    for folder in ("1", "2"):
+        write_video(tmp_path / "footage" / folder / "001.avi", 12, fps=6)
+    clips = benign_clips([tmp_path / "footage"], 6.0)
+    assert sorted(c.clip_id for c in clips) == ["1_001", "2_001"]

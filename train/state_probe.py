@@ -55,7 +55,7 @@ from drivex.data.datasets import open_dataset
 from drivex.env.dashcam import DashcamEnv
 from drivex.env.observer import AttentionObserver
 from drivex.errors import DrivexError, TruncatedVideoWarning
-from drivex.explain.bulk import find_videos
+from drivex.explain.bulk import clip_names, find_videos
 from drivex.io.atomic import atomic_path
 from drivex.io.video import VideoReader
 from drivex.io.video import probe as probe_video
@@ -96,12 +96,13 @@ def benign_clips(paths: list[Path], step_fps: float) -> list[Clip]:
     them), stepped at about ``step_fps`` steps per second, each up to its last step that decodes."""
     clips = []
     try:
-        for path in find_videos(paths):
+        videos = find_videos(paths)
+        for path, name in zip(videos, clip_names(videos), strict=True):  # as explain names them: one per video
             reader = VideoReader(path, interval=max(1, round(probe_video(path).fps / step_fps)), partial_ok=True)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", TruncatedVideoWarning)
                 last = max(frame.index for frame in reader)  # stepped frames only: the ones the probe will read
-            clips.append(Clip(dataset="video", split="real", clip_id=path.stem, label=0, start=0, end=last,
+            clips.append(Clip(dataset="video", split="real", clip_id=name, label=0, start=0, end=last,
                               toa_frame=-1, interval=reader.interval, video=reader.info))
     except DrivexError as e:
         raise SystemExit(f"state_probe.py: error: {e}") from None
