@@ -79,6 +79,8 @@ def test_needs_the_synthetic_annotations(tiny_dada, weights):
 
 
 def test_state_probe_centres_and_scores_benign_footage(bench, weights, tmp_path):
+    from drivex.explain.bulk import clip_names
+
     videos = sorted((bench / "testing" / "rgb_videos").rglob("*.avi"))[:2]
     res = run(bench, "--saliency", weights, "--json", "--variants", "pooled,motion+gaze", "--centre",
               "--real", *videos, script=TRAIN / "state_probe.py")
@@ -87,7 +89,7 @@ def test_state_probe_centres_and_scores_benign_footage(bench, weights, tmp_path)
     assert [(r["state"], r["centred"]) for r in rows] == [
         ("pooled", False), ("pooled", True), ("motion+gaze", False), ("motion+gaze", True)]
     for r in rows:
-        assert set(r["real_max"]) == {v.stem for v in videos}
+        assert set(r["real_max"]) == set(clip_names(videos)) and len(r["real_max"]) == len(videos)
         assert all(0.0 <= p <= 1.0 for p in r["real_max"].values())
     assert rows[0]["real_max"] != rows[1]["real_max"]  # centring changes what the read-out sees
     bad = run(bench, "--saliency", weights, "--real", tmp_path, script=TRAIN / "state_probe.py")
