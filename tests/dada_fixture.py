@@ -22,6 +22,16 @@ def write_video(path: Path, n_frames: int, size_wh=(64, 32), fps: float = 30.0, 
     writer.release()
 
 
+def read_all_frames(path: Path) -> list[np.ndarray]:
+    """Every BGR frame OpenCV decodes from ``path``."""
+    cap, frames = cv2.VideoCapture(str(path)), []
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            return frames
+        frames.append(img)
+
+
 def make_dada(root: Path, lines_by_split: dict[str, list[str]] | None = None, n_frames: int = 30,
               size_wh=(64, 32), salmaps: bool = True) -> Path:
     """Write a DADA layout with one video per distinct ``acc/vid`` in the phase lines."""

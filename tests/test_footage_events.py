@@ -8,18 +8,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from dada_fixture import read_all_frames
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "train"))
 import footage_events  # noqa: E402
 
 
 def frames_of(path: Path) -> list[np.ndarray]:
-    cap, out = cv2.VideoCapture(str(path)), []
-    while True:
-        ok, f = cap.read()
-        if not ok:
-            return out
-        out.append(f.astype(np.float32))
+    return [f.astype(np.float32) for f in read_all_frames(path)]
 
 
 @pytest.fixture

@@ -11,6 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from dada_fixture import read_all_frames
 
 from drivex.errors import DrivexError
 from drivex.synth import SynthConfig, generate
@@ -44,15 +45,6 @@ def write_video(path: Path, seconds: float, fps: int = 10, size: tuple[int, int]
     return path
 
 
-def read_all(path: Path) -> list[np.ndarray]:
-    cap, frames = cv2.VideoCapture(str(path)), []
-    while True:
-        ok, img = cap.read()
-        if not ok:
-            return frames
-        frames.append(img)
-
-
 @pytest.fixture(scope="module")
 def composite(tmp_path_factory) -> tuple[Path, Path, SynthConfig]:
     root = tmp_path_factory.mktemp("backdrop")
@@ -76,7 +68,7 @@ def test_clips_are_the_footage_with_the_hazard_drawn_in(composite) -> None:
         used.append(ann["background"]["video"])
         backdrop = backdrops[ann["background"]["video"]]
         assert ann["camera"]["horizon"] == 0.45 and ann["camera"]["hfov_deg"] == 70.0
-        frames = read_all(bench / "testing" / "rgb_videos" / path.parent.name / f"{path.stem}.avi")
+        frames = read_all_frames(bench / "testing" / "rgb_videos" / path.parent.name / f"{path.stem}.avi")
         assert len(frames) == cfg.frames and frames[0].shape == (SIZE[1], SIZE[0], 3)
         footage = backdrop_frames(backdrop, ann["background"]["frames"], SIZE)
         if ann["label"] == 1:  # the footage halts with the simulated car after contact

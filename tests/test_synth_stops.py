@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import json
 
-import cv2
 import numpy as np
 import pytest
+from dada_fixture import read_all_frames
 
 from drivex.synth import SynthConfig, generate
 from drivex.synth.world import build_world
@@ -38,13 +38,7 @@ def test_only_a_clip_without_a_hazard_stops() -> None:
 
 
 def frames_of(bench, path) -> list[np.ndarray]:
-    cap = cv2.VideoCapture(str(bench / "testing" / "rgb_videos" / path.parent.name / f"{path.stem}.avi"))
-    frames = []
-    while True:
-        ok, img = cap.read()
-        if not ok:
-            return frames
-        frames.append(img)
+    return read_all_frames(bench / "testing" / "rgb_videos" / path.parent.name / f"{path.stem}.avi")
 
 
 @pytest.mark.parametrize("knobs", [dict(seed=2), dict(seed=2, shake=1.5),
