@@ -126,3 +126,29 @@ def test_committed_labels_on_data_that_cannot_say_warn(tiny_data, tmp_path):
     with pytest.warns(UserWarning, match="td3.aux.committed and reward.committed: no training clip .* says when its "
                                          "accident is committed"):
         check_training_inputs(recipe, tiny_data, tmp_path / "run")
+
+
+def test_settings_a_run_would_not_read_are_named():
+    """Another learner's section, or hazard: without the hazard part, set away from its defaults, is unused:
+    `drivex train` warns with its fields (a run's own recipe.yaml, which holds every section at its defaults,
+    does not)."""
+    from drivex.training.preflight import unused_settings
+
+    here = Path(__file__).parents[1] / "train"
+    for path in sorted(here.glob("*.yaml")):
+        assert unused_settings(load_recipe(path)) == {}, path.name
+    assert unused_settings(load_recipe(None)) == {}
+    moved = unused_settings(load_recipe(here / "td3_lite.yaml", ["learner=sac", "hazard.epochs=3"]))
+    assert set(moved) == {"td3", "hazard"} and "hazard.epochs" in moved["hazard"]
+    assert all(k.startswith("td3.") for k in moved["td3"]) and moved["td3"]
+    assert unused_settings(load_recipe(here / "td3_hazard.yaml")) == {}
+
+
+def test_train_warns_of_another_learners_settings(tiny_data, tmp_path):
+    """The warning reaches the terminal as one line before anything else is checked or written."""
+    res = drivex("train", "--config", Path(__file__).parents[1] / "train" / "td3_lite.yaml", "--data",
+                 tmp_path / "missing", "--out", tmp_path / "r", "--set", "learner=sac")
+    assert res.returncode != 0 and "Traceback" not in res.stderr, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 2 and "so the td3 section is not used" in lines[0] and "the learner is sac" in lines[0]
+    assert not (tmp_path / "r").exists()

@@ -65,7 +65,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     from drivex.precision import check_device
     from drivex.training import defaults
     from drivex.training.agent import LAST, clear_run, remove_stale_temporaries, train_agent
-    from drivex.training.preflight import check_training_inputs
+    from drivex.training.preflight import check_training_inputs, warn_unused_settings
     from drivex.training.recipe import check_values, load_recipe, resumed_recipe
 
     main = env_rank() == 0  # under torchrun only rank 0 writes the run (and prints)
@@ -84,6 +84,8 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     else:
         recipe = load_recipe(config or defaults.DEFAULT_RECIPE, list(overrides))
     check_values(recipe)
+    if main:
+        warn_unused_settings(recipe)
     check_device(recipe.train.device)  # before anything is written (torch says so only at the first tensor move)
     if resume and (out / LAST).is_file() and main:
         _check_resumed(out / LAST, recipe, data if data is not None else defaults.DEFAULT_BENCH)

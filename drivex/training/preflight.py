@@ -52,6 +52,31 @@ def check_training_inputs(recipe: Recipe, data: Path, out: Path, fresh: bool = F
     require_writable(out)
 
 
+def unused_settings(recipe: Recipe) -> dict[str, list[str]]:
+    """The sections the recipe sets away from their defaults that this run does not read: another learner's
+    (``sac:`` in a recipe whose learner is td3) and ``hazard:`` when the state has no hazard part. Section ->
+    the dotted names of its changed fields."""
+    from drivex.attention.state import StateSpec
+    from drivex.config_io import to_dict
+    from drivex.training.recipe import LEARNER_SECTIONS, flat_fields
+
+    unused = [s for s in LEARNER_SECTIONS if s != recipe.learner]
+    if not StateSpec(recipe.state).needs_hazard:
+        unused.append("hazard")
+    given, default = flat_fields(to_dict(recipe)), flat_fields(to_dict(Recipe()))
+    out = {s: [k for k in given if k.startswith(f"{s}.") and given[k] != default.get(k)] for s in unused}
+    return {s: keys for s, keys in out.items() if keys}
+
+
+def warn_unused_settings(recipe: Recipe) -> None:
+    """One warning per section :func:`unused_settings` finds (`drivex train`, once the recipe is checked)."""
+    for section, keys in unused_settings(recipe).items():
+        why = (f"the learner is {recipe.learner}" if section != "hazard"
+               else f"state {recipe.state!r} has no hazard part")
+        shown = ", ".join(keys[:3]) + (f" and {len(keys) - 3} more" if len(keys) > 3 else "")
+        warnings.warn(f"{shown}: set, but {why}, so the {section} section is not used", stacklevel=2)
+
+
 def _check_hazard_training(recipe: Recipe, train: list) -> None:
     """A state with the hazard part and no hazard.weights trains its detector after G: from a lite G, with
     settings it can use, on clips with hazard boxes (a benchmark of `drivex synth`)."""

@@ -255,7 +255,7 @@ def check_values(recipe: Recipe) -> None:
     from drivex.attention.fusion import FUSION_WEIGHTS
     from drivex.precision import DEVICE_PATTERN
 
-    for key, value in _flat(to_dict(recipe)).items():
+    for key, value in flat_fields(to_dict(recipe)).items():
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             continue
         name = key.rsplit(".", 1)[-1]
@@ -292,15 +292,16 @@ RESUMABLE = ("train.epochs", "train.threads", "train.val_every", "train.log_reru
              "train.device", "train.precision", "env.cache", "env.cache_gb")
 
 
-def _flat(value: Any, prefix: str = "") -> dict[str, Any]:
+def flat_fields(value: Any, prefix: str = "") -> dict[str, Any]:
+    """A recipe's nested dict (:func:`~drivex.config_io.to_dict`) -> {dotted field name: value}."""
     if isinstance(value, dict):
-        return {k: v for key, sub in value.items() for k, v in _flat(sub, f"{prefix}{key}.").items()}
+        return {k: v for key, sub in value.items() for k, v in flat_fields(sub, f"{prefix}{key}.").items()}
     return {prefix[:-1]: value}
 
 
 def recipe_changes(old: Recipe, new: Recipe) -> list[tuple[str, Any, Any]]:
     """(field, old value, new value) of every field that differs, in the recipe's order (dotted names)."""
-    a, b = _flat(to_dict(old)), _flat(to_dict(new))
+    a, b = flat_fields(to_dict(old)), flat_fields(to_dict(new))
     return [(k, a.get(k), b.get(k)) for k in dict.fromkeys([*a, *b]) if a.get(k) != b.get(k)]
 
 
