@@ -106,6 +106,27 @@ def test_centred_states_are_each_step_less_the_mean_of_the_earlier_ones():
     np.testing.assert_allclose(centred(x), [[0, 0], [2, 0], [3, 6]])
 
 
+def test_speed_memory_tells_an_abrupt_halt_from_a_gradual_one():
+    """The road's flow speed falling to 0 within a step leaves a largest drop of the whole peak; falling over ten
+    steps, a tenth of the peak at first and a quarter by the end (the peak it is measured against decays too)."""
+    import numpy as np
+
+    sys.path.insert(0, str(TRAIN))
+    from state_probe import OBSERVED, speed_memory
+
+    m = OBSERVED.slices()["motion"].start + 12 + 8  # the speed grid's bottom row
+
+    def states(speed):
+        x = np.zeros((len(speed), OBSERVED.dim()), np.float32)
+        x[:, m:m + 4] = np.asarray(speed, np.float32)[:, None]
+        return x
+
+    abrupt = speed_memory(states([1.0] * 5 + [0.0] * 5))
+    gradual = speed_memory(states([1.0] + list(np.linspace(0.9, 0.0, 10))))
+    assert abrupt[5, 2] == 1.0 and abrupt[-1, 3] == np.float32(0.95 ** 4)  # the drop, then its fading memory
+    assert 0.1 <= gradual[:, 3].max() < 0.3 and abrupt[-1, 4] == 0.0 and abrupt[4, 1] == 1.0
+
+
 def test_probe_weights_reweigh_steps_from_contact_and_the_harmless_clips():
     import numpy as np
 

@@ -3,7 +3,7 @@
     python train/state_probe.py BENCH --saliency RUN/saliency.pt [--test-bench OTHER] [--horizon H]
                                 [--model linear|trees] [--variants V,...] [--centre]
                                 [--after-contact-weight W] [--negative-weight W] [--committed]
-                                [--real VIDEO_OR_DIR ...] [--clip Q] [--cache FILE] [--json]
+                                [--real VIDEO_OR_DIR ...] [--clip Q] [--cache FILE] [--speed-memory] [--json]
 
 Every step of every clip is observed as the agent would see it when it looks at the centre and has
 scored 0 (so the fused map is the bottom-up one and the gaze part is constant: the probe measures what
@@ -29,7 +29,9 @@ what a clip looks like throughout. ``--real VIDEO_OR_DIR ...`` also scores foota
 the probe learnt on synthetic clips stays quiet on real ones. Videos are stepped at about 6 per second
 and read up to their last decodable step. ``--clip Q`` clips every read-out input to the training inputs'
 Q-th and (100 - Q)-th percentiles (what ``drivex state-bounds`` does for an agent), and ``--cache FILE``
-keeps the observed states so that other variants or read-outs of the same inputs take seconds. The
+keeps the observed states so that other variants or read-outs of the same inputs take seconds.
+``--speed-memory`` adds to every read-out input a memory of how the camera slowed (:func:`speed_memory`):
+whether a halt came within a step, as a crash's does, or over seconds, as a benign stop's. The
 observed state holds every part but ``change`` (which ``--centre`` stands for): ``course`` and ``glance``
 can be probed too.
 """
@@ -149,16 +151,38 @@ def with_memory(states: np.ndarray) -> np.ndarray:
     return np.concatenate([states, past], axis=1)
 
 
-def features(states: np.ndarray, cols: np.ndarray, centre: bool = False) -> np.ndarray:
-    """A clip's (T, D) full states -> the probe's (T, 2d) input for the variant's columns."""
+#: ``--speed-memory``'s decays per step (at 6 steps/s): of the running peak speed, and of the largest drop.
+SPEED_DECAYS = (0.9, 0.95)
+
+
+def speed_memory(states: np.ndarray) -> np.ndarray:
+    """A clip's (T, D) observed states -> (T, 5) a memory of how the camera slowed: the flow's speed on the
+    bottom row of the ``motion`` grid (the road just ahead), its running peak (decaying by
+    :data:`SPEED_DECAYS`), this step's drop as a share of that peak, the largest such drop (decaying), and the
+    speed as a share of the peak. A crash halts the car within a step; a benign stop slows it over seconds."""
+    m = OBSERVED.slices()["motion"].start + 12  # the speed grid follows the 12 divergence cells
+    speed = states[:, m + 8:m + 12].mean(axis=1)
+    out = np.zeros((len(speed), 5), np.float32)
+    peak = jolt = 0.0
+    for t, v in enumerate(speed):
+        drop = 0.0 if t == 0 else max(0.0, speed[t - 1] - v) / max(peak, 1e-3)
+        peak, jolt = max(v, SPEED_DECAYS[0] * peak), max(drop, SPEED_DECAYS[1] * jolt)
+        out[t] = (v, peak, drop, jolt, v / max(peak, 1e-3))
+    return out
+
+
+def features(states: np.ndarray, cols: np.ndarray, centre: bool = False, speed: bool = False) -> np.ndarray:
+    """A clip's (T, D) full states -> the probe's (T, 2d) input for the variant's columns (and, with ``speed``,
+    :func:`speed_memory`'s five numbers)."""
     x = states[:, cols]
-    return with_memory(centred(x) if centre else x)
+    x = with_memory(centred(x) if centre else x)
+    return np.concatenate([x, speed_memory(states)], axis=1) if speed else x
 
 
 def design(clips: list, cols: np.ndarray, horizon: float | None = None, centre: bool = False,
            after_contact: float = 1.0, negative: float = 1.0,
-           onsets: list[float] | None = None) -> tuple[np.ndarray, ...]:
-    x = np.concatenate([features(c[0], cols, centre) for c in clips])
+           onsets: list[float] | None = None, speed: bool = False) -> tuple[np.ndarray, ...]:
+    x = np.concatenate([features(c[0], cols, centre, speed) for c in clips])
     y = np.concatenate([np.full(len(c[0]), c[1]) for c in clips])
     t = np.concatenate([np.arange(len(c[0])) / c[3] for c in clips])
     toa = np.concatenate([np.full(len(c[0]), c[2]) for c in clips])
@@ -203,13 +227,13 @@ def padded(per_clip: list[np.ndarray], fill: float | None = None) -> np.ndarray:
 def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: float | None = None,
           model: str = "linear", centre: bool = False, real: list | None = None,
           clip: float | None = None, weights: tuple[float, float] = (1.0, 1.0),
-          onsets: list[float] | None = None) -> dict:
+          onsets: list[float] | None = None, speed: bool = False) -> dict:
     from sklearn.linear_model import Ridge
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
     cols = columns(variant)
-    x, y, w, fix = design(train, cols, horizon, centre, *weights, onsets=onsets)
+    x, y, w, fix = design(train, cols, horizon, centre, *weights, onsets=onsets, speed=speed)
     clf, weight_arg = score_model(model)
     clf.fit(x, y, **{weight_arg: w})
     seen = fix[:, 0] > 0
@@ -222,7 +246,7 @@ def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: 
         def bounded(xi: np.ndarray) -> np.ndarray:
             return np.clip(xi, lo, hi)
     h, w_in = input_hw
-    inputs = [bounded(features(c[0], cols, centre)) for c in test]
+    inputs = [bounded(features(c[0], cols, centre, speed)) for c in test]
     scores = padded([clf.predict_proba(xi)[:, 1].astype(np.float32) for xi in inputs])
     pred_fix = padded([reg.predict(xi) * [w_in, h] for xi in inputs])
     gt_fix = padded([c[4] * [w_in, h] for c in test], fill=0.0)
@@ -231,12 +255,13 @@ def probe(train: list, test: list, variant: str, input_hw: np.ndarray, horizon: 
     fps = float(np.median([c[3] for c in test]))
     drive = drive_protocol(scores, labels, toa, fps)
     scale = (DRIVE_INPUT_HW[1] / w_in, DRIVE_INPUT_HW[0] / h)
-    row = {"state": variant, "centred": centre, "clip": clip, "dim": int(len(cols)), "drive_ap": drive.ap,
+    row = {"state": variant, "centred": centre, "speed_memory": speed, "clip": clip,
+           "dim": int(len(cols)) + (5 if speed else 0), "drive_ap": drive.ap,
            "f_auc": drive.f_auc, "recall_at_05": drive.recall_at_05, "mtta_at_05": drive.mtta_at_05,
            "strict_recall": strict_protocol(scores, labels, toa, fps).recall,
            "fixation_distance_480x640": fixation_distance(pred_fix, gt_fix, scale)}
     if real is not None:
-        row["real_max"] = {c[5]: float(clf.predict_proba(bounded(features(c[0], cols, centre)))[:, 1].max())
+        row["real_max"] = {c[5]: float(clf.predict_proba(bounded(features(c[0], cols, centre, speed)))[:, 1].max())
                            for c in real}
     return row
 
@@ -286,6 +311,9 @@ def main() -> None:
                         help="train the score positive only from each accident's committed phase on (the synthetic "
                              "annotation's distinct_frame): the manoeuvre accidents share with near misses is a "
                              "negative in both")
+    parser.add_argument("--speed-memory", action="store_true",
+                        help="add a memory of how the camera slowed to every read-out input (speed_memory: whether "
+                             "a halt was abrupt, as a crash's, or gradual, as a benign stop's)")
     parser.add_argument("--threads", type=int, default=1, help="CPU threads of torch and scikit-learn (default 1)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -320,7 +348,8 @@ def main() -> None:
     input_hw = np.asarray(observer.input_shape)
     weights = (args.after_contact_weight, args.negative_weight)
     onsets = [c.committed_s for c in train_clips] if args.committed else None
-    rows = [probe(train, test, v, input_hw, args.horizon, args.model, centre, real, args.clip, weights, onsets)
+    rows = [probe(train, test, v, input_hw, args.horizon, args.model, centre, real, args.clip, weights, onsets,
+                  args.speed_memory)
             for v in variants for centre in ((False, True) if args.centre else (False,))]
     if args.json:
         print(json.dumps(rows))
@@ -329,7 +358,7 @@ def main() -> None:
     print("| state | size | drive AP | f-AUC | strict recall | fixation at 480x640 (px)" + extra)
     print("|---|---|---|---|---|---|" + ("---|" if real is not None else ""))
     for r in rows:
-        name = f"`{r['state']}`" + (", centred" if r["centred"] else "")
+        name = f"`{r['state']}`" + (", centred" if r["centred"] else "") + (", speed memory" if r["speed_memory"] else "")
         line = (f"| {name} | {r['dim']} | {r['drive_ap']:.2f} | {r['f_auc']:.2f} | {r['strict_recall']:.2f} "
                 f"| {r['fixation_distance_480x640']:.1f} |")
         if real is not None:
