@@ -45,6 +45,25 @@ HAZARD = "hazard.pt"
 VOLUME_CHANNELS = 64
 
 
+#: The sections every recipe.yaml `drivex train` has written holds (later releases added more): every
+#: learner's, where a recipe a user writes names its own learner's at most.
+_RUN_RECIPE_SECTIONS = ("learner", "seed", "saliency", "env", "reward", "replay", "train", "td3", "sac", "sl")
+
+
+def is_run_recipe(path: Path) -> bool:
+    """Whether ``path`` is a recipe.yaml a run wrote (every field, so at least :data:`_RUN_RECIPE_SECTIONS`)
+    and it loads, rather than a user's file of that name (a recipe such as train/td3_lite.yaml, or anything
+    else)."""
+    try:
+        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+        if not isinstance(data, dict) or not all(k in data for k in _RUN_RECIPE_SECTIONS):
+            return False
+        load_recipe(path)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, ValueError, DrivexError):
+        return False
+    return True
+
+
 def save_recipe(path: Path, recipe: Recipe) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(yaml.safe_dump(to_dict(recipe), sort_keys=False))

@@ -66,6 +66,22 @@ def test_train_refuses_values_it_cannot_use_before_writing(work, data, override)
     assert not out.exists()
 
 
+@pytest.mark.parametrize("mine", ["a: 1\n", "td3_lite"])
+def test_train_does_not_take_a_users_recipe_yaml_for_a_run(work, data, mine):
+    """A recipe.yaml marks a run only when a run wrote it (every section): a user's file of that name, a recipe
+    of train/ included, is neither replaced nor resumed from."""
+    folder = work / f"mine-recipe-{mine[:4]}"
+    folder.mkdir()
+    text = mine if mine != "td3_lite" else (Path(__file__).parents[1] / "train" / "td3_lite.yaml").read_text()
+    (folder / "recipe.yaml").write_text(text)
+    (folder / "notes.txt").write_text("precious\n")
+    assert_refused(drivex("train", "--data", data, "--out", folder), "recipe.yaml that is not a drivex run's",
+                   "--force")
+    assert_refused(drivex("train", "--data", data, "--out", folder, "--resume"), "not a drivex run's")
+    assert sorted(p.name for p in folder.iterdir()) == ["notes.txt", "recipe.yaml"]
+    assert (folder / "recipe.yaml").read_text() == text
+
+
 @pytest.mark.parametrize("command", ["train", "train-saliency"])
 def test_training_will_not_write_into_a_folder_that_is_not_its_own(work, data, command):
     folder = work / f"mine-{command}"
@@ -382,6 +398,13 @@ def test_synth_never_deletes_what_is_not_a_benchmark(work, data):
     assert drivex("synth", bench, *tiny).returncode == 0
     res = drivex("synth", bench, *tiny, "--seed", 1, "--force")  # a benchmark is what --force may replace
     assert res.returncode == 0, res.stderr[-800:]
+    (bench / "my_notes.txt").write_text("precious\n")  # ... but not what a user put in it
+    (bench / "testing" / "eval").mkdir()
+    (bench / "testing" / "eval" / "report.md").write_text("precious\n")
+    assert_refused(drivex("synth", bench, *tiny, "--seed", 2, "--force"), "did not write", "my_notes.txt",
+                   "testing/eval/report.md")
+    assert (bench / "my_notes.txt").read_text() == "precious\n"
+    assert (bench / "testing" / "eval" / "report.md").read_text() == "precious\n"
 
 
 def test_eval_results_keep_a_folder_of_other_files_and_name_the_file_at_fault(work):

@@ -84,9 +84,11 @@ def test_non_empty_out_is_refused_on_one_line(tiny: Path) -> None:
 def test_force_replaces_a_benchmark(tmp_path: Path) -> None:
     out = tmp_path / "b"
     assert run_cli(str(out), *TINY).returncode == 0
-    (out / "junk.txt").write_text("x")  # a benchmark with a leftover file
     assert run_cli(str(out), *TINY, "--seed", "1", "--force").returncode == 0
-    assert not (out / "junk.txt").exists() and (out / "training" / "training.txt").read_text()
+    assert (out / "training" / "training.txt").read_text()
+    (out / "junk.txt").write_text("x")  # a file synth did not write: a user's, kept (the command refuses)
+    r = run_cli(str(out), *TINY, "--seed", "2", "--force")
+    assert r.returncode == 2 and "junk.txt" in r.stderr and (out / "junk.txt").read_text() == "x"
 
 
 @pytest.mark.parametrize("args", [["--seconds", "2"], ["--size", "12"], ["--splits", "1,2"],

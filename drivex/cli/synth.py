@@ -89,7 +89,8 @@ def _shares(text: str) -> tuple[float, float, float]:
                    "footage's lens, which sets the hazard's size and how fast it looms (default: drawn per clip, "
                    "50-100).")
 @click.option("--force", is_flag=True,
-              help="Replace a benchmark at OUT (a folder of anything else, a dataset included, is refused).")
+              help="Replace a benchmark at OUT that holds nothing else (a folder of anything else, a dataset "
+                   "included, or a benchmark with other files in it, is refused).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def synth(out: Path, clips: int, seconds: float, fps: int, size: str, splits: str, seed: int, weather: str,
           light: str, density: float, passing: float, shake: float, scene: str, sensor: float, ground: str,

@@ -63,6 +63,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     from drivex.explain.runner import refuse_bundled
     from drivex.io.writable import require_output_folder, require_own_folder
     from drivex.precision import check_device
+    from drivex.runs import is_run_recipe
     from drivex.training import defaults
     from drivex.training.agent import LAST, clear_run, remove_stale_temporaries, train_agent
     from drivex.training.preflight import check_training_inputs, warn_unused_settings
@@ -90,7 +91,7 @@ def train(config: Path | None, data: Path | None, out: Path | None, overrides: t
     if resume and (out / LAST).is_file() and main:
         _check_resumed(out / LAST, recipe, data if data is not None else defaults.DEFAULT_BENCH)
     if int(os.environ.get("WORLD_SIZE", "1")) <= 1:  # under torchrun rank 0 may already be writing it
-        require_own_folder(out, "recipe.yaml", "drivex run", allowed=resume or force)
+        require_own_folder(out, "recipe.yaml", "drivex run", allowed=resume or force, owns=is_run_recipe)
     if defaulted:
         click.echo(f"run:  {out} (recipe {config or defaults.run_name(None) + ', the default'})", err=True)
     if data is None:
@@ -149,6 +150,11 @@ def _require_trainable_folder(out: Path, resume: bool, force: bool) -> None:
         raise DrivexError(f"{out}: holds agents ({', '.join(held[:3])}) but no {STATE} to resume from (a copied "
                           "or imported run, or one trimmed after training); pass --force instead of --resume to "
                           "train afresh in it (its agents are removed), or give a new --out")
+    from drivex.runs import is_run_recipe
+
+    if (out / "recipe.yaml").is_file() and not is_run_recipe(out / "recipe.yaml"):
+        raise DrivexError(f"{out}: its recipe.yaml is not a drivex run's (a run's holds every field); give the "
+                          "run's folder, or leave out --resume to start one in a new folder")
     run_files = {*RUN_FILES, "train.rrd"}
     foreign = sorted(p.name for p in out.iterdir() if p.name not in run_files and not p.name.startswith("."))
     if foreign and not (out / "recipe.yaml").is_file():

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 from drivex.errors import DrivexError
@@ -66,12 +67,20 @@ def require_output_file(path: str | Path, inputs: tuple[str | Path, ...] = (), m
     require_writable(path)
 
 
-def require_own_folder(path: str | Path, marker: str, kind: str, allowed: bool) -> None:
+def require_own_folder(path: str | Path, marker: str, kind: str, allowed: bool,
+                       owns: Callable[[Path], bool] | None = None) -> None:
     """Refuse to write into an existing folder that holds files but is not a ``kind`` (no ``marker`` file in
-    it), unless ``allowed`` (``--force``, ``--resume``): its files could have the names the command writes."""
+    it, or one that ``owns`` says is not the kind's: a user's own file of that name), unless ``allowed``
+    (``--force``, ``--resume``): its files could have the names the command writes."""
     path = Path(path)
-    if allowed or not path.is_dir() or (path / marker).exists():
+    if allowed or not path.is_dir():
         return
+    mark = path / marker
+    if mark.exists() and (owns is None or owns(mark)):
+        return
+    if mark.exists():
+        raise DrivexError(f"{path}: holds a {marker} that is not a {kind}'s; pass --force to write into it "
+                          "anyway (files of the names it writes are replaced), or give an empty or new folder")
     if any(path.iterdir()):
         raise DrivexError(f"{path}: holds files but no {kind}; pass --force to write into it anyway "
                           "(files of the names it writes are replaced), or give an empty or new folder")

@@ -7,6 +7,7 @@ so equal configs give byte-identical files (the MJPG encoder is deterministic to
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import sys
 import tempfile
@@ -250,6 +251,11 @@ def generate(out: Path, config: SynthConfig, progress: bool = True, force: bool 
                               "annotations); give an empty or new folder")
         if not force:
             raise DrivexError(f"{out} holds a benchmark (use --force to replace it)")
+        others = foreign_files(out)
+        if others:  # an evaluation written into it, the user's notes: --force replaces a benchmark, not those
+            shown = ", ".join(str(p) for p in others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")
+            raise DrivexError(f"{out}: holds files drivex synth did not write ({shown}), which replacing the "
+                              "benchmark would delete; move them out or give another OUT")
     out.parent.mkdir(parents=True, exist_ok=True)
     plans = plan_clips(config)
     backdrops = probe_backdrops([Path(p) for p in config.backgrounds], config.seconds) if config.backgrounds else None
@@ -289,6 +295,19 @@ def is_benchmark(root: Path) -> bool:
             except (OSError, ValueError, TypeError):
                 return False
     return False
+
+
+#: The files a benchmark holds (relative to its root): each split's list, and per clip its video, saliency
+#: video, fixations and annotation, in DADA-2000's scenario folders.
+_OWN_FILES = re.compile(r"(?P<split>training|validation|testing)/(?:(?P=split)\.txt|(?:rgb_videos|salmap_videos)/[^/]+/"
+                        r"[^/]+\.avi|coordinate/[^/]+/[^/]+_coordinate\.txt|annotations/[^/]+/[^/]+\.json)")
+
+
+def foreign_files(root: Path) -> list[Path]:
+    """The files under the benchmark ``root`` that are not of the kinds `drivex synth` writes (relative to
+    ``root``, sorted); what a --force that replaced the folder would delete besides the benchmark."""
+    return sorted(p.relative_to(root) for p in root.rglob("*")
+                  if not p.is_dir() and not _OWN_FILES.fullmatch(p.relative_to(root).as_posix()))
 
 
 def _refuse_replacing_inputs(out: Path, inputs: tuple[str, ...] | list[str]) -> None:
