@@ -70,6 +70,18 @@ def test_foreign_global_is_refused_with_one_line(tmp_path):
     assert drivex("import-drive", "--sac", legacy, "--out", tmp_path / "run").returncode == 2
 
 
+@pytest.mark.parametrize("acc, fix, named", [
+    (5, "x", "policy_acc_model holds a 'int'"),
+    ({"w": torch.zeros(2)}, {"b": 3}, "policy_fix_model holds a 'dict'"),
+])
+def test_policies_that_are_not_state_dicts_are_one_line(tmp_path, acc, fix, named):
+    bad = tmp_path / "bad.pt"
+    torch.save({"policy_acc_model": acc, "policy_fix_model": fix}, bad)
+    res = drivex("import-drive", "--sac", bad, "--out", tmp_path / "run")
+    assert res.returncode == 2 and "not a DRIVE SAC checkpoint" in res.stderr and named in res.stderr
+    assert res.stderr.count("\n") == 1 and not (tmp_path / "run").exists()
+
+
 def test_existing_output_is_kept(imported):
     before = (imported / "agent_best.pt").read_bytes()
     res = drivex("import-drive", "--sac", CHECKPOINT, "--out", imported)

@@ -94,7 +94,8 @@ def test_force_replaces_a_benchmark(tmp_path: Path) -> None:
 @pytest.mark.parametrize("args", [["--seconds", "2"], ["--size", "12"], ["--splits", "1,2"],
                                   ["--accident-ratio", "1.5"], ["--near-miss-ratio", "2"],
                                   ["--sensor", "-1"], ["--passing", "-1"], ["--ground", "wet"],
-                                  ["--shade", "-2"]])
+                                  ["--shade", "-2"], ["--splits", "inf,1,1"], ["--splits", "0,0,0"],
+                                  ["--clips", "100000000000"]])
 def test_bad_options_are_one_line_errors(tmp_path: Path, args: list[str]) -> None:
     r = run_cli(str(tmp_path / "x"), *args)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
@@ -439,3 +440,10 @@ def test_a_split_left_with_one_label_is_said(tmp_path) -> None:
     r = run_cli(str(tmp_path / "eight"), "--clips", "8", "--seconds", "3", "--size", "160x68", "--fps", "10",
                 "--quiet", "--splits", "0.5,0.25,0.25")
     assert r.returncode == 0 and "holds only" not in r.stderr, r.stderr
+
+
+def test_split_sizes_take_shares_of_any_finite_size():
+    from drivex.synth.generate import split_sizes
+
+    assert split_sizes(8, (1e308, 1e308, 1e308)) == split_sizes(8, (1, 1, 1)) and sum(split_sizes(8, (1, 1, 1))) == 8
+    assert split_sizes(10, (7e-300, 1e-300, 2e-300)) == [7, 1, 2]

@@ -16,6 +16,7 @@ acc   scenario         the hazard's dangerous manoeuvre
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from drivex.errors import DrivexError
@@ -34,6 +35,8 @@ LIGHTS = ("day", "dusk", "night")
 WEATHER_MIX = {"clear": 0.45, "rain": 0.2, "fog": 0.15, "snow": 0.2}
 LIGHT_MIX = {"day": 0.55, "dusk": 0.2, "night": 0.25}
 SPLITS = ("training", "validation", "testing")
+#: The most clips one benchmark may hold (a typing slip of a few zeros is refused rather than planned).
+MAX_CLIPS = 1_000_000
 GROUNDS = ("static", "moving")
 
 
@@ -110,14 +113,14 @@ class SynthConfig:
 
     def __post_init__(self) -> None:
         checks = {
-            "clips must be >= 1": self.clips >= 1,
+            f"clips must be between 1 and {MAX_CLIPS}": 1 <= self.clips <= MAX_CLIPS,
             "seconds must be >= 3 (accidents happen >= 2 s in and >= 0.5 s before the end)": self.seconds >= 3,
             "seconds must be at most 600": self.seconds <= 600,
             "fps must be between 5 and 120": 5 <= self.fps <= 120,
             "size must be at least 64x32": self.width >= 64 and self.height >= 32,
             "size must be at most 4096x2160": self.width <= 4096 and self.height <= 2160,
-            "splits must be 3 non-negative shares with a positive sum":
-                len(self.splits) == 3 and min(self.splits) >= 0 and sum(self.splits) > 0,
+            "splits must be 3 finite non-negative shares, not all 0":
+                len(self.splits) == 3 and all(math.isfinite(v) and v >= 0 for v in self.splits) and max(self.splits) > 0,
             f"weather must be one of {', '.join(WEATHERS)}, mix": self.weather in (*WEATHERS, "mix"),
             f"light must be one of {', '.join(LIGHTS)}, mix": self.light in (*LIGHTS, "mix"),
             "density must be between 0 and 20": 0 <= self.density <= 20,

@@ -89,7 +89,8 @@ class ClipMeta:
 
 def split_sizes(n: int, shares: tuple[float, float, float]) -> list[int]:
     """Largest-remainder split of n clips by the shares."""
-    w = np.asarray(shares, float) / sum(shares)
+    w = np.asarray(shares, float) / max(shares)  # first by the largest, so that huge shares cannot overflow the sum
+    w = w / w.sum()
     sizes = np.floor(w * n).astype(int)
     for i in np.argsort(-(w * n - sizes), kind="stable")[: n - sizes.sum()]:
         sizes[i] += 1
