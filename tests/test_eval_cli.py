@@ -80,6 +80,12 @@ def test_eval_out_writes_report(results_npz, tmp_path):
                 "fixation_errors.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"]({png})" in md
+    (out / "my_plot.png").write_bytes(b"mine")
+    res = run("eval", "--results", results_npz, "--fps", FPS, "--out", out, "--protocol", "drive")
+    assert res.returncode == 0, res.stderr
+    # the folder holds this evaluation alone: no figure of the classic one it replaced, the user's file kept
+    assert {p.name for p in out.glob("*.png")} == {"pr_curve_drive.png", "score_timelines.png",
+                                                  "fixation_errors.png", "my_plot.png"}
 
 
 def _without(key):

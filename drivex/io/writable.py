@@ -6,6 +6,7 @@ the check creates and removes an empty folder where the output would go. Nothing
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from collections.abc import Callable
@@ -27,8 +28,9 @@ def require_writable(path: str | Path) -> None:
         raise DrivexError(f"{path}: cannot be written: {where} is a file, not a folder")
     try:
         probe = tempfile.mkdtemp(prefix=".drivex-write-check-", dir=where)
-    except OSError as e:
-        raise DrivexError(f"{path}: cannot be written ({where}: {e.strerror or e})") from None
+    except OSError as e:  # /proc and /sys answer "no such file" for a folder that exists
+        why = "files cannot be created there" if e.errno == errno.ENOENT else e.strerror or e
+        raise DrivexError(f"{path}: cannot be written ({where}: {why})") from None
     os.rmdir(probe)
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from drivex.io.atomic import atomic_open, write_json
-from drivex.metrics.evaluation import Evaluation
+from drivex.metrics.evaluation import PROTOCOLS, Evaluation
 from drivex.metrics.results import EvalResults
 from drivex.report import plots
 from drivex.report.tables import BASELINE_TITLES, PROTOCOL_TITLES, markdown_table, protocol_rows
@@ -46,6 +46,7 @@ def write_report(out_dir: str | Path, results: EvalResults, evaluation: Evaluati
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    earlier = (out / "metrics.json").is_file()  # an earlier evaluation written here, which this one replaces
     figures = _draw_figures(out, results, evaluation, faithfulness)
     metrics_json = out / "metrics.json"
     write_json(metrics_json, evaluation.metrics_dict())
@@ -55,7 +56,15 @@ def write_report(out_dir: str | Path, results: EvalResults, evaluation: Evaluati
     report = out / "report.md"
     with atomic_open(report, "w", encoding="utf-8") as f:
         f.write(text)
+    if earlier:  # its figures that this one does not draw (another protocol, no fixations) would be mistaken for its
+        for name in set(_FIGURE_NAMES) - {p.name for p in figures.values()}:
+            (out / name).unlink(missing_ok=True)
     return ReportFiles(report, metrics_json, baselines_json, figures)
+
+
+#: Every figure a report may draw (what an evaluation written over an earlier one removes, if it does not draw it).
+_FIGURE_NAMES = (*(f"pr_curve_{p}.png" for p in PROTOCOLS), "tta_recall.png", "score_timelines.png",
+                 "fixation_errors.png", "faithfulness.png")
 
 
 def _draw_figures(out: Path, results: EvalResults, evaluation: Evaluation,
