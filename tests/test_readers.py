@@ -217,3 +217,11 @@ def test_explain_reads_a_dad_clip_s_accident_time(tmp_path):
     res = drivex("explain", video, "--annotations", video, "--json", "--rrd", tmp_path / "o.rrd")
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout)["toa_s"] == 4.5
+
+
+@pytest.mark.parametrize("split", ["", " ", "..", "../testing", "testing/"])
+def test_a_split_is_a_folder_name(tiny_dada, split):
+    with pytest.raises(DataError, match="split must be the name of a folder in the dataset"):
+        open_dataset(tiny_dada, split)
+    res = drivex("oracle", tiny_dada, "--split", split)
+    assert res.returncode == 2 and "split must be the name of a folder" in res.stderr and "Traceback" not in res.stderr

@@ -47,6 +47,8 @@ def open_dataset(root: str | Path, split: str, interval: int | None = None, kind
     ``offset`` (0 to interval - 1) samples every clip that many frames later (the same stretch seen at
     another phase of the frame interval); clips too short for it, or whose accident it would pass, are left out.
     """
+    if not split.strip() or split in (".", "..") or "/" in split or "\\" in split:
+        raise DataError(f"split must be the name of a folder in the dataset, such as testing; got {split!r}", root)
     kind = kind or detect_kind(root)
     interval = DEFAULT_INTERVAL[kind] if interval is None else interval
     if kind == "dad":
