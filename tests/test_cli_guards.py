@@ -516,3 +516,28 @@ def test_eval_saliency_refuses_a_negative_ground_truth_and_warns_about_odd_predi
     warned = [ln for ln in res.stderr.splitlines() if "all zero" in ln]
     assert len(warned) == 1 and "1 predicted map(s)" in warned[0] and "uniform" in warned[0]
     json.loads(res.stdout)
+
+
+def test_no_output_goes_into_the_packages_own_files(work, data):
+    """The bundled model's folder (and the recipes beside it) is part of the installation: every output given
+    there, a file or a folder, old or new, is refused before anything is written."""
+    import numpy as np
+
+    results = work / "pkg-results.npz"
+    np.savez(results, pred_scores=np.full((2, 6), 0.4), gt_labels=np.array([1, 0]), toas=np.array([0.5, -1 / 6]))
+    video = write_avi(work / "pkg-video.avi", n=30, fps=10.0)
+    assets = BUNDLED.parent
+    before = sorted(p.relative_to(assets) for p in assets.rglob("*"))
+    cases = [("eval", "--results", results, "--fps", 6, "--out", BUNDLED),
+             ("oracle", data, "--out", BUNDLED / "oracle.md"),
+             ("explain", video, "--rrd", BUNDLED / "x.rrd"),
+             ("explain", video, "--out", BUNDLED / "clips"),
+             ("synth", assets / "bench", "--clips", 2, "--seconds", 3, "--fps", 10, "--size", "64x32", "--quiet")]
+    try:
+        for args in cases:
+            assert_refused(drivex(*args), "lies in drivex's own files")
+    finally:
+        added = [p for p in assets.rglob("*") if p.relative_to(assets) not in before]
+        for p in sorted(added, reverse=True):  # a failure here must not leave the package changed
+            p.rmdir() if p.is_dir() else p.unlink()
+    assert not added

@@ -21,6 +21,7 @@ def require_writable(path: str | Path) -> None:
     ``path`` need not exist; its nearest existing ancestor must be a folder in which files can be created.
     """
     path = Path(path)
+    refuse_package_files(path)
     where = path if path.is_dir() else path.parent
     while not where.exists() and where != where.parent:
         where = where.parent
@@ -32,6 +33,21 @@ def require_writable(path: str | Path) -> None:
         why = "files cannot be created there" if e.errno == errno.ENOENT else e.strerror or e
         raise DrivexError(f"{path}: cannot be written ({where}: {why})") from None
     os.rmdir(probe)
+
+
+def package_assets() -> Path:
+    """The package's own files that ship with it: the bundled model and the recipes."""
+    import drivex
+
+    return (Path(drivex.__file__).parent / "assets").resolve()
+
+
+def refuse_package_files(path: str | Path) -> None:
+    """Refuse an output inside :func:`package_assets` (part of the installation, shared by all its users)."""
+    assets, resolved = package_assets(), Path(path).resolve()
+    if resolved == assets or assets in resolved.parents:
+        raise DrivexError(f"{path}: lies in drivex's own files ({assets}: the bundled model and recipes, part of the "
+                          "installation); write the output somewhere else")
 
 
 def require_output_folder(path: str | Path) -> None:
