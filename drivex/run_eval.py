@@ -109,12 +109,15 @@ def _step_rate_interval(agent, clip) -> int | None:
     return kept if kept != clip.interval else None
 
 
-def default_out(agent, members: int, data: str | Path, split: str) -> Path:
+def default_out(agent, members: int, data: str | Path, split: str, fit: str = "crop", mirror: bool = False) -> Path:
     """Where an evaluation goes without ``--out``: ``RUN/eval_<split>`` on the data the run was trained on
     (or where the run does not say, as an imported DRIVE run, or its data has moved),
     ``RUN/eval_<data>_<split>`` on any other (so that one run scored on two benchmarks keeps both; a
     benchmark of the same folder name as one already there gets ``eval_<data>-2_<split>``), with
-    ``_ensemble<N>`` for an ensemble. The bundled model has none: its folder is part of drivex."""
+    ``_ensemble<N>`` for an ensemble, and the name of any other checkpoint than ``agent_best.pt``
+    (``_last``, ``_epoch3``), ``_pad`` and ``_mirror`` for those ways of playing the clips, so that no
+    evaluation of the run replaces another of other weights or another way. The bundled model has none: its
+    folder is part of drivex."""
     from drivex.explain.runner import refuse_bundled
     from drivex.runs import trained_on_other_data
 
@@ -123,6 +126,10 @@ def default_out(agent, members: int, data: str | Path, split: str) -> Path:
     data = Path(data).resolve()
     stem = "eval" if own else f"eval_{data.name}"
     ending = f"_{split}" if members == 1 else f"_{split}_ensemble{members}"
+    weights = Path(agent.checkpoint).stem
+    if members == 1 and weights != "agent_best":
+        ending += "_" + weights.removeprefix("agent_")
+    ending += ("_pad" if fit == "pad" else "") + ("_mirror" if mirror else "")
     out, k = agent.path / f"{stem}{ending}", 1
     while evaluated_data(out) not in (None, str(data)):  # another benchmark of the same folder name
         k += 1
@@ -163,7 +170,7 @@ def evaluate_run(run: str | Path | Sequence[str | Path], data: str | Path, split
         raise DrivexError("--faithfulness explains one run's attention: give a single RUN")
     agents = load_ensemble(runs, precision=precision)
     agent = agents[0]
-    out = Path(out) if out is not None else default_out(agent, len(agents), data, split)
+    out = Path(out) if out is not None else default_out(agent, len(agents), data, split, fit, mirror)
     clips = list(open_dataset(data, split, interval=agent.recipe.env.interval))
     if not clips:
         raise DrivexError(f"{data}/{split}: no clips")

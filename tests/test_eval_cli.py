@@ -200,3 +200,31 @@ def test_eval_keeps_the_runs_step_rate_on_video_of_another_frame_rate():
     assert _step_rate_interval(run, SimpleNamespace(fps=20.0, interval=5)) == 3
     assert _step_rate_interval(run, SimpleNamespace(fps=30.0, interval=5)) is None
     assert _step_rate_interval(SimpleNamespace(meta={}, step_fps=6.0), SimpleNamespace(fps=20.0, interval=5)) is None
+
+
+def test_default_folders_keep_each_checkpoint_and_way_of_playing_apart(tmp_path):
+    """Without --out, another checkpoint than agent_best.pt, --fit pad and --mirror each get their own folder, so
+    that no evaluation of a run replaces another."""
+    from types import SimpleNamespace
+
+    from drivex.run_eval import default_out
+
+    run = tmp_path / "run"
+    def agent(name):
+        return SimpleNamespace(path=run, meta={}, checkpoint=run / name)
+
+    names = [default_out(agent("agent_best.pt"), 1, tmp_path / "d", "testing").name,
+             default_out(agent("agent_last.pt"), 1, tmp_path / "d", "testing").name,
+             default_out(agent("agent_epoch3.pt"), 1, tmp_path / "d", "testing", "pad", True).name,
+             default_out(agent("agent_best.pt"), 2, tmp_path / "d", "testing", "crop", True).name]
+    assert names == ["eval_testing", "eval_testing_last", "eval_testing_epoch3_pad_mirror",
+                     "eval_testing_ensemble2_mirror"]
+
+
+def test_eval_out_refuses_a_runs_folder(results_npz, tmp_path):
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / "agent_best.pt").write_bytes(b"weights")
+    res = run("eval", "--results", results_npz, "--fps", FPS, "--out", folder)
+    assert res.returncode == 2 and "is a run's folder" in res.stderr and "Traceback" not in res.stderr
+    assert sorted(p.name for p in folder.iterdir()) == ["agent_best.pt"]

@@ -37,11 +37,15 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
               help="With --results: agent steps per second of the saved scores (DRIVE on DADA: 30 / 5 = 6).")
 @click.option("--protocol", type=click.Choice(PROTOCOL_CHOICES), default="all", show_default=True,
               help="Which evaluation protocol(s) to compute (the README's Evaluation section defines each).")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object {protocol: {metric: value}}.")
+@click.option("--json", "as_json", is_flag=True, help="Print the metrics as one JSON object on stdout, metrics.json's schema: each protocol's "
+                   "{metric: value}, and for a RUN on drivex's synthetic benchmark also negatives, phases and "
+                   "attention (progress still goes to stderr).")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,
-              help="Write metrics.json, baselines.json, report.md and PNG figures into this folder "
-                   "(with RUN also results.npz; default RUN/eval_<split> on the run's own training data or where the "
-                   "run does not say, RUN/eval_<data>_<split> on other data; the bundled model needs --out).")
+              help="Write metrics.json, baselines.json, report.md and PNG figures into this folder, replacing an "
+                   "earlier evaluation there (with RUN also results.npz; a run's own folder is refused). Default "
+                   "RUN/eval_<split> on the run's own training data or where the run does not say, "
+                   "RUN/eval_<data>_<split> on other data, ending in _last or _epochN for another checkpoint than "
+                   "agent_best.pt and in _pad / _mirror with --fit pad / --mirror; the bundled model needs --out.")
 @click.option("--seed", type=SEED, default=123, show_default=True, help="Seed of the random baseline.")
 @click.option("--faithfulness", "faithfulness_clips", type=click.IntRange(min=0), default=0, show_default=True,
               help="With RUN: add deletion/insertion curves of the attention on this many accident clips to the "
@@ -85,6 +89,9 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
     if out_dir is not None:
         require_output_folder(out_dir)
         require_no_foreign_files(out_dir, ("report.md", "baselines.json"), "metrics.json", "an evaluation")
+        if (out_dir / "recipe.yaml").is_file() or any(out_dir.glob("agent_*.pt")):
+            raise DrivexError(f"{out_dir}: is a run's folder; give the evaluation a folder of its own (without --out "
+                              "it goes to RUN/eval_<split>)")
     if runs:
         if results_path is not None:
             raise DrivexError("give either RUN (with --data) or --results, not both")
@@ -94,7 +101,7 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
             raise click.UsageError("--fps goes with --results: a RUN is scored at the step rate its clips play at")
         from drivex.run_eval import evaluate_run
 
-        done = evaluate_run(list(runs), data, split, out_dir, progress=not as_json,
+        done = evaluate_run(list(runs), data, split, out_dir, progress=True,
                             faithfulness_clips=faithfulness_clips, precision=precision,
                             protocols=resolve_protocols(protocol), seed=seed, fit=fit, mirror=mirror)
         if as_json:
@@ -327,7 +334,7 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
         files = []
         for run, folder in zip(paths, folders, strict=True):  # with --out each run's evaluation goes there too
             done = evaluate_run(run, data, split, None if out_dir is None else out_dir / folder,
-                                progress=not as_json)
+                                progress=True)
             files.append(done.report.metrics_json)
     else:
         if not metrics_paths:

@@ -73,7 +73,7 @@ def faithfulness(run: Path, data: Path, split: str, n_clips: int, fractions: str
         raise DrivexError(f"{data}/{split}: no clips")
     if not any(c.label == 1 for c in clips):
         raise DrivexError(f"{data}/{split}: no accident clip (the curves follow the accident score)")
-    result = faithfulness_curves(agent, clips, values, seed=seed, progress=not as_json)
+    result = faithfulness_curves(agent, clips, values, seed=seed, progress=True)
     out = Path(out_dir) if out_dir is not None else agent.path / f"faithfulness_{split}"
     obj = result.to_json()
     write_json(out / "faithfulness.json", obj)
