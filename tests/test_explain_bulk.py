@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -144,6 +145,19 @@ def test_bulk_explain_end_to_end(footage, tmp_path):
     assert sorted(r["clip"] for r in csv.DictReader((out / "summary.csv").open())) == ["a", "b", "broken"]
     assert json.loads((out / "summary.json").read_text())["clips"] == 3
     assert "<b>b</b>" in (out / "index.html").read_text()
+    # Another video of the same name is another clip: its own name, a's recording and row untouched.
+    other = tmp_path / "elsewhere" / "a.avi"
+    other.parent.mkdir()
+    shutil.copy(footage / "road" / "b.avi", other)
+    before = (out / "clips" / "a.rrd").read_bytes()
+    again = drivex("explain", other, "--out", out, "--quiet", "--force")
+    assert again.returncode == 0, again.stderr[-2000:]
+    rows = {r["clip"]: r for r in csv.DictReader((out / "summary.csv").open())}
+    assert sorted(rows) == ["a", "a-2", "b", "broken"] and (out / "clips" / "a.rrd").read_bytes() == before
+    assert rows["a-2"]["video"] == str(other) and rows["a"]["video"] == str(footage / "road" / "a.avi")
+    # ... and given again, it keeps that name (its own row and recording replaced)
+    again = drivex("explain", other, "--out", out, "--quiet", "--force")
+    assert sorted(r["clip"] for r in csv.DictReader((out / "summary.csv").open())) == ["a", "a-2", "b", "broken"]
     again = drivex("explain", footage / "road" / "a.avi", "--out", out, "--quiet", "--force", "--threshold", "0.3")
     assert again.returncode == 0, again.stderr[-2000:]
     assert [r["clip"] for r in csv.DictReader((out / "summary.csv").open())] == ["a"]

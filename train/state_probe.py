@@ -358,7 +358,8 @@ def main() -> None:
     print("| state | size | drive AP | f-AUC | strict recall | fixation at 480x640 (px)" + extra)
     print("|---|---|---|---|---|---|" + ("---|" if real is not None else ""))
     for r in rows:
-        name = f"`{r['state']}`" + (", centred" if r["centred"] else "") + (", speed memory" if r["speed_memory"] else "")
+        name = (f"`{r['state']}`" + (", centred" if r["centred"] else "")
+                + (", speed memory" if r["speed_memory"] else ""))
         line = (f"| {name} | {r['dim']} | {r['drive_ap']:.2f} | {r['f_auc']:.2f} | {r['strict_recall']:.2f} "
                 f"| {r['fixation_distance_480x640']:.1f} |")
         if real is not None:

@@ -26,6 +26,7 @@ from drivex.explain.bulk import (
     clip_names,
     earlier_rows,
     fill_scores,
+    names_beside,
     write_summaries,
 )
 from drivex.io.writable import require_no_foreign_files, require_output_folder
@@ -113,8 +114,8 @@ def explain_many(videos: Sequence[Path], out: Path, options: BulkOptions, progre
     rows: list[ClipSummary] = []
     meta = {"run": ", ".join(map(str, options.runs)) or "bundled model", "threshold": options.threshold,
             "interval": options.interval, "fit": options.fit, "mirror": options.mirror}
-    names = clip_names(videos)
-    kept = earlier_rows(out, meta, names)  # an earlier explanation into OUT (with --force) keeps its other clips
+    # an earlier explanation into OUT (with --force) keeps its other clips; a video explained again keeps its name
+    names, kept = names_beside(videos, clip_names(videos), earlier_rows(out, meta))
     bar = Progress(list(zip(videos, names, strict=True)), "explain", enabled=progress)
     for video, name in bar:
         try:

@@ -92,8 +92,9 @@ FIT_HELP = ("How a video of another aspect ratio than the run's training footage
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), metavar="DIR", default=None,
               help="Bulk: explain every video given or found in the folders (recursively) into DIR: one recording "
                    "per clip, summary.csv, summary.json and index.html sorted by max score.")
-@click.option("--force", is_flag=True, help="With --out: write into a DIR that is not empty (clips given again are "
-              "replaced, the others' rows kept if the same run, threshold, interval, fit and mirror made them); "
+@click.option("--force", is_flag=True, help="With --out: write into a DIR that is not empty (videos given again are "
+              "replaced, the others' rows kept if the same run, threshold, interval, fit and mirror made them; "
+              "another video of an earlier clip's name gets a name of its own); "
               "with --rrd: replace a file that is not a Rerun recording.")
 @click.option("--quiet", is_flag=True, help="With --out: no progress bar.")
 @click.option("--run", "run", type=click.Path(exists=True, path_type=Path), multiple=True,

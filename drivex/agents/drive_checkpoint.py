@@ -108,9 +108,11 @@ def load_drive_checkpoint(path: str | Path, map_location: str | torch.device = "
         raise WeightsError(f"{path}: not a DRIVE SAC checkpoint (missing {', '.join(missing)})")
     for key in ("policy_acc_model", "policy_fix_model"):
         held = raw[key]
-        if not isinstance(held, dict) or not all(isinstance(k, str) and isinstance(v, Tensor) for k, v in held.items()):
-            raise WeightsError(f"{path}: not a DRIVE SAC checkpoint ({key} holds a {type(held).__name__!r}, not a state "
-                               "dict of named tensors)")
+        named_tensors = isinstance(held, dict) and all(isinstance(k, str) and isinstance(v, Tensor)
+                                                       for k, v in held.items())
+        if not named_tensors:
+            raise WeightsError(f"{path}: not a DRIVE SAC checkpoint ({key} holds a {type(held).__name__!r}, "
+                               "not a state dict of named tensors)")
     require_finite({key: raw[key] for key in ("policy_acc_model", "policy_fix_model")}, path, "DRIVE's policy weights")
     return DriveCheckpoint(accident_state_dict=dict(raw["policy_acc_model"]),
                            fixation_state_dict=dict(raw["policy_fix_model"]),

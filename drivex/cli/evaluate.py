@@ -37,7 +37,8 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
               help="With --results: agent steps per second of the saved scores (DRIVE on DADA: 30 / 5 = 6).")
 @click.option("--protocol", type=click.Choice(PROTOCOL_CHOICES), default="all", show_default=True,
               help="Which evaluation protocol(s) to compute (the README's Evaluation section defines each).")
-@click.option("--json", "as_json", is_flag=True, help="Print the metrics as one JSON object on stdout, metrics.json's schema: each protocol's "
+@click.option("--json", "as_json", is_flag=True,
+              help="Print the metrics as one JSON object on stdout, metrics.json's schema: each protocol's "
                    "{metric: value}, and for a RUN on drivex's synthetic benchmark also negatives, phases and "
                    "attention (progress still goes to stderr).")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None,

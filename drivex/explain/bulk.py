@@ -151,9 +151,9 @@ def _csv_value(v: Any) -> str:
     return describe(v)
 
 
-def earlier_rows(out: Path, meta: dict[str, Any], again: Iterable[str]) -> list[ClipSummary]:
-    """The rows an earlier explanation into ``out`` left that this one keeps: those of clips not explained
-    ``again`` whose recording is still there (failed ones too), when ``summary.json`` says the same ``meta``
+def earlier_rows(out: Path, meta: dict[str, Any]) -> list[ClipSummary]:
+    """The rows an earlier explanation into ``out`` left: those whose recording is still there (failed ones
+    too; :func:`names_beside` says which this one replaces), when ``summary.json`` says the same ``meta``
     (run, threshold, frame interval, fit and mirror). Nothing when there is no summary, it cannot be read, or
     another model made it: rows of two models in one table would read as one model's."""
     try:
@@ -165,15 +165,45 @@ def earlier_rows(out: Path, meta: dict[str, Any], again: Iterable[str]) -> list[
     doc = {"mirror": False, **doc}  # summaries from before --mirror were of frames as they are
     if any(doc.get(k) != v for k, v in meta.items()):
         return []
-    skip, kept = set(again), []
+    kept = []
     for item in doc.get("rows", []) if isinstance(doc.get("rows"), list) else []:
         try:
             row = ClipSummary.from_row(item)
         except TypeError:  # not a row of ours (clip or video missing)
             continue
-        if row.clip not in skip and (row.status != "ok" or (row.recording and (out / row.recording).is_file())):
+        if row.status != "ok" or (row.recording and (out / row.recording).is_file()):
             kept.append(row)
     return kept
+
+
+def _same_video(a: str | Path, b: str | Path) -> bool:
+    try:
+        return Path(a) == Path(b) or Path(a).resolve() == Path(b).resolve()
+    except OSError:
+        return False
+
+
+def names_beside(videos: Sequence[Path], names: Sequence[str],
+                 earlier: Sequence[ClipSummary]) -> tuple[list[str], list[ClipSummary]]:
+    """This explanation's clip names and the ``earlier`` rows it keeps, matched by video: a video explained
+    before keeps its name (its recording and row are replaced), and a new video whose name an earlier row of
+    another video holds gets a ``-2`` (``-3``, ...) ending, so that no recording of one video replaces another's."""
+    reused, final = set(), []
+    for video, name in zip(videos, names, strict=True):
+        match = next((r.clip for r in earlier if r.clip not in reused and _same_video(r.video, video)), None)
+        final.append(match if match is not None else name)
+        if match is not None:
+            reused.add(match)
+    kept = [r for r in earlier if r.clip not in reused]
+    used = {r.clip for r in kept}
+    for i, name in enumerate(final):
+        k, candidate = 1, name
+        while candidate in used:
+            k += 1
+            candidate = f"{name}-{k}"
+        final[i] = candidate
+        used.add(candidate)
+    return final, kept
 
 
 def write_summaries(out: Path, rows: Sequence[ClipSummary], meta: dict[str, Any] | None = None) -> None:

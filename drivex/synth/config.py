@@ -120,7 +120,8 @@ class SynthConfig:
             "size must be at least 64x32": self.width >= 64 and self.height >= 32,
             "size must be at most 4096x2160": self.width <= 4096 and self.height <= 2160,
             "splits must be 3 finite non-negative shares, not all 0":
-                len(self.splits) == 3 and all(math.isfinite(v) and v >= 0 for v in self.splits) and max(self.splits) > 0,
+                len(self.splits) == 3 and all(math.isfinite(v) and v >= 0 for v in self.splits)
+                and max(self.splits) > 0,
             f"weather must be one of {', '.join(WEATHERS)}, mix": self.weather in (*WEATHERS, "mix"),
             f"light must be one of {', '.join(LIGHTS)}, mix": self.light in (*LIGHTS, "mix"),
             "density must be between 0 and 20": 0 <= self.density <= 20,
