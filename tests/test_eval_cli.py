@@ -142,6 +142,10 @@ def test_eval_saliency(tmp_path):
     res = run("eval-saliency", "--pred", tmp_path / "pred.npz", "--gt", tmp_path / "gt.npz",
               "--fixations", tmp_path / "fix.npz", "--json")
     assert json.loads(res.stdout)["nss"] == pytest.approx(np.sqrt(63))  # one hot pixel of 64
+    np.savez(tmp_path / "padding.npz", fixations=np.full((2, 2, 2), -1))  # no fixation at all: said, not "nan"
+    res = run("eval-saliency", "--pred", tmp_path / "pred.npz", "--gt", tmp_path / "gt.npz",
+              "--fixations", tmp_path / "padding.npz")
+    assert res.returncode == 0 and "NSS n/a (no fixation in --fixations" in res.stdout and "nan" not in res.stdout
     np.savez(tmp_path / "two.npz", a=gt, b=gt)
     bad = run("eval-saliency", "--pred", tmp_path / "two.npz", "--gt", tmp_path / "gt.npz")
     assert bad.returncode == 2 and "exactly one array" in bad.stderr
@@ -171,7 +175,12 @@ def test_compare_metrics_files(tmp_path, results_npz):
     assert "| metric | TD3 | SAC |" in named.stdout
     bad = run("compare", "--metrics", a, b, "--names", "one")
     assert bad.returncode == 2 and "2 metrics files" in bad.stderr
-    grouped = run("compare", "--metrics", a, b, a, "--names", "TD3,TD3,SAC", "--json")
+    twice = run("compare", "--metrics", a, b, a, "--names", "TD3,TD3,SAC")  # one run would count twice in the mean
+    assert twice.returncode == 2 and "given twice" in twice.stderr
+    c = tmp_path / "td3_seed1" / "metrics.json"  # another run of the same figures
+    c.parent.mkdir()
+    c.write_text(json.dumps(metrics))
+    grouped = run("compare", "--metrics", a, b, c, "--names", "TD3,SAC,TD3", "--json")
     table = json.loads(grouped.stdout)
     assert table["runs"] == ["TD3", "SAC"] and table["runs_per_column"] == {"TD3": 2, "SAC": 1}
     ap = metrics["drive"]["ap"]

@@ -225,3 +225,13 @@ def test_a_split_is_a_folder_name(tiny_dada, split):
         open_dataset(tiny_dada, split)
     res = drivex("oracle", tiny_dada, "--split", split)
     assert res.returncode == 2 and "split must be the name of a folder" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_annotations_of_a_path_that_is_not_there_say_so(tmp_path):
+    from drivex.explain.ground_truth import load_clip_annotations
+
+    with pytest.raises(DataError, match="no such file or folder"):
+        load_clip_annotations(tmp_path / "nowhere" / "rgb_videos" / "1" / "001.avi")
+    (tmp_path / "loose.avi").write_bytes(b"")
+    with pytest.raises(DataError, match="cannot tell which DADA clip this is"):
+        load_clip_annotations(tmp_path / "loose.avi")

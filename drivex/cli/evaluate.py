@@ -225,7 +225,10 @@ def eval_saliency(pred_path: Path, gt_path: Path, fix_path: Path | None, as_json
     if as_json:
         click.echo(json.dumps(scores.to_dict()))
         return
-    nss = "n/a (no --fixations)" if scores.nss is None else f"{scores.nss:.4f}"
+    if scores.nss is None or not np.isfinite(scores.nss):
+        nss = "n/a (no --fixations)" if fixations is None else "n/a (no fixation in --fixations: every row is padding)"
+    else:
+        nss = f"{scores.nss:.4f}"
     click.echo(f"{scores.n} maps: SIM {scores.sim:.4f}  CC {scores.cc:.4f}  KLD {scores.kld:.4f}  NSS {nss}")
 
 
@@ -324,6 +327,7 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
 
         if given and len(given) != len(paths):
             raise DataError(f"--names gives {len(given)} names for {len(paths)} runs")
+        _require_distinct([Path(p) for p in paths], "runs")
         if out_dir is None:  # each evaluation goes into its run: the bundled model's folder is not to be written
             from drivex.explain.runner import refuse_bundled
             from drivex.runs import resolve_checkpoint
@@ -341,6 +345,7 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
         if not metrics_paths:
             raise DrivexError("give run folders with --data ROOT, or --metrics FILE...")
         files = [*metrics_paths, *paths]
+        _require_distinct([Path(f) for f in files], "--metrics")
         labels = run_names(files, given)
     table = comparison_table(grouped_columns(labels, [load_metrics(p) for p in files]))
     if out_dir is not None:
@@ -348,3 +353,14 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
     click.echo(json.dumps(table.to_json()) if as_json else table.to_markdown().rstrip())
     if out_dir is not None and not as_json:
         click.echo(f"\nwrote {md} and {js}")
+
+
+def _require_distinct(paths: list[Path], what: str) -> None:
+    """Refuse a file or run given twice: it would count twice in a group's mean and range (or make two columns of
+    one run)."""
+    seen: dict[Path, Path] = {}
+    for p in paths:
+        key = p.resolve()
+        if key in seen:
+            raise DrivexError(f"{p}: given twice among the {what} (as {seen[key]}); each is one run, counted once")
+        seen[key] = p

@@ -41,7 +41,7 @@ def _table(rows: dict[str, dict]) -> str:
               help="Saliency model to train.")
 @click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Run folder to write.")
 @click.option("--input-shape", nargs=2, type=int, default=None, metavar="H W",
-              help="Model input size (default: lite 240 320, mlnet 480 640).")
+              help="Model input size, two multiples of 8 (default: lite 240 320, mlnet 480 640).")
 @click.option("--loss", type=click.Choice(["kld+cc", "kld", "cc", "mlnet"]), default="kld+cc", show_default=True,
               help="KLD + (1 - CC) (default), either alone, or DRIVE's MLNet loss (max-normalised squared error "
                    "weighted by 1/(1 - y + 0.1), plus the prior regulariser).")
@@ -102,8 +102,8 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
 @click.option("--model", type=click.Choice(["lite", "mlnet"]), default=None,
               help="Model of the weights (default: read from the checkpoint; mlnet for DRIVE's file).")
 @click.option("--input-shape", nargs=2, type=int, default=None, metavar="H W",
-              help="Model input size (default: the checkpoint's, else the model's default; another size loads "
-                   "only where the saliency prior keeps its shape).")
+              help="Model input size, two multiples of 8 (default: the checkpoint's, else the model's default; "
+                   "another size loads only where the saliency prior keeps its shape).")
 @click.option("--split", default="testing", show_default=True, help="Split whose attention maps score G.")
 @click.option("--interval", type=click.IntRange(min=1), default=5, show_default=True,
               help="Score every K-th frame of each clip (DRIVE's agents step every 5).")

@@ -81,6 +81,8 @@ def _locate(path: Path) -> tuple[Path, str, str]:
                 return split_dir, acc, vid
             if len(rest) == 2:
                 return split_dir, rest[0], Path(rest[1]).stem
+    if not path.exists():
+        raise DataError("no such file or folder", path)
     raise DataError("cannot tell which DADA clip this is: expected ROOT/<split>/<acc>/<vid> or one of the clip's "
                     "files (rgb_videos/<acc>/<vid>.avi, coordinate/<acc>/<vid>_coordinate.txt, ...)", path)
 
