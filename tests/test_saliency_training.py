@@ -53,6 +53,13 @@ def test_train_then_eval_then_resume(data, tmp_path):
     resumed = drivex(*args[:-4], "--epochs", "2", "--interval", "5", "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert [json.loads(x)["epoch"] for x in (out / "metrics.jsonl").read_text().splitlines()] == [1, 2]
+    # what it learns from stays the run's own: a changed setting is refused, one left out is the run's
+    changed = drivex("train-saliency", data, "--out", out, "--epochs", "3", "--lr", "0.01", "--resume")
+    assert changed.returncode == 2 and "--lr 0.01 (the run's: 0.001)" in changed.stderr, changed.stderr
+    resumed = drivex("train-saliency", data, "--out", out, "--epochs", "3", "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    stored = json.loads((out / "config.json").read_text())
+    assert stored["input_shape"] == [96, 160] and stored["interval"] == 5 and stored["epochs"] == 3
     ev = drivex("saliency-eval", data, "--weights", out / "best.pt", "--split", "validation", "--json")
     assert ev.returncode == 0, ev.stderr
     scores = json.loads(ev.stdout)

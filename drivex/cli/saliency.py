@@ -57,7 +57,8 @@ def _table(rows: dict[str, dict]) -> str:
               help="Randomise each training frame's appearance (exposure, white balance, contrast, saturation, "
                    "tone, blur, sensor noise, JPEG) so that G transfers to other cameras than the renderer's.")
 @click.option("--seed", type=SEED, default=0, show_default=True)
-@click.option("--resume", is_flag=True, help="Continue the run in --out from its last epoch.")
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its last epoch, with its own settings "
+              "(only --epochs may change; another given setting is refused).")
 @click.option("--force", is_flag=True, help="Start afresh even if --out already holds a run.")
 def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, epochs: int, batch_size: int, lr: float,
                    interval: int, max_clips: int | None, init_weights: Path | None, augment: bool, seed: int,
@@ -79,10 +80,14 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
     require_own_folder(out, "config.json", "drivex saliency run", allowed=force)  # --resume only of a run
     if (out / "state.pt").exists() and not (resume or force):
         raise DrivexError(f"{out}: already holds a saliency run; pass --resume to continue or --force to restart")
-    config = SaliencyTrainConfig(model=model, input_shape=tuple(input_shape) if input_shape else None, loss=loss,
-                                 epochs=epochs, batch_size=batch_size, lr=lr, interval=interval, seed=seed,
-                                 max_clips=max_clips, init_weights=str(init_weights) if init_weights else None,
-                                 augment=augment)
+    values = dict(model=model, input_shape=tuple(input_shape) if input_shape else None, loss=loss, epochs=epochs,
+                  batch_size=batch_size, lr=lr, interval=interval, seed=seed, max_clips=max_clips,
+                  init_weights=str(init_weights) if init_weights else None, augment=augment)
+    if resume and (out / "config.json").is_file():
+        ctx = click.get_current_context()
+        given = {k for k in values if ctx.get_parameter_source(k) is not click.core.ParameterSource.DEFAULT}
+        values = _resumed_values(out / "config.json", values, given)
+    config = SaliencyTrainConfig(**values)
     dist = setup("cpu")  # under torchrun: DDP over gloo (G trains on CPU here)
     try:
         result = run(_clips(data, "training", interval, max_clips), _clips(data, "validation", interval, max_clips),
@@ -93,6 +98,30 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
         return
     click.echo(_table({"model (best)": result["model"], "centre bias": result["center_bias"]}))
     click.echo(f"weights: {out / 'best.pt'}")
+
+
+#: What a resumed G may change: how long it trains.
+_RESUMABLE = ("epochs",)
+
+
+def _resumed_values(stored: Path, values: dict, given: set[str]) -> dict:
+    """The settings a resumed G trains on: the run's own (``stored``, its config.json) for every one not
+    ``given`` on the command line; a given one that differs from the run's is refused, but for :data:`_RESUMABLE`."""
+    try:
+        own = json.loads(stored.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        raise DrivexError(f"{stored}: cannot be read ({e}); start afresh with --force") from None
+    if not isinstance(own, dict):
+        raise DrivexError(f"{stored}: is not a saliency run's config; start afresh with --force")
+    if own.get("input_shape") is not None:
+        own["input_shape"] = tuple(own["input_shape"])
+    changed = [(k, own[k], values[k]) for k in values
+               if k in given and k not in _RESUMABLE and k in own and own[k] != values[k]]
+    if changed:
+        said = ", ".join(f"--{k.replace('_', '-')} {new!r} (the run's: {old!r})" for k, old, new in changed)
+        raise DrivexError(f"{stored.parent}: --resume continues the run as it was set up, and {said} would change "
+                          "what it learns; drop those options, or start afresh with --force")
+    return {k: (values[k] if k in given or k not in own else own[k]) for k in values}
 
 
 @click.command("saliency-eval")
