@@ -152,3 +152,23 @@ def test_train_warns_of_another_learners_settings(tiny_data, tmp_path):
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 2 and "so the td3 section is not used" in lines[0] and "the learner is sac" in lines[0]
     assert not (tmp_path / "r").exists()
+
+
+def test_validation_of_one_kind_of_clip_warns_that_its_ap_cannot_pick(tmp_path):
+    """A validation split of harmless clips only (a tiny benchmark's): its AP is the same every epoch."""
+    from dada_fixture import make_dada
+
+    from drivex.training.preflight import check_training_inputs
+
+    lines = [f"{1 + i % 2}/{i:03d} {i % 2} 0 29 {20 if i % 2 else -1}" for i in range(6)]
+    data = make_dada(tmp_path / "d", {"training": lines, "validation": [lines[0], lines[2]], "testing": lines[:4]},
+                     n_frames=30, size_wh=(132, 55))
+    recipe = load_recipe(None, ["saliency.input_shape=[96,160]"])
+    with pytest.warns(UserWarning, match="validation clips hold no accident clip, so their AP cannot rank the epochs"):
+        check_training_inputs(recipe, data, tmp_path / "run")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the loss can rank them
+        check_training_inputs(load_recipe(None, ["saliency.input_shape=[96,160]", "train.select=accident_loss"]),
+                              data, tmp_path / "run")

@@ -31,6 +31,12 @@ def check_training_inputs(recipe: Recipe, data: Path, out: Path, fresh: bool = F
     if asked and not any(c.committed_s > 0 for c in train):
         warnings.warn(f"{' and '.join(asked)}: no training clip of {data} says when its accident is committed "
                       "(drivex synth's distinct_frame): every clip trains with the horizon's labels", stacklevel=2)
+    kinds = {c.label for c in held}
+    if held and len(kinds) < 2 and recipe.train.select == "ap":
+        lacking = "accident" if 1 not in kinds else "harmless"
+        warnings.warn(f"{data}: the validation clips hold no {lacking} clip, so their AP cannot rank the epochs (the "
+                      "first stays the best); give a validation split with both, or train.select: accident_loss "
+                      "or average", stacklevel=2)
     s, h = recipe.saliency, recipe.hazard
 
     def kept(name: str) -> bool:  # what the run keeps of what is in out
