@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from conftest import DAMAGED_REAL, REAL_CLIP, SHARED_REAL
@@ -84,3 +85,12 @@ def test_demo_runs_end_to_end(tmp_path):
     negatives = summary["metrics"]["negatives"]  # the harmless testing clips, by kind
     assert sum(negatives.get(f"{k}_clips", 0) for k in NEGATIVE_KINDS) >= 1
     assert summary["explain"]["toa_s"] is not None
+    # Again with --force: the demo's outputs replaced, the earlier recording (of a benchmark since replaced) gone
+    earlier = out / "explain_9_999.rrd"
+    earlier.write_bytes((out / Path(summary["recording"]).name).read_bytes())
+    (out / "demo.json").write_text(json.dumps({**summary, "recording": str(earlier)}))
+    (out / "notes.txt").write_text("mine\n")
+    res = drivex("demo", out, "--clips", "12", "--force")
+    assert res.returncode == 0, res.stderr
+    assert not earlier.exists() and len(list(out.glob("explain_*.rrd"))) == 1
+    assert (out / "notes.txt").read_text() == "mine\n"

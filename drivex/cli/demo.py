@@ -52,6 +52,7 @@ def demo(out: Path, clips: int, seed: int, train_fresh: bool, epochs: int, force
     if out.exists() and any(out.iterdir()) and not force:
         raise DrivexError(f"{out}: exists and is not empty; pass --force to write into it (the demo's own outputs "
                           "are replaced)")
+    earlier = _earlier_recording(out)
     start = _step(f"generating a {clips}-clip synthetic benchmark in {out / 'bench'}")
     bench = out / "bench"
     generate(bench, SynthConfig(clips=clips, seed=seed), progress=True, force=True)
@@ -98,6 +99,21 @@ def demo(out: Path, clips: int, seed: int, train_fresh: bool, epochs: int, force
     from drivex.io.atomic import write_json
 
     write_json(out / "demo.json", summary_file)
+    if earlier is not None and earlier != rrd.resolve():  # of the benchmark this one replaced: not to be taken for its
+        earlier.unlink(missing_ok=True)
+
+
+def _earlier_recording(out: Path) -> Path | None:
+    """The recording an earlier demo in ``out`` wrote (its demo.json says which), when it is one of the demo's."""
+    import json
+    import re
+
+    try:
+        named = Path(json.loads((out / "demo.json").read_text(encoding="utf-8"))["recording"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    path = (out / named.name).resolve()
+    return path if re.fullmatch(r"explain_.+\.rrd", named.name) and path.parent == out.resolve() else None
 
 
 def _explain(video: Path, annotations: Path, run: Path, rrd: Path) -> dict:
