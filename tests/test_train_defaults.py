@@ -64,12 +64,14 @@ def test_train_without_data_or_out_reuses_the_bench_and_takes_the_next_run(tmp_p
     assert (tmp_path / "runs" / "td3_lite" / "agent_best.pt").exists()
     assert "drivex eval runs/td3_lite --data drivex-bench" in first.stdout
     assert "drivex explain drivex-bench/testing/rgb_videos/" in first.stdout and "--run runs/td3_lite" in first.stdout
+    assert "--annotations drivex-bench/testing/" in first.stdout  # the suggested explanation has its ground truth
     assert "rerun runs/td3_lite/explain.rrd" in first.stdout
     second = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
     assert second.returncode == 0, second.stderr[-2000:]
     assert "run:  runs/td3_lite-2" in second.stderr and (tmp_path / "runs" / "td3_lite-2" / "agent_best.pt").exists()
     resumed = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
     assert resumed.returncode == 0 and "run:  runs/td3_lite-2" in resumed.stderr, resumed.stderr[-2000:]
+    assert "has finished its 1 epoch: nothing left to train" in resumed.stderr
 
 
 def test_a_missing_bench_is_generated_with_the_readme_settings(tmp_path, monkeypatch):

@@ -62,9 +62,10 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
               help="With RUN: play every clip flipped left-right (frames, maps, fixations and hazard boxes), as "
                    "`drivex explain --mirror` shows footage: a benchmark of left-hand traffic for a run trained on "
                    "right-hand traffic, or how a run does with the traffic on the other side.")
+@click.option("--quiet", is_flag=True, help="No progress bar (it goes to stderr, also with --json).")
 def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path: Path | None, fps: float | None,
              protocol: str, as_json: bool, out_dir: Path | None, seed: int, faithfulness_clips: int,
-             precision: str | None, fit: str, mirror: bool) -> None:
+             precision: str | None, fit: str, mirror: bool, quiet: bool) -> None:
     """Evaluate saved predictions, or a trained RUN on a dataset split, with the drive, classic and strict protocols.
 
     \b
@@ -102,7 +103,7 @@ def eval_cmd(runs: tuple[Path, ...], data: Path | None, split: str, results_path
             raise click.UsageError("--fps goes with --results: a RUN is scored at the step rate its clips play at")
         from drivex.run_eval import evaluate_run
 
-        done = evaluate_run(list(runs), data, split, out_dir, progress=True,
+        done = evaluate_run(list(runs), data, split, out_dir, progress=not quiet,
                             faithfulness_clips=faithfulness_clips, precision=precision,
                             protocols=resolve_protocols(protocol), seed=seed, fit=fit, mirror=mirror)
         if as_json:
@@ -291,8 +292,9 @@ def _load_fixations(path: Path, n_maps: int) -> np.ndarray:
                    "as <name>_<split>/; without --out each goes where `drivex eval` puts it: RUN/eval_<split>, or "
                    "RUN/eval_<data>_<split> on other data than the run's own).")
 @click.option("--json", "as_json", is_flag=True, help="Print the JSON table instead of Markdown.")
+@click.option("--quiet", is_flag=True, help="No progress bar (it goes to stderr, also with --json).")
 def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_paths: tuple[Path, ...],
-            names: tuple[str, ...], out_dir: Path | None, as_json: bool) -> None:
+            names: tuple[str, ...], out_dir: Path | None, as_json: bool, quiet: bool) -> None:
     """Compare runs in one table: metrics as rows, runs as columns (the shape of the thesis' Table 5.1).
 
     Runs given the same name in --names form one column: the mean over them and their min-max range,
@@ -339,7 +341,7 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
         files = []
         for run, folder in zip(paths, folders, strict=True):  # with --out each run's evaluation goes there too
             done = evaluate_run(run, data, split, None if out_dir is None else out_dir / folder,
-                                progress=True)
+                                progress=not quiet)
             files.append(done.report.metrics_json)
     else:
         if not metrics_paths:

@@ -41,8 +41,9 @@ def parse_fractions(text: str) -> list[float]:
 @click.option("--json", "as_json", is_flag=True, help="Print faithfulness.json's object instead of the table.")
 @click.option("--precision", type=click.Choice(PRECISIONS), default=None,
               help="What the saliency model runs in (auto, fp32, bf16, fp16); default: the run's train.precision.")
+@click.option("--quiet", is_flag=True, help="No progress bar (it goes to stderr, also with --json).")
 def faithfulness(run: Path, data: Path, split: str, n_clips: int, fractions: str, seed: int,
-                 out_dir: Path | None, as_json: bool, precision: str | None) -> None:
+                 out_dir: Path | None, as_json: bool, precision: str | None, quiet: bool) -> None:
     """Is the fused attention faithful? Mask the pixels it ranks highest and watch the accident score.
 
     \b
@@ -73,7 +74,7 @@ def faithfulness(run: Path, data: Path, split: str, n_clips: int, fractions: str
         raise DrivexError(f"{data}/{split}: no clips")
     if not any(c.label == 1 for c in clips):
         raise DrivexError(f"{data}/{split}: no accident clip (the curves follow the accident score)")
-    result = faithfulness_curves(agent, clips, values, seed=seed, progress=True)
+    result = faithfulness_curves(agent, clips, values, seed=seed, progress=not quiet)
     out = Path(out_dir) if out_dir is not None else agent.path / f"faithfulness_{split}"
     obj = result.to_json()
     write_json(out / "faithfulness.json", obj)

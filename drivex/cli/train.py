@@ -197,3 +197,8 @@ def _check_resumed(last: Path, recipe, data: Path) -> None:
     if trained_on is not None:
         raise DrivexError(f"{out}: was trained on {trained_on}; --resume continues it on the same data "
                           f"(give --data {trained_on}), not on {Path(data).resolve()}")
+    if done >= recipe.train.epochs:
+        click.echo(f"{out}: has finished its {done} epoch{'s' * (done != 1)}: nothing left to train (--set "
+                   "train.epochs=N to train more); its best so far:", err=True)
+    elif done:
+        click.echo(f"{out}: resuming after epoch {done} of {recipe.train.epochs}", err=True)

@@ -457,7 +457,7 @@ class ExplainSession:
 
 def _example_video(agent: LoadedRun) -> tuple[Path, ClipAnnotations | None]:
     """An accident clip of the data the run was trained on, for `drivex app RUN`."""
-    from drivex.data.datasets import open_dataset
+    from drivex.training.defaults import example_clip
 
     data = agent.meta.get("data")
     if not data:
@@ -465,14 +465,13 @@ def _example_video(agent: LoadedRun) -> tuple[Path, ClipAnnotations | None]:
     if not Path(data).exists():
         raise DrivexError(f"{agent.path}: the run's data ({data}) is not on this machine; pass a VIDEO to the app")
     try:
-        clips = list(open_dataset(data, "testing"))
+        found = example_clip(data)
     except DrivexError as e:
         raise DrivexError(f"{agent.path}: no example clip in the run's data ({e}); pass a VIDEO to the app") from None
-    if not clips:
+    if found is None:
         raise DrivexError(f"{agent.path}: the run's data ({data}) has no testing clips; pass a VIDEO to the app")
-    clip = next((c for c in clips if c.label == 1), clips[0])
-    split_dir = Path(data) / "testing"
-    return clip.video.path, load_clip_annotations(split_dir / clip.clip_id)
+    video, annotations = found
+    return video, load_clip_annotations(annotations, video)
 
 
 def make_session(video_path: str | Path | None = None, run: str | Path | Sequence[str | Path] | None = None,

@@ -87,23 +87,28 @@ def ensure_default_bench(path: Path, progress: bool) -> bool:
 def next_steps(out: Path, data: Path) -> list[str]:
     """The commands to run after training: evaluate, explain an accident clip, open the recordings."""
     lines = [f"drivex eval {out} --data {data}"]
-    video = _example_video(data)
+    try:
+        example = example_clip(data)
+    except DrivexError:
+        example = None
     rrd = out / "explain.rrd"
-    if video is not None:
-        lines.append(f"drivex explain {video} --run {out} --rrd {rrd}")
+    if example is not None:
+        video, annotations = example
+        lines.append(f"drivex explain {video} --run {out} --rrd {rrd} --annotations {annotations}")
         lines.append(f"rerun {rrd}")
     if (out / "train.rrd").exists():
         lines.append(f"rerun {out / 'train.rrd'}      # the training curves")
     return lines
 
 
-def _example_video(data: Path) -> Path | None:
-    """An accident clip of the testing split (any clip if none), None if the data cannot say."""
-    from drivex.data.datasets import open_dataset
+def example_clip(data: str | Path) -> tuple[Path, Path] | None:
+    """An accident clip of ``data``'s testing split (any clip if none) and what `drivex explain --annotations`
+    reads its ground truth from (DADA: ROOT/testing/<clip>, DAD: the video itself); None when the split has no
+    clips. A :class:`DrivexError` when the data cannot be read."""
+    from drivex.data.datasets import detect_kind, open_dataset
 
-    try:
-        clips = list(open_dataset(data, "testing"))
-    except DrivexError:
-        return None
+    clips, kind = list(open_dataset(data, "testing")), detect_kind(data)
     clip = next((c for c in clips if c.label == 1), clips[0] if clips else None)
-    return None if clip is None else clip.video.path
+    if clip is None:
+        return None
+    return clip.video.path, clip.video.path if kind == "dad" else Path(data) / "testing" / clip.clip_id
