@@ -115,7 +115,11 @@ def state_bounds(run: Path, data: Path | None, percentile: float, remove: bool, 
 
 
 def _warn_if_other_data(run: Path, meta: dict, data: Path, consequence: str) -> None:
-    """One stderr warning when ``data`` is not what the run was trained on (it still exists elsewhere)."""
+    """One stderr warning when ``data`` is not what the run was trained on (it still exists elsewhere); data that
+    is no dataset is refused first, so that its error is the one line said."""
+    from drivex.data.datasets import detect_kind
+
+    detect_kind(data)
     from drivex.runs import trained_on_other_data
 
     trained_on = trained_on_other_data(meta, data)
