@@ -31,8 +31,10 @@ def _shape(configs: dict, key: str, default: tuple[int, int]) -> tuple[int, int]
 def import_drive_run(sac: Path, out: Path, mlnet: Path | None = None, force: bool = False) -> list[Path]:
     """Write ``out/{recipe.yaml, agent_best.pt, agent_last.pt[, saliency.pt]}``; returns the files written."""
     from drivex.explain.runner import refuse_bundled
+    from drivex.io.writable import require_output_folder
 
     refuse_bundled(out, "importing into it", "give another --out")
+    require_output_folder(out)
     if out.exists() and any(out.iterdir()) and not force:
         raise DrivexError(f"{out}: exists and is not empty; pass --force to overwrite")
     checkpoint = load_drive_checkpoint(sac)

@@ -114,10 +114,11 @@ def default_out(agent, members: int, data: str | Path, split: str, fit: str = "c
     (or where the run does not say, as an imported DRIVE run, or its data has moved),
     ``RUN/eval_<data>_<split>`` on any other (so that one run scored on two benchmarks keeps both; a
     benchmark of the same folder name as one already there gets ``eval_<data>-2_<split>``), with
-    ``_ensemble<N>`` for an ensemble, and the name of any other checkpoint than ``agent_best.pt``
-    (``_last``, ``_epoch3``), ``_pad`` and ``_mirror`` for those ways of playing the clips, so that no
-    evaluation of the run replaces another of other weights or another way. The bundled model has none: its
-    folder is part of drivex."""
+    ``_ensemble<N>`` for an ensemble, and for one run the name of any other checkpoint than ``agent_best.pt``
+    (``_last``, ``_epoch3``), and ``_pad`` and ``_mirror`` for those ways of playing the clips, so that no
+    evaluation of the run replaces another of other weights or another way (an ensemble's folder is named by
+    its size alone: give --out to keep two of one size apart). The bundled model has none: its folder is part
+    of drivex."""
     from drivex.explain.runner import refuse_bundled
     from drivex.runs import trained_on_other_data
 

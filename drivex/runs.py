@@ -51,16 +51,16 @@ _RUN_RECIPE_SECTIONS = ("learner", "seed", "saliency", "env", "reward", "replay"
 
 
 def is_run_recipe(path: Path) -> bool:
-    """Whether ``path`` is a recipe.yaml a run wrote (every field, so at least :data:`_RUN_RECIPE_SECTIONS`)
-    and it loads, rather than a user's file of that name (a recipe such as train/td3_lite.yaml, or anything
-    else)."""
+    """Whether ``path`` is a recipe.yaml a run wrote (every field, so at least :data:`_RUN_RECIPE_SECTIONS`),
+    rather than a user's file of that name (a recipe such as train/td3_lite.yaml, or anything else); one with
+    every section that does not load raises its :class:`~drivex.config_io.ConfigError`."""
     try:
         data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-        if not isinstance(data, dict) or not all(k in data for k in _RUN_RECIPE_SECTIONS):
-            return False
-        load_recipe(path)
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, ValueError, DrivexError):
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
         return False
+    if not isinstance(data, dict) or not all(k in data for k in _RUN_RECIPE_SECTIONS):
+        return False
+    load_recipe(path)  # a run's recipe, hand-edited into one that does not load: that error names the key
     return True
 
 

@@ -532,7 +532,8 @@ def test_no_output_goes_into_the_packages_own_files(work, data):
              ("oracle", data, "--out", BUNDLED / "oracle.md"),
              ("explain", video, "--rrd", BUNDLED / "x.rrd"),
              ("explain", video, "--out", BUNDLED / "clips"),
-             ("synth", assets / "bench", "--clips", 2, "--seconds", 3, "--fps", 10, "--size", "64x32", "--quiet")]
+             ("synth", assets / "bench", "--clips", 2, "--seconds", 3, "--fps", 10, "--size", "64x32", "--quiet"),
+             ("import-drive", "--sac", results, "--out", assets / "recipes", "--force")]
     try:
         for args in cases:
             assert_refused(drivex(*args), "lies in drivex's own files")

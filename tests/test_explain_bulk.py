@@ -19,10 +19,10 @@ from drivex.explain.bulk import ClipSummary, clip_names, find_videos, write_summ
 from drivex.report.footage import write_index
 
 
-def drivex(*args) -> subprocess.CompletedProcess:
-    env = dict(os.environ, RERUN_ANALYTICS="0")
+def drivex(*args, cwd=None) -> subprocess.CompletedProcess:
+    env = dict(os.environ, RERUN_ANALYTICS="0", PYTHONPATH=str(Path(__file__).parents[1]))
     return subprocess.run([sys.executable, "-m", "drivex.cli.main", *map(str, args)], capture_output=True,
-                          text=True, env=env, timeout=300)
+                          text=True, env=env, timeout=300, cwd=cwd)
 
 
 def test_find_videos_searches_folders_and_keeps_given_files(tmp_path):
@@ -161,6 +161,16 @@ def test_bulk_explain_end_to_end(footage, tmp_path):
     again = drivex("explain", footage / "road" / "a.avi", "--out", out, "--quiet", "--force", "--threshold", "0.3")
     assert again.returncode == 0, again.stderr[-2000:]
     assert [r["clip"] for r in csv.DictReader((out / "summary.csv").open())] == ["a"]
+    # other settings leave the earlier rows out of the summaries, not their names: b's recording stays b's
+    before = (out / "clips" / "b.rrd").read_bytes()
+    other_b = tmp_path / "elsewhere" / "b.avi"
+    shutil.copy(footage / "road" / "b.avi", other_b)
+    again = drivex("explain", other_b.name, "--out", out, "--quiet", "--force", "--threshold", "0.2",
+                   cwd=other_b.parent)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert [r["clip"] for r in csv.DictReader((out / "summary.csv").open())] == ["b-2"]
+    assert (out / "clips" / "b.rrd").read_bytes() == before
+    assert json.loads((out / "summary.json").read_text())["rows"][0]["video"] == str(other_b)  # whatever the cwd
 
 
 def test_bulk_needs_out_and_refuses_single_video_options(footage, tmp_path):
@@ -183,3 +193,13 @@ def test_peak_tracker_keeps_the_highest_scoring_record():
     times, scores = tracker.arrays
     assert tracker.peak.score == max(r.score for r in records) and scores.shape == times.shape == (10,)
     assert np.all(np.diff(times) > 0)
+
+
+def test_names_beside_keep_each_videos_name_and_give_others_their_own(tmp_path):
+    from drivex.explain.bulk import names_beside
+
+    old_a, new_a, c = tmp_path / "y" / "a.avi", tmp_path / "x" / "a.avi", tmp_path / "c.avi"
+    earlier = [ClipSummary(clip="a", video=str(old_a)), ClipSummary(clip="b", video=str(tmp_path / "b.avi"))]
+    # the new a comes first and must not take the name the old a (explained again) keeps; c's recording is there
+    names, kept = names_beside([new_a, old_a, c], ["a", "a", "c"], earlier, recordings=["c"])
+    assert names == ["a-2", "a", "c-2"] and [r.clip for r in kept] == ["b"]

@@ -60,6 +60,8 @@ def test_train_then_eval_then_resume(data, tmp_path):
     assert resumed.returncode == 0, resumed.stderr
     stored = json.loads((out / "config.json").read_text())
     assert stored["input_shape"] == [96, 160] and stored["interval"] == 5 and stored["epochs"] == 3
+    frames = [json.loads(x)["train_frames"] for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert len(frames) == 3 and frames[2] == frames[0]  # read at the run's interval, not the option's default
     ev = drivex("saliency-eval", data, "--weights", out / "best.pt", "--split", "validation", "--json")
     assert ev.returncode == 0, ev.stderr
     scores = json.loads(ev.stdout)

@@ -26,6 +26,7 @@ from drivex.explain.bulk import (
     clip_names,
     earlier_rows,
     fill_scores,
+    made_alike,
     names_beside,
     write_summaries,
 )
@@ -69,7 +70,7 @@ def explain_clip(agents, video: Path, name: str, out: Path, options: BulkOptions
 
     # probes the video: bad files fail here
     explainer = EnsembleExplainer(agents, video, options.interval, fit=options.fit, mirror=options.mirror)
-    row = ClipSummary(clip=name, video=str(video), duration_s=float(explainer.info.duration_s))
+    row = ClipSummary(clip=name, video=str(Path(video).absolute()), duration_s=float(explainer.info.duration_s))
     if explainer.frame_crop is not None:  # the window of each frame the model saw (--fit crop)
         row.extra["crop"] = explainer.frame_crop.as_dict()
     rrd = out / CLIPS / f"{name}.rrd"
@@ -100,7 +101,7 @@ def _failed(name: str, video: Path, error: BaseException) -> ClipSummary:
     text = " ".join(str(error).split())
     if not isinstance(error, DrivexError | OSError):
         text = f"internal error: {type(error).__name__}: {text}"
-    return ClipSummary(clip=name, video=str(video), status="failed", error=text)
+    return ClipSummary(clip=name, video=str(Path(video).absolute()), status="failed", error=text)
 
 
 def explain_many(videos: Sequence[Path], out: Path, options: BulkOptions, progress: bool = True) -> list[ClipSummary]:
@@ -114,8 +115,12 @@ def explain_many(videos: Sequence[Path], out: Path, options: BulkOptions, progre
     rows: list[ClipSummary] = []
     meta = {"run": ", ".join(map(str, options.runs)) or "bundled model", "threshold": options.threshold,
             "interval": options.interval, "fit": options.fit, "mirror": options.mirror}
-    # an earlier explanation into OUT (with --force) keeps its other clips; a video explained again keeps its name
-    names, kept = names_beside(videos, clip_names(videos), earlier_rows(out, meta))
+    # an earlier explanation into OUT (with --force) keeps its other clips (in the summaries where the same settings
+    # made them); a video explained again keeps its name, and no other video takes one an earlier recording has
+    names, kept = names_beside(videos, clip_names(videos), earlier_rows(out),
+                               [p.stem for p in (out / CLIPS).glob("*.rrd")])
+    if not made_alike(out, meta):
+        kept = []
     bar = Progress(list(zip(videos, names, strict=True)), "explain", enabled=progress)
     for video, name in bar:
         try:

@@ -46,7 +46,8 @@ PROTOCOL_CHOICES = ("drive", "classic", "strict", "all")  # PROTOCOLS and all, k
                    "earlier evaluation there (with RUN also results.npz; a run's own folder is refused). Default "
                    "RUN/eval_<split> on the run's own training data or where the run does not say, "
                    "RUN/eval_<data>_<split> on other data, ending in _last or _epochN for another checkpoint than "
-                   "agent_best.pt and in _pad / _mirror with --fit pad / --mirror; the bundled model needs --out.")
+                   "agent_best.pt (one run) and in _pad / _mirror with --fit pad / --mirror; the bundled model needs "
+                   "--out.")
 @click.option("--seed", type=SEED, default=123, show_default=True, help="Seed of the random baseline.")
 @click.option("--faithfulness", "faithfulness_clips", type=click.IntRange(min=0), default=0, show_default=True,
               help="With RUN: add deletion/insertion curves of the attention on this many accident clips to the "

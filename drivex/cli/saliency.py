@@ -90,8 +90,9 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
     config = SaliencyTrainConfig(**values)
     dist = setup("cpu")  # under torchrun: DDP over gloo (G trains on CPU here)
     try:
-        result = run(_clips(data, "training", interval, max_clips), _clips(data, "validation", interval, max_clips),
-                     out, config, resume=resume, dist=dist)
+        train = _clips(data, "training", config.interval, config.max_clips)  # the run's own settings on --resume
+        result = run(train, _clips(data, "validation", config.interval, config.max_clips), out, config,
+                     resume=resume, dist=dist)
     finally:
         teardown()
     if not dist.is_main:
@@ -100,8 +101,9 @@ def train_saliency(data: Path, model: str, out: Path, input_shape, loss: str, ep
     click.echo(f"weights: {out / 'best.pt'}")
 
 
-#: What a resumed G may change: how long it trains.
-_RESUMABLE = ("epochs",)
+#: What a resumed G may change: how long it trains, and the weights it started from (read at the start only:
+#: the resumed state replaces them, so a file since moved, or named another way, changes nothing).
+_RESUMABLE = ("epochs", "init_weights")
 
 
 def _resumed_values(stored: Path, values: dict, given: set[str]) -> dict:

@@ -151,20 +151,27 @@ def _csv_value(v: Any) -> str:
     return describe(v)
 
 
-def earlier_rows(out: Path, meta: dict[str, Any]) -> list[ClipSummary]:
-    """The rows an earlier explanation into ``out`` left: those whose recording is still there (failed ones
-    too; :func:`names_beside` says which this one replaces), when ``summary.json`` says the same ``meta``
-    (run, threshold, frame interval, fit and mirror). Nothing when there is no summary, it cannot be read, or
-    another model made it: rows of two models in one table would read as one model's."""
+def _summary(out: Path) -> dict[str, Any]:
     try:
         doc = json.loads((out / SUMMARY_JSON).read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        return []
-    if not isinstance(doc, dict):
-        return []
-    doc = {"mirror": False, **doc}  # summaries from before --mirror were of frames as they are
-    if any(doc.get(k) != v for k, v in meta.items()):
-        return []
+        return {}
+    return doc if isinstance(doc, dict) else {}
+
+
+def made_alike(out: Path, meta: dict[str, Any]) -> bool:
+    """Whether the earlier explanation into ``out`` was made with the same ``meta`` (run, threshold, frame
+    interval, fit and mirror), so that its rows may stand beside this one's: rows of two models in one table
+    would read as one model's."""
+    doc = {"mirror": False, **_summary(out)}  # summaries from before --mirror were of frames as they are
+    return all(doc.get(k) == v for k, v in meta.items())
+
+
+def earlier_rows(out: Path) -> list[ClipSummary]:
+    """The rows an earlier explanation into ``out`` left (its ``summary.json``; none when there is none or it
+    cannot be read): those whose recording is still there, failed ones too. :func:`names_beside` says which
+    this one replaces, :func:`made_alike` whether the others stay in the summaries."""
+    doc = _summary(out)
     kept = []
     for item in doc.get("rows", []) if isinstance(doc.get("rows"), list) else []:
         try:
@@ -183,27 +190,30 @@ def _same_video(a: str | Path, b: str | Path) -> bool:
         return False
 
 
-def names_beside(videos: Sequence[Path], names: Sequence[str],
-                 earlier: Sequence[ClipSummary]) -> tuple[list[str], list[ClipSummary]]:
-    """This explanation's clip names and the ``earlier`` rows it keeps, matched by video: a video explained
-    before keeps its name (its recording and row are replaced), and a new video whose name an earlier row of
-    another video holds gets a ``-2`` (``-3``, ...) ending, so that no recording of one video replaces another's."""
-    reused, final = set(), []
-    for video, name in zip(videos, names, strict=True):
-        match = next((r.clip for r in earlier if r.clip not in reused and _same_video(r.video, video)), None)
-        final.append(match if match is not None else name)
+def names_beside(videos: Sequence[Path], names: Sequence[str], earlier: Sequence[ClipSummary],
+                 recordings: Iterable[str] = ()) -> tuple[list[str], list[ClipSummary]]:
+    """This explanation's clip names and the ``earlier`` rows it does not replace, matched by video: a video
+    explained before keeps its name (its recording and row are replaced), and a new video whose name an earlier
+    row of another video, or a recording in the folder (``recordings``: their names), holds gets a ``-2``
+    (``-3``, ...) ending, so that no recording of one video replaces another's."""
+    reused: dict[int, str] = {}
+    for i, video in enumerate(videos):
+        match = next((r.clip for r in earlier if r.clip not in reused.values() and _same_video(r.video, video)), None)
         if match is not None:
-            reused.add(match)
-    kept = [r for r in earlier if r.clip not in reused]
-    used = {r.clip for r in kept}
-    for i, name in enumerate(final):
+            reused[i] = match
+    held = {r.clip for r in earlier} | set(recordings) | set(reused.values())
+    final = []
+    for i, name in enumerate(names):
+        if i in reused:
+            final.append(reused[i])
+            continue
         k, candidate = 1, name
-        while candidate in used:
+        while candidate in held:
             k += 1
             candidate = f"{name}-{k}"
-        final[i] = candidate
-        used.add(candidate)
-    return final, kept
+        final.append(candidate)
+        held.add(candidate)
+    return final, [r for r in earlier if r.clip not in reused.values()]
 
 
 def write_summaries(out: Path, rows: Sequence[ClipSummary], meta: dict[str, Any] | None = None) -> None:

@@ -304,11 +304,17 @@ _OWN_FILES = re.compile(r"(?P<split>training|validation|testing)/(?:(?P=split)\.
                         r"[^/]+\.avi|coordinate/[^/]+/[^/]+_coordinate\.txt|annotations/[^/]+/[^/]+\.json)")
 
 
+#: What file browsers leave in any folder they show (not a user's work).
+_BROWSER_FILES = (".DS_Store", "Thumbs.db", "desktop.ini")
+
+
 def foreign_files(root: Path) -> list[Path]:
     """The files under the benchmark ``root`` that are not of the kinds `drivex synth` writes (relative to
-    ``root``, sorted); what a --force that replaced the folder would delete besides the benchmark."""
+    ``root``, sorted; what file browsers leave aside); what a --force that replaced the folder would delete
+    besides the benchmark."""
     return sorted(p.relative_to(root) for p in root.rglob("*")
-                  if not p.is_dir() and not _OWN_FILES.fullmatch(p.relative_to(root).as_posix()))
+                  if not p.is_dir() and p.name not in _BROWSER_FILES
+                  and not _OWN_FILES.fullmatch(p.relative_to(root).as_posix()))
 
 
 def _refuse_replacing_inputs(out: Path, inputs: tuple[str, ...] | list[str]) -> None:

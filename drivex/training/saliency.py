@@ -176,7 +176,7 @@ def train_saliency(train_clips: list[Clip], val_clips: list[Clip], out: Path, co
     dist = dist or DistContext()
     torch.manual_seed(config.seed)
     model = build_saliency_model(config.model, config.input_shape)
-    if config.init_weights:
+    if config.init_weights and not (resume and (out / "state.pt").is_file()):  # a resumed state replaces them
         load_saliency_weights(model, config.init_weights)
     input_shape, output_shape = tuple(model.input_shape), tuple(model.output_shape)
     train = SaliencySamples(dist.shard(train_clips), input_shape, output_shape, progress and dist.is_main)
@@ -235,7 +235,8 @@ def train_saliency(train_clips: list[Clip], val_clips: list[Clip], out: Path, co
         if not dist.is_main:
             continue
         metrics = evaluate_maps(predict_maps(model, val.frames), val)
-        row = {"epoch": epoch + 1, "loss": float(np.mean(losses)), **{f"val/{k}": v for k, v in metrics.items()}}
+        row = {"epoch": epoch + 1, "loss": float(np.mean(losses)), "train_frames": len(train) * dist.world_size,
+               **{f"val/{k}": v for k, v in metrics.items()}}
         with open(log_path, "a") as f:
             f.write(json.dumps(row) + "\n")
         meta = {"model": config.model, "input_shape": list(input_shape), "epoch": epoch + 1, "val": metrics}
