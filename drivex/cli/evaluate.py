@@ -330,7 +330,6 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
 
         if given and len(given) != len(paths):
             raise DataError(f"--names gives {len(given)} names for {len(paths)} runs")
-        _require_distinct([Path(p) for p in paths], "runs")
         if out_dir is None:  # each evaluation goes into its run: the bundled model's folder is not to be written
             from drivex.explain.runner import refuse_bundled
             from drivex.runs import resolve_checkpoint
@@ -348,7 +347,7 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
         if not metrics_paths:
             raise DrivexError("give run folders with --data ROOT, or --metrics FILE...")
         files = [*metrics_paths, *paths]
-        _require_distinct([Path(f) for f in files], "--metrics")
+        _require_distinct([Path(f) for f in files], "metrics files")
         labels = run_names(files, given)
     table = comparison_table(grouped_columns(labels, [load_metrics(p) for p in files]))
     if out_dir is not None:
@@ -359,11 +358,10 @@ def compare(paths: tuple[Path, ...], data: Path | None, split: str, metrics_path
 
 
 def _require_distinct(paths: list[Path], what: str) -> None:
-    """Refuse a file or run given twice: it would count twice in a group's mean and range (or make two columns of
-    one run)."""
+    """Refuse a metrics file given twice: it would count twice in a group's mean and range."""
     seen: dict[Path, Path] = {}
     for p in paths:
         key = p.resolve()
         if key in seen:
-            raise DrivexError(f"{p}: given twice among the {what} (as {seen[key]}); each is one run, counted once")
+            raise DrivexError(f"{p}: given twice among the {what} (as {seen[key]}); each is one run's, counted once")
         seen[key] = p
