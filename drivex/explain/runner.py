@@ -34,7 +34,7 @@ from drivex.proc import process_age_s
 from drivex.runs import LoadedRun, load_ensemble, load_run, shared_crop
 
 #: The model that ships inside the package (trained on drivex's synthetic benchmark).
-BUNDLED_RUN = Path(drivex.__file__).parent / "assets" / "default_run"
+BUNDLED_RUN = drivex.ASSETS / "default_run"
 CHUNK = 16
 
 

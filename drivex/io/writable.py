@@ -35,16 +35,12 @@ def require_writable(path: str | Path) -> None:
     os.rmdir(probe)
 
 
-def package_assets() -> Path:
-    """The package's own files that ship with it: the bundled model and the recipes."""
+def refuse_package_files(path: str | Path) -> None:
+    """Refuse an output inside the package's own files (:data:`drivex.ASSETS`: part of the installation, shared by
+    all its users)."""
     import drivex
 
-    return (Path(drivex.__file__).parent / "assets").resolve()
-
-
-def refuse_package_files(path: str | Path) -> None:
-    """Refuse an output inside :func:`package_assets` (part of the installation, shared by all its users)."""
-    assets, resolved = package_assets(), Path(path).resolve()
+    assets, resolved = drivex.ASSETS.resolve(), Path(path).resolve()
     if resolved == assets or assets in resolved.parents:
         raise DrivexError(f"{path}: lies in drivex's own files ({assets}: the bundled model and recipes, part of the "
                           "installation); write the output somewhere else")

@@ -14,7 +14,7 @@ from pathlib import Path
 import drivex
 from drivex.errors import DrivexError
 
-DEFAULT_RECIPE = Path(drivex.__file__).parent / "assets" / "recipes" / "td3_lite.yaml"
+DEFAULT_RECIPE = drivex.ASSETS / "recipes" / "td3_lite.yaml"
 """The CPU default recipe (a copy of ``train/td3_lite.yaml`` that ships with the package)."""
 
 DEFAULT_BENCH = Path("drivex-bench")
@@ -107,7 +107,8 @@ def example_clip(data: str | Path) -> tuple[Path, Path] | None:
     clips. A :class:`DrivexError` when the data cannot be read."""
     from drivex.data.datasets import detect_kind, open_dataset
 
-    clips, kind = list(open_dataset(data, "testing")), detect_kind(data)
+    kind = detect_kind(data)
+    clips = list(open_dataset(data, "testing", kind=kind))
     clip = next((c for c in clips if c.label == 1), clips[0] if clips else None)
     if clip is None:
         return None
