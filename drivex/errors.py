@@ -7,7 +7,14 @@ and keeps its traceback.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+
+
+def some_of(items: Sequence[object], most: int) -> str:
+    """``items`` for a one-line message: the first ``most``, comma-separated, then how many more there are."""
+    shown = ", ".join(str(x) for x in items[:most])
+    return shown + (f" and {len(items) - most} more" if len(items) > most else "")
 
 
 class DrivexError(Exception):

@@ -12,7 +12,7 @@ import numpy as np
 
 from drivex.data.clip import Clip, check_hazard_boxes
 from drivex.data.datasets import available_splits, detect_kind, open_dataset
-from drivex.errors import DataError, VideoError
+from drivex.errors import DataError, VideoError, some_of
 
 
 @click.group()
@@ -64,9 +64,8 @@ def _refuse_undecodable(bad: list[tuple[str, str]], total: int) -> None:
     if len(bad) == 1:
         raise VideoError(bad[0][1])
     if bad:
-        shown = ", ".join(cid for cid, _ in bad[:UNDECODABLE_SHOWN])
-        more = f" and {len(bad) - UNDECODABLE_SHOWN} more" if len(bad) > UNDECODABLE_SHOWN else ""
-        raise VideoError(f"{len(bad)} of {total} clips do not decode to their last frame: {shown}{more} "
+        shown = some_of([cid for cid, _ in bad], UNDECODABLE_SHOWN)
+        raise VideoError(f"{len(bad)} of {total} clips do not decode to their last frame: {shown} "
                          f"(the first: {bad[0][1]})")
 
 

@@ -18,7 +18,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.lib.npyio import NpzFile
 
-from drivex.errors import DataError
+from drivex.errors import DataError, some_of
 from drivex.io.atomic import atomic_path
 
 REQUIRED_KEYS = ("pred_scores", "gt_labels", "toas")
@@ -145,7 +145,7 @@ def names_found(arrays: Iterable[str], most: int = 8) -> str:
     names = sorted(arrays)
     if not names:
         return "none"
-    return ", ".join(names[:most]) + (f" and {len(names) - most} more" if len(names) > most else "")
+    return some_of(names, most)
 
 
 def load_results(path: str | Path) -> EvalResults:

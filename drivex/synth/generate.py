@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from drivex.errors import DrivexError
+from drivex.errors import DrivexError, some_of
 from drivex.io.writable import require_output_folder
 from drivex.synth.backdrop import (
     BACKDROP_JPEG_QUALITY,
@@ -254,9 +254,8 @@ def generate(out: Path, config: SynthConfig, progress: bool = True, force: bool 
             raise DrivexError(f"{out} holds a benchmark (use --force to replace it)")
         others = foreign_files(out)
         if others:  # an evaluation written into it, the user's notes: --force replaces a benchmark, not those
-            shown = ", ".join(str(p) for p in others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")
-            raise DrivexError(f"{out}: holds files drivex synth did not write ({shown}), which replacing the "
-                              "benchmark would delete; move them out or give another OUT")
+            raise DrivexError(f"{out}: holds files drivex synth did not write ({some_of(others, 3)}), which "
+                              "replacing the benchmark would delete; move them out or give another OUT")
     out.parent.mkdir(parents=True, exist_ok=True)
     plans = plan_clips(config)
     backdrops = probe_backdrops([Path(p) for p in config.backgrounds], config.seconds) if config.backgrounds else None

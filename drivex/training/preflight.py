@@ -9,7 +9,7 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
-from drivex.errors import DrivexError
+from drivex.errors import DrivexError, some_of
 from drivex.io.writable import require_writable
 from drivex.training.recipe import Recipe
 
@@ -79,8 +79,7 @@ def warn_unused_settings(recipe: Recipe) -> None:
     for section, keys in unused_settings(recipe).items():
         why = (f"the learner is {recipe.learner}" if section != "hazard"
                else f"state {recipe.state!r} has no hazard part")
-        shown = ", ".join(keys[:3]) + (f" and {len(keys) - 3} more" if len(keys) > 3 else "")
-        warnings.warn(f"{shown}: set, but {why}, so the {section} section is not used", stacklevel=2)
+        warnings.warn(f"{some_of(keys, 3)}: set, but {why}, so the {section} section is not used", stacklevel=2)
 
 
 def _check_hazard_training(recipe: Recipe, train: list) -> None:

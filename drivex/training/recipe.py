@@ -24,6 +24,7 @@ from drivex.attention.motion import FLOW_MODES
 from drivex.attention.saliency.lite import TAP_STRIDES
 from drivex.attention.state import StateSpec
 from drivex.config_io import ConfigError, apply_overrides, from_dict, load_yaml, to_dict
+from drivex.errors import some_of
 from drivex.rewards import RewardConfig
 
 LEARNER_SECTIONS = ("td3", "sac", "sl")
@@ -316,9 +317,8 @@ def resumed_recipe(stored: Path, overrides: list[str], config: str | Path | None
     if config is not None:
         changes += [c for c in recipe_changes(recipe, load_recipe(config, overrides)) if c[0] not in RESUMABLE]
     if changes:
-        said = ", ".join(f"{k} {old!r} (now {new!r})" for k, old, new in changes[:4])
-        more = f" and {len(changes) - 4} more" if len(changes) > 4 else ""
+        said = some_of([f"{k} {old!r} (now {new!r})" for k, old, new in changes], 4)
         raise ConfigError(f"{stored.parent}: --resume continues the run's own recipe ({stored.name}), which differs "
-                          f"in {said}{more}; drop --config and those --set, or start afresh with --force")
+                          f"in {said}; drop --config and those --set, or start afresh with --force")
     return recipe
 
